@@ -1,0 +1,36 @@
+# Only python3 and make are needed: the first target builds .venv and installs everything.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+OUT ?= out
+
+.PHONY: run test lint format bench reproduce clean
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[test,hardware,benchmarks]"
+	touch $@
+
+run: $(VENV)/.installed  ## MPSO-tune the default scenario and compare with the thesis's gains
+	$(VENV)/bin/smcjax demo --out $(OUT)
+
+test: $(VENV)/.installed  ## the whole test suite
+	$(PY) -m pytest -q tests
+
+lint: $(VENV)/.installed
+	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/ruff format --check src tests benchmarks
+
+format: $(VENV)/.installed
+	$(VENV)/bin/ruff format src tests benchmarks
+	$(VENV)/bin/ruff check --fix src tests benchmarks
+
+bench: $(VENV)/.installed
+	$(PY) benchmarks/run_all.py
+
+reproduce: $(VENV)/.installed
+	$(VENV)/bin/smcjax reproduce --out $(OUT)/reproduction
+
+clean:
+	rm -rf $(VENV) $(OUT)
