@@ -1,0 +1,1 @@
+"""The ``smcjax`` command-line interface (one module per command)."""

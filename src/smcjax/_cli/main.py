@@ -1,0 +1,50 @@
+"""``smcjax``: the command-line entry point.
+
+Commands are registered from their own modules and import JAX only when they run, so
+``smcjax --help`` and ``smcjax tank ...`` stay fast and JAX-free. Bad input raises
+:class:`smcjax.ConfigError`, printed as one line with exit status 2 and no traceback.
+"""
+
+import argparse
+import sys
+
+from .._errors import ConfigError
+from .._version import __version__
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with usage errors in the same one-line form and exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import simulate
+
+    parser = _Parser(
+        prog="smcjax",
+        description="Design, simulate and tune sliding-mode controllers (JAX + diffrax).",
+    )
+    parser.add_argument("--version", action="version", version=f"smcjax {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for module in (simulate,):
+        module.register(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as err:
+        print(f"smcjax: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("smcjax: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

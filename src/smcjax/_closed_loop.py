@@ -1,0 +1,94 @@
+"""The closed loop: plant + controller + reference + disturbance, as one pytree."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from . import _jax_setup  # noqa: F401  (float64 before any array)
+from ._metrics import StepRecord
+from .control.base import AbstractController, error_signals
+from .plants.base import AbstractPlant
+from .signals.base import AbstractDisturbance, AbstractReference
+
+
+class ClosedLoop(eqx.Module):
+    """A plant under a controller, tracking a reference against a disturbance.
+
+    The closed-loop state is ``z = (x, I)``: the plant's integrated state and the integral of
+    the error I = int_0^t e used by the PID, PI and PID surfaces.
+
+    Parameters
+    ----------
+    plant, controller, reference, disturbance
+        The four parts.
+    u_limit : float
+        Symmetric actuator limit |u| <= u_limit (``inf`` for none), intersected with the
+        plant's own input range (the tank's [0, F_in_max]).
+    """
+
+    plant: AbstractPlant
+    controller: AbstractController
+    reference: AbstractReference
+    disturbance: AbstractDisturbance
+    u_limit: float = float("inf")
+
+    def input_bounds(self, params):
+        lo, hi = self.plant.input_bounds(params)
+        return jnp.maximum(lo, -self.u_limit), jnp.minimum(hi, self.u_limit)
+
+    def control(self, t, z, gains, params):
+        """``(u_raw, u, s, e, integral_rate)`` at (t, z) using the controller's model."""
+        x, integral = z[:-1], z[-1]
+        model = self.plant.model_params(params)
+        u_raw, s = self.controller.control(
+            t, x, integral, gains, self.plant, model, self.reference
+        )
+        lo, hi = self.input_bounds(params)
+        u = jnp.clip(u_raw, lo, hi)
+        e = error_signals(t, x, self.plant, model, self.reference).e
+        # Conditional integration: freeze I while integrating would push u further into
+        # saturation (du/dI has the sign returned by integral_direction).
+        direction = self.controller.integral_direction(x, self.plant, model)
+        winding = direction * e * (u_raw - u) > 0.0
+        return u_raw, u, s, e, jnp.where(winding, 0.0, e)
+
+    def plant_rate(self, t, z, u, params):
+        x = z[:-1]
+        return self.plant.dynamics(t, x, u, params, self.disturbance(t))
+
+    def vector_field(self, t, z, gains, params):
+        """Continuous mode: the control is evaluated inside the right-hand side."""
+        _, u, _, _, integral_rate = self.control(t, z, gains, params)
+        return jnp.concatenate([self.plant_rate(t, z, u, params), integral_rate[None]])
+
+    def held_vector_field(self, t, z, u, params):
+        """Sampled mode between samples: u held, I updated only at the samples."""
+        return jnp.concatenate([self.plant_rate(t, z, u, params), jnp.zeros((1,))])
+
+    def surface(self, t, z, gains, params):
+        x, integral = z[:-1], z[-1]
+        model = self.plant.model_params(params)
+        sig = error_signals(t, x, self.plant, model, self.reference)
+        return self.controller.surface(sig, integral, gains)
+
+    def record(self, t, z, u, integral_rate, gains, params) -> StepRecord:
+        """The grid-point record: y, e, u, s, s' and |G| at (t, z) under input u."""
+        x = z[:-1]
+        model = self.plant.model_params(params)
+        sig = error_signals(t, x, self.plant, model, self.reference)
+        rate = jnp.concatenate([self.plant_rate(t, z, u, params), integral_rate[None]])
+        s, ds = jax.jvp(
+            lambda tt, zz: self.surface(tt, zz, gains, params),
+            (jnp.asarray(t, dtype=float), z),
+            (jnp.ones_like(jnp.asarray(t, dtype=float)), rate),
+        )
+        _, G = self.plant.affine_terms(x, model)
+        return StepRecord(
+            t=jnp.asarray(t, dtype=float),
+            y=self.plant.output(x, params),
+            e=sig.e,
+            u=u,
+            s=s,
+            ds=ds,
+            abs_g=jnp.abs(G),
+        )

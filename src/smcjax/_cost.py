@@ -1,0 +1,77 @@
+"""Tuning objectives and the batched swarm cost: the tuner's hot path."""
+
+from collections.abc import Callable, Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from . import _jax_setup  # noqa: F401  (float64 before any array)
+from ._errors import ConfigError
+from ._simulate import rollout
+
+OBJECTIVES = ("ise", "iae", "itae")
+# Optional penalty terms (THESIS-NOTES 17): weight * metric is added to the objective.
+WEIGHTED_TERMS = ("reaching_time", "chattering", "chattering_hf_power", "effort", "overshoot")
+
+
+def check_objective(name: str) -> str:
+    if name not in OBJECTIVES:
+        raise ConfigError(f"unknown objective {name!r}; valid: {', '.join(OBJECTIVES)}")
+    return name
+
+
+def objective_value(metrics: dict, objective: str = "ise", weights: dict | None = None, t1=None):
+    """The scalar cost of one rollout; +inf for a diverged or NaN rollout.
+
+    A rollout that never reaches the boundary layer is charged the whole horizon as its
+    reaching time.
+    """
+    cost = metrics[objective]
+    for name, weight in (weights or {}).items():
+        value = metrics[name]
+        if name == "reaching_time":
+            value = jnp.where(jnp.isnan(value), t1, value)
+        cost = cost + weight * value
+    return jnp.where(metrics["diverged"] | ~jnp.isfinite(cost), jnp.inf, cost)
+
+
+def gains_from_vector(vector, names: Sequence[str], fixed: dict) -> dict:
+    """Gains dict with ``names`` taken from ``vector`` and the rest from ``fixed``."""
+    gains = {name: jnp.asarray(value, dtype=float) for name, value in fixed.items()}
+    for i, name in enumerate(names):
+        gains[name] = vector[..., i]
+    return gains
+
+
+def make_cost(scenario, names: Sequence[str] | None = None, objective: str | None = None):
+    """The cost of one gain vector: ``f(vector, params) -> scalar`` (not jitted).
+
+    ``names`` defaults to the scenario's tuned gains (its ``[tuning].bounds``), ``objective``
+    to the scenario's objective. ``params`` defaults to the scenario's plant parameters, so
+    the same function serves the robust grid (vmapped over parameters).
+    """
+    system, params0, x0, config = scenario.build()
+    tuning = scenario.tuning
+    names = tuple(names if names is not None else tuning.names)
+    objective = check_objective(objective or tuning.objective)
+    weights = dict(tuning.weights)
+    fixed = dict(scenario.controller.gains)
+
+    def cost(vector, params=params0):
+        gains = gains_from_vector(vector, names, fixed)
+        sol = rollout(system, gains, params, x0, config, save_trace=False)
+        return objective_value(sol.metrics, objective, weights, config.t1)
+
+    return cost
+
+
+def swarm_cost(
+    scenario, names: Sequence[str] | None = None, objective: str | None = None
+) -> Callable[[jax.Array], jax.Array]:
+    """One jitted call that evaluates a whole swarm: ``(P, D) gains -> (P,) costs``.
+
+    ``jax.vmap`` over particles of the fixed-step rollout, no trajectories stored.
+    """
+    cost = make_cost(scenario, names, objective)
+    return eqx.filter_jit(jax.vmap(lambda vector: cost(vector)))

@@ -1,0 +1,415 @@
+"""Closed-loop rollouts: a pure function of (gains, parameters, x0) that jits, vmaps and
+differentiates.
+
+Two modes (``SimulationConfig.mode``):
+
+- ``continuous``: the control is evaluated inside the right-hand side, at every solver stage;
+- ``sampled``: zero-order hold at ``sample_time``. At each sample t_k the controller reads the
+  state, computes u_k and holds it; the plant is integrated with u_k over the ``sample_time /
+  dt`` substeps until t_{k+1}; the integral is updated at the sample by forward Euler,
+  I_{k+1} = I_k + T_s e_k (frozen by the anti-windup rule while saturated), exactly as the
+  real-time loop of ``smcjax.bridge`` runs.
+
+Fixed-step rollouts are a ``lax.scan`` over the time grid (the hot path the tuner vmaps;
+see ``_solvers``). The ``adaptive`` solver is a reference run: diffrax's ``diffeqsolve`` with
+Tsit5 and a PID step-size controller at tight tolerances, saved on the same grid.
+
+A rollout whose state becomes non-finite or exceeds ``divergence_threshold`` is frozen at its
+last finite state: ``Solution.diverged`` is set with the time it happened, the metrics keep
+what was measured until then, and the trace is NaN from that time on (never silently).
+"""
+
+from typing import NamedTuple
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _jax_setup  # noqa: F401  (float64 before any array)
+from ._closed_loop import ClosedLoop
+from ._errors import ConfigError
+from ._metrics import MetricContext, StepRecord, finalize_metrics, init_metrics, update_metrics
+from ._solvers import DIFFRAX_SOLVERS, check_solver, rk4_step
+
+MODES = ("continuous", "sampled")
+
+
+class SimulationConfig(eqx.Module):
+    """Static settings of a rollout (they fix the compiled program).
+
+    Parameters
+    ----------
+    t1 : float
+        Horizon [s]; the grid is t_n = n dt, n = 0..N with N = t1/dt (must be a whole number).
+    dt : float
+        Step [s].
+    solver : str
+        ``rk4`` (default), ``euler``, ``heun``, ``midpoint``, ``ralston``, ``tsit5``,
+        ``rk4_diffrax`` or ``adaptive`` (continuous mode only).
+    mode : str
+        ``continuous`` or ``sampled``.
+    sample_time : float
+        Zero-order-hold period for ``sampled`` (a whole multiple of dt).
+    band : float
+        Settling band, as a fraction of the manoeuvre (0.02).
+    hf_tau : float
+        Time constant [s] of the low-pass whose residual is the chattering power (0.1).
+    divergence_threshold : float
+        |state| above this counts as divergence (1e6).
+    rtol, atol : float
+        Tolerances of the adaptive reference run.
+    """
+
+    t1: float = eqx.field(static=True)
+    dt: float = eqx.field(static=True)
+    solver: str = eqx.field(static=True, default="rk4")
+    mode: str = eqx.field(static=True, default="continuous")
+    sample_time: float | None = eqx.field(static=True, default=None)
+    band: float = eqx.field(static=True, default=0.02)
+    hf_tau: float = eqx.field(static=True, default=0.1)
+    divergence_threshold: float = eqx.field(static=True, default=1e6)
+    rtol: float = eqx.field(static=True, default=1e-10)
+    atol: float = eqx.field(static=True, default=1e-12)
+
+    def __check_init__(self):
+        if not (np.isfinite(self.t1) and self.t1 > 0):
+            raise ConfigError(f"t1 must be a positive number of seconds, got {self.t1}")
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ConfigError(f"dt must be a positive number of seconds, got {self.dt}")
+        if self.dt > self.t1:
+            raise ConfigError(f"dt ({self.dt}) must not exceed t1 ({self.t1})")
+        if abs(self.num_steps * self.dt - self.t1) > 1e-9 * self.t1:
+            raise ConfigError(f"t1 ({self.t1}) must be a whole multiple of dt ({self.dt})")
+        check_solver(self.solver)
+        if self.mode not in MODES:
+            raise ConfigError(f"unknown mode {self.mode!r}; valid: {', '.join(MODES)}")
+        if self.mode == "sampled":
+            if self.sample_time is None or not self.sample_time > 0:
+                raise ConfigError("mode 'sampled' needs a positive sample_time")
+            ratio = self.sample_time / self.dt
+            if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+                raise ConfigError(
+                    f"sample_time ({self.sample_time}) must be a whole multiple of dt ({self.dt})"
+                )
+            if self.num_steps % self.substeps:
+                raise ConfigError(
+                    f"t1 ({self.t1}) must be a whole multiple of sample_time ({self.sample_time})"
+                )
+            if self.solver == "adaptive":
+                raise ConfigError("solver 'adaptive' runs in mode 'continuous' only")
+
+    @property
+    def num_steps(self) -> int:
+        return int(round(self.t1 / self.dt))
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.sample_time / self.dt))
+
+
+class Solution(eqx.Module):
+    """A rollout's result.
+
+    Attributes
+    ----------
+    ts : (N+1,) array, or None without a trace
+    states : (N+1, n) array in display coordinates (the plant's ``state_names``)
+    u, e, s, reference, integral : (N+1,) arrays
+    metrics : dict of scalars (see ``smcjax._metrics``)
+    diverged : bool scalar
+    divergence_time : scalar, NaN if the rollout did not diverge
+    """
+
+    ts: jax.Array | None
+    states: jax.Array | None
+    u: jax.Array | None
+    e: jax.Array | None
+    s: jax.Array | None
+    reference: jax.Array | None
+    integral: jax.Array | None
+    metrics: dict
+    diverged: jax.Array
+    divergence_time: jax.Array
+
+
+class _Trace(NamedTuple):
+    state: jax.Array
+    record: StepRecord
+    reference: jax.Array
+
+
+class _Carry(NamedTuple):
+    z: jax.Array
+    metrics: object
+    alive: jax.Array
+    divergence_time: jax.Array
+    solver_state: object
+
+
+def _metric_context(system, params, z0, config):
+    x0 = z0[:-1]
+    y0 = system.plant.output(x0, params)
+    return MetricContext(
+        y0=y0,
+        y_final=system.reference.final_value(config.t1),
+        scale=system.reference.settle_scale(y0, config.t1),
+        t1=config.t1,
+        dt=config.dt,
+        band=config.band,
+        hf_tau=config.hf_tau,
+        boundary=system.controller.boundary,
+        g_threshold=system.plant.singularity_threshold(system.plant.model_params(params)),
+    )
+
+
+def _is_bad(z, threshold):
+    return ~jnp.all(jnp.isfinite(z)) | jnp.any(jnp.abs(z) > threshold)
+
+
+def _select(flag, new, old):
+    return jax.tree.map(lambda a, b: jnp.where(flag, a, b), new, old)
+
+
+def _trapezoid_weight(n, config):
+    return jnp.where(n == 0, 0.5 * config.dt, config.dt)
+
+
+def _advance(carry, z_new, t_next, n, record, ctx, config):
+    """Fold the record at step n, accept z_new unless it diverged."""
+    metrics = _select(
+        carry.alive,
+        update_metrics(carry.metrics, record, _trapezoid_weight(n, config), ctx),
+        carry.metrics,
+    )
+    bad = _is_bad(z_new, config.divergence_threshold)
+    newly_bad = carry.alive & bad
+    return carry._replace(
+        z=jnp.where(carry.alive & ~bad, z_new, carry.z),
+        metrics=metrics,
+        alive=carry.alive & ~bad,
+        divergence_time=jnp.where(newly_bad, t_next, carry.divergence_time),
+    )
+
+
+def _trace_entry(system, carry, record, t, params):
+    nan_if_dead = jnp.where(carry.alive, 1.0, jnp.nan)
+    x = carry.z[:-1]
+    display = system.plant.to_display(x, params)
+    record = jax.tree.map(lambda v: v * nan_if_dead, record)._replace(t=t)
+    return _Trace(
+        state=jnp.concatenate([display, carry.z[-1:]]) * nan_if_dead,
+        record=record,
+        reference=system.reference(t)[0] * nan_if_dead,
+    )
+
+
+def _continuous_scan(system, gains, params, z0, config, ctx, save_trace):
+    dt = config.dt
+
+    def field(t, z):
+        return system.vector_field(t, z, gains, params)
+
+    if config.solver == "rk4":
+        solver, terms, solver_state = None, None, None
+    else:
+        solver = DIFFRAX_SOLVERS[config.solver]()
+        terms = diffrax.ODETerm(lambda t, z, args: field(t, z))
+        solver_state = solver.init(terms, 0.0, dt, z0, None)
+
+    def body(carry, n):
+        t = n * dt
+        u_raw, u, s, e, integral_rate = system.control(t, carry.z, gains, params)
+        record = system.record(t, carry.z, u, integral_rate, gains, params)
+        if solver is None:
+            k1 = jnp.concatenate([system.plant_rate(t, carry.z, u, params), integral_rate[None]])
+            z_new = rk4_step(field, t, carry.z, dt, k1)
+            new_state = None
+        else:
+            z_new, _, _, new_state, _ = solver.step(
+                terms, t, t + dt, carry.z, None, carry.solver_state, False
+            )
+        out = _trace_entry(system, carry, record, t, params) if save_trace else None
+        carry = _advance(carry, z_new, t + dt, n, record, ctx, config)
+        if solver is not None:
+            carry = carry._replace(solver_state=new_state)
+        return carry, out
+
+    carry = _Carry(z0, init_metrics(), jnp.asarray(True), jnp.asarray(jnp.nan), solver_state)
+    carry, trace = jax.lax.scan(body, carry, jnp.arange(config.num_steps))
+
+    def final_record(z):
+        _, u, _, _, rate = system.control(config.t1, z, gains, params)
+        return system.record(config.t1, z, u, rate, gains, params)
+
+    return carry, trace, final_record
+
+
+def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
+    dt, m = config.dt, config.substeps
+    ts_sample = config.sample_time
+
+    if config.solver == "rk4":
+        solver, terms = None, None
+    else:
+        solver = DIFFRAX_SOLVERS[config.solver]()
+        terms = diffrax.ODETerm(lambda t, z, u: system.held_vector_field(t, z, u, params))
+
+    def sample_body(carry, k):
+        t_k = k * ts_sample
+        _, u, _, _, integral_rate = system.control(t_k, carry.z, gains, params)
+        solver_state = None if solver is None else solver.init(terms, t_k, t_k + dt, carry.z, u)
+
+        def substep(inner, j):
+            carry, solver_state = inner
+            n = k * m + j
+            t = n * dt
+            record = system.record(t, carry.z, u, integral_rate, gains, params)
+            if solver is None:
+
+                def held(tt, zz):
+                    return system.held_vector_field(tt, zz, u, params)
+
+                z_new = rk4_step(held, t, carry.z, dt, held(t, carry.z))
+            else:
+                z_new, _, _, solver_state, _ = solver.step(
+                    terms, t, t + dt, carry.z, u, solver_state, False
+                )
+            out = _trace_entry(system, carry, record, t, params) if save_trace else None
+            carry = _advance(carry, z_new, t + dt, n, record, ctx, config)
+            return (carry, solver_state), out
+
+        (carry, _), out = jax.lax.scan(substep, (carry, solver_state), jnp.arange(m))
+        # Forward-Euler integral update at the sample (gated by the anti-windup rule).
+        z = carry.z.at[-1].add(jnp.where(carry.alive, ts_sample * integral_rate, 0.0))
+        return carry._replace(z=z), out
+
+    carry = _Carry(z0, init_metrics(), jnp.asarray(True), jnp.asarray(jnp.nan), None)
+    num_samples = config.num_steps // m
+    carry, trace = jax.lax.scan(sample_body, carry, jnp.arange(num_samples))
+    if save_trace:
+        trace = jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), trace)
+
+    def final_record(z):
+        _, u, _, _, rate = system.control(config.t1, z, gains, params)
+        return system.record(config.t1, z, u, rate, gains, params)
+
+    return carry, trace, final_record
+
+
+def _adaptive(system, gains, params, z0, config, ctx, save_trace):
+    ts = jnp.linspace(0.0, config.t1, config.num_steps + 1)
+    term = diffrax.ODETerm(lambda t, z, args: system.vector_field(t, z, gains, params))
+    sol = diffrax.diffeqsolve(
+        term,
+        diffrax.Tsit5(),
+        0.0,
+        config.t1,
+        config.dt,
+        z0,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=config.rtol, atol=config.atol),
+        max_steps=1_000_000,
+        throw=False,
+    )
+
+    def body(carry, inputs):
+        n, z_next = inputs
+        t = n * config.dt
+        _, u, _, _, rate = system.control(t, carry.z, gains, params)
+        record = system.record(t, carry.z, u, rate, gains, params)
+        out = _trace_entry(system, carry, record, t, params) if save_trace else None
+        return _advance(carry, z_next, t + config.dt, n, record, ctx, config), out
+
+    carry = _Carry(z0, init_metrics(), jnp.asarray(True), jnp.asarray(jnp.nan), None)
+    carry, trace = jax.lax.scan(body, carry, (jnp.arange(config.num_steps), sol.ys[1:]))
+
+    def final_record(z):
+        _, u, _, _, rate = system.control(config.t1, z, gains, params)
+        return system.record(config.t1, z, u, rate, gains, params)
+
+    return carry, trace, final_record
+
+
+def rollout(
+    system: ClosedLoop,
+    gains: dict,
+    params,
+    x0,
+    config: SimulationConfig,
+    *,
+    save_trace: bool = True,
+) -> Solution:
+    """Simulate the closed loop from ``x0`` (display coordinates, e.g. the tank's level).
+
+    Pure and traceable: wrap it in ``jax.jit`` / ``jax.vmap`` / ``jax.grad`` (``config`` and
+    ``save_trace`` are static). ``smcjax.simulate`` is the jitted front end.
+
+    Parameters
+    ----------
+    system : ClosedLoop
+    gains : dict of str to scalar
+        The controller's gains (``system.controller.gain_names``).
+    params : NamedTuple
+        The true plant's parameters (the controller's model is
+        ``system.plant.model_params(params)``).
+    x0 : array
+        Initial plant state in display coordinates. The integral starts at 0.
+    config : SimulationConfig
+    save_trace : bool
+        Keep the per-step trace (False while tuning: O(state) memory).
+    """
+    x0 = system.plant.to_state(jnp.asarray(x0, dtype=float), params)
+    z0 = jnp.concatenate([x0, jnp.zeros((1,))])
+    ctx = _metric_context(system, params, z0, config)
+    if config.solver == "adaptive":
+        scan = _adaptive
+    elif config.mode == "continuous":
+        scan = _continuous_scan
+    else:
+        scan = _sampled_scan
+    carry, trace, final_record = scan(system, gains, params, z0, config, ctx, save_trace)
+
+    # The last grid point t1 closes the trapezoid.
+    record = final_record(carry.z)
+    metrics = _select(
+        carry.alive, update_metrics(carry.metrics, record, 0.5 * config.dt, ctx), carry.metrics
+    )
+    diverged = ~carry.alive
+    metrics = finalize_metrics(metrics, ctx, diverged)
+    metrics["diverged"] = diverged
+    metrics["divergence_time"] = carry.divergence_time
+
+    if not save_trace:
+        return Solution(
+            None, None, None, None, None, None, None, metrics, diverged, carry.divergence_time
+        )
+    last = _trace_entry(system, carry, record, jnp.asarray(config.t1, dtype=float), params)
+    full = jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), trace, last)
+    states = full.state
+    return Solution(
+        ts=jnp.arange(config.num_steps + 1) * config.dt,
+        states=states[:, :-1],
+        u=full.record.u,
+        e=full.record.e,
+        s=full.record.s,
+        reference=full.reference,
+        integral=states[:, -1],
+        metrics=metrics,
+        diverged=diverged,
+        divergence_time=carry.divergence_time,
+    )
+
+
+_jitted_rollout = eqx.filter_jit(rollout)
+
+
+def simulate(system, gains, params, x0, config, *, save_trace=True) -> Solution:
+    """Jitted :func:`rollout`. Gains, parameters and x0 are traced (changing them does not
+    recompile); the system's settings and ``config`` are static."""
+    gains = {name: jnp.asarray(value, dtype=float) for name, value in gains.items()}
+    params = jax.tree.map(lambda v: jnp.asarray(v, dtype=float), params)
+    return _jitted_rollout(
+        system, gains, params, jnp.asarray(x0, dtype=float), config, save_trace=save_trace
+    )

@@ -1,0 +1,19 @@
+"""Controllers: the PID baseline and the thesis's sliding-mode laws."""
+
+from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .base import AbstractController as AbstractController
+from .base import ErrorSignals as ErrorSignals
+from .base import error_signals as error_signals
+from .none import NoControl as NoControl
+from .pi_2smc import PI2SMC as PI2SMC
+from .pi_2smc_pd import PI2SMCWithPD as PI2SMCWithPD
+from .pi_smc import PISMC as PISMC
+from .pid import PID as PID
+from .pid_smc import PIDSMC as PIDSMC
+from .pid_smc_eq import PIDSMCEquivalent as PIDSMCEquivalent
+from .smc import SMC as SMC
+
+CONTROLLERS = {
+    cls.name: cls
+    for cls in (NoControl, PID, SMC, PIDSMCEquivalent, PIDSMC, PISMC, PI2SMC, PI2SMCWithPD)
+}

@@ -1,0 +1,85 @@
+"""The controller interface.
+
+A controller is an :class:`equinox.Module` holding its static settings (reaching-law exponent,
+switching function, boundary layer); its gains are a separate dict of scalars so the tuner can
+vmap over them. Every integral state lives in the closed-loop state vector: a controller only
+sees the current value of I = int_0^t e (3.6), never keeps Python-side state.
+
+Convention (one for the whole toolkit, docs/derivations.md): e = y_d - y (3.5). Every
+sliding-mode law below computes the output derivative y^(r)* that makes the surface obey its
+reaching law exactly on the controller's model, then asks the plant for the input that
+produces it (``plant.invert``). With an exact model, no disturbance and no actuator limit the
+closed-loop surface therefore follows the reaching law to solver accuracy.
+"""
+
+import abc
+from typing import ClassVar
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ..sliding import switching_function
+
+
+class ErrorSignals(eqx.Module):
+    """e = y_d - y and its derivatives up to the plant's relative degree (those known from x)."""
+
+    e: object
+    de: object  # None for plants of relative degree 1
+    ref: object  # (y_d, y_d', y_d'')
+
+
+def error_signals(t, x, plant, params, reference) -> ErrorSignals:
+    ref = reference(t)
+    e = ref[0] - plant.output(x, params)
+    de = ref[1] - plant.output_rate(x, params) if plant.relative_degree == 2 else None
+    return ErrorSignals(e=e, de=de, ref=ref)
+
+
+class AbstractController(eqx.Module):
+    """Abstract controller.
+
+    Class attributes
+    ----------------
+    name : str
+        Scenario name.
+    gain_names : tuple of str
+        The gains the law needs, in the order the tuner uses.
+    positive_gains : tuple of str
+        Gains that must be strictly positive (divisors, or terms the stability proof needs);
+        the other gains must be >= 0.
+    relative_degrees : tuple of int
+        Plant relative degrees the law is defined for.
+    default_gains : dict
+        The thesis's values where it gives them.
+    """
+
+    name: ClassVar[str]
+    gain_names: ClassVar[tuple[str, ...]]
+    positive_gains: ClassVar[tuple[str, ...]] = ()
+    relative_degrees: ClassVar[tuple[int, ...]] = (2,)
+    default_gains: ClassVar[dict[str, float]] = {}
+
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
+
+    def sw(self, s):
+        return switching_function(self.switching)(s, self.boundary)
+
+    @abc.abstractmethod
+    def surface(self, sig: ErrorSignals, integral, gains):
+        """The sliding variable s (reported, and used by the reaching and Lyapunov metrics)."""
+
+    @abc.abstractmethod
+    def control(self, t, x, integral, gains, plant, params, reference):
+        """Return ``(u_raw, s)``: the unsaturated input and the sliding variable."""
+
+    def integral_direction(self, x, plant, params):
+        """Sign of du/dI, for the conditional-integration anti-windup.
+
+        Every sliding-mode law here raises the demanded y^(r) with I (all gains >= 0), so
+        du/dI has the sign of the plant's input gain G.
+        """
+        _, G = plant.affine_terms(x, params)
+        return jnp.where(G >= 0, 1.0, -1.0)

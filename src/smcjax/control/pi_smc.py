@@ -1,0 +1,33 @@
+"""The tank's law (5.8)-(5.9): a PI surface with the power-rate exponential reaching law."""
+
+from ..sliding import pi_surface, power_rate_exponential
+from .base import AbstractController, error_signals
+
+
+class PISMC(AbstractController):
+    """s = Kp e + Ki int e on a plant of relative degree 1 (the conical tank).
+
+    s' = Kp (y_d' - F - G u) + Ki e; imposing (3.16) gives
+
+        u = (Kp G)^-1 [Ki e + Kp (y_d' - F) + k s + ksc |s|^alpha sw(s)]
+
+    (5.9) in the convention e = y_d - y. The thesis's chapter 5 writes e = h - h_d and a PID
+    surface, but divides by Kp g, which only fits this PI surface: a Kd e' term would put u
+    inside s (THESIS-NOTES 4). The thesis's Kd = 0.8 for the tank therefore has no role.
+    """
+
+    name = "pi_smc"
+    gain_names = ("Kp", "Ki", "k", "ksc")
+    positive_gains = ("Kp",)
+    relative_degrees = (1,)
+    default_gains = {"Kp": 105.0, "Ki": 4.2, "k": 35.0, "ksc": 1.5}
+
+    def surface(self, sig, integral, gains):
+        return pi_surface(sig.e, integral, gains["Kp"], gains["Ki"])
+
+    def control(self, t, x, integral, gains, plant, params, reference):
+        sig = error_signals(t, x, plant, params, reference)
+        s = self.surface(sig, integral, gains)
+        law = power_rate_exponential(s, self.sw(s), gains["k"], gains["ksc"], self.alpha)
+        target = sig.ref[1] + (gains["Ki"] * sig.e - law) / gains["Kp"]
+        return plant.invert(x, target, params), s

@@ -1,0 +1,33 @@
+"""The PID baseline of Figures 3.2-3.4."""
+
+from .base import AbstractController, error_signals
+
+
+class PID(AbstractController):
+    """u = sgn(G) (Kp e + Ki int e + Kd e').
+
+    ``sgn(G)`` is the plant's ``input_sign`` (negative for the pendulum, whose cart force
+    tips it the other way), so positive gains mean negative feedback on every plant. Anti-windup
+    is conditional integration (the closed loop freezes I while the output saturates in the
+    direction the error pushes). On a plant of relative degree 1 (the tank) e' is not a state
+    function, so Kd must be 0 there. The reported s is the PID sum itself.
+    """
+
+    name = "pid"
+    gain_names = ("Kp", "Ki", "Kd")
+    relative_degrees = (1, 2)
+    default_gains = {"Kp": 105.0, "Ki": 4.0, "Kd": 0.8}
+
+    def surface(self, sig, integral, gains):
+        total = gains["Kp"] * sig.e + gains["Ki"] * integral
+        if sig.de is not None:
+            total = total + gains["Kd"] * sig.de
+        return total
+
+    def control(self, t, x, integral, gains, plant, params, reference):
+        sig = error_signals(t, x, plant, params, reference)
+        s = self.surface(sig, integral, gains)
+        return plant.input_sign * s, s
+
+    def integral_direction(self, x, plant, params):
+        return plant.input_sign

@@ -1,0 +1,30 @@
+"""The thesis's proposed PID-SMC with the power-rate exponential reaching law (3.19)."""
+
+from ..sliding import pid_surface, power_rate_exponential
+from .base import AbstractController, error_signals
+
+
+class PIDSMC(AbstractController):
+    """s = Kp e + Kd e' + Ki int e (3.6) with s' = -k s - ksc |s|^alpha sw(s) (3.16).
+
+    From (3.18), Ki e + Kp e' + Kd (y_d'' - F - G u) = -k s - ksc |s|^alpha sw(s), so
+
+        u = (Kd G)^-1 [Ki e + Kp e' + Kd (y_d'' - F) + k s + ksc |s|^alpha sw(s)]
+
+    without the leading minus printed in (3.19), (3.32), (3.33) (THESIS-NOTES 1).
+    """
+
+    name = "pid_smc"
+    gain_names = ("Kp", "Ki", "Kd", "k", "ksc")
+    positive_gains = ("Kd",)
+    default_gains = {"Kp": 105.0, "Ki": 4.0, "Kd": 0.8, "k": 35.0, "ksc": 1.5}
+
+    def surface(self, sig, integral, gains):
+        return pid_surface(sig.e, sig.de, integral, gains["Kp"], gains["Ki"], gains["Kd"])
+
+    def control(self, t, x, integral, gains, plant, params, reference):
+        sig = error_signals(t, x, plant, params, reference)
+        s = self.surface(sig, integral, gains)
+        law = power_rate_exponential(s, self.sw(s), gains["k"], gains["ksc"], self.alpha)
+        target = sig.ref[2] + (gains["Ki"] * sig.e + gains["Kp"] * sig.de - law) / gains["Kd"]
+        return plant.invert(x, target, params), s

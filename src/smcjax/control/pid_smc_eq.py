@@ -1,0 +1,29 @@
+"""PID-surface SMC by equivalent control plus a switching term (3.14, 3.31)."""
+
+from ..sliding import constant_rate, pid_surface
+from .base import AbstractController, error_signals
+
+
+class PIDSMCEquivalent(AbstractController):
+    """u = u_eq + u_sw on s = Kp e + Kd e' + Ki int e (3.6).
+
+    s' = Ki e + Kp e' + Kd (y_d'' - F - G u - d) (3.13). u_eq makes s' = 0 (3.14) and the
+    switching part adds the constant-rate law (2.22), s' = -eps sw(s); together
+    y''* = y_d'' + (Ki e + Kp e' + eps sw(s)) / Kd. The thesis's (3.14) carries a leading minus
+    that contradicts its own (3.13) (THESIS-NOTES 1); (3.31) uses eps = 1.
+    """
+
+    name = "pid_smc_eq"
+    gain_names = ("Kp", "Ki", "Kd", "eps")
+    positive_gains = ("Kd",)
+    default_gains = {"Kp": 105.0, "Ki": 4.0, "Kd": 0.8, "eps": 1.0}
+
+    def surface(self, sig, integral, gains):
+        return pid_surface(sig.e, sig.de, integral, gains["Kp"], gains["Ki"], gains["Kd"])
+
+    def control(self, t, x, integral, gains, plant, params, reference):
+        sig = error_signals(t, x, plant, params, reference)
+        s = self.surface(sig, integral, gains)
+        law = constant_rate(self.sw(s), gains["eps"])
+        target = sig.ref[2] + (gains["Ki"] * sig.e + gains["Kp"] * sig.de - law) / gains["Kd"]
+        return plant.invert(x, target, params), s

@@ -1,0 +1,27 @@
+"""The classical first-order SMC ("1-SMC"): linear surface, exponential reaching law."""
+
+from ..sliding import exponential, linear_surface
+from .base import AbstractController, error_signals
+
+
+class SMC(AbstractController):
+    """s = e' + lam e (2.7), s' = -eps sw(s) - k s (2.23).
+
+    From s' = e'' + lam e' = y_d'' - y'' + lam e' the law demands
+    y''* = y_d'' + lam e' + k s + eps sw(s).
+    """
+
+    name = "smc"
+    gain_names = ("lam", "k", "eps")
+    positive_gains = ("lam",)
+    default_gains = {"lam": 10.0, "k": 35.0, "eps": 1.5}
+
+    def surface(self, sig, integral, gains):
+        return linear_surface(sig.e, sig.de, gains["lam"])
+
+    def control(self, t, x, integral, gains, plant, params, reference):
+        sig = error_signals(t, x, plant, params, reference)
+        s = self.surface(sig, integral, gains)
+        law = exponential(s, self.sw(s), gains["eps"], gains["k"])
+        target = sig.ref[2] + gains["lam"] * sig.de - law
+        return plant.invert(x, target, params), s

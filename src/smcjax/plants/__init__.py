@@ -1,0 +1,12 @@
+"""Plants: pure-JAX, control-affine models x' = f(x, p) + g(x, p) u + disturbance."""
+
+from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .base import AbstractPlant as AbstractPlant
+from .cart_pole import CartPole as CartPole
+from .cart_pole import CartPoleParams as CartPoleParams
+from .conical_tank import ConicalTank as ConicalTank
+from .conical_tank import ConicalTankParams as ConicalTankParams
+from .inverted_pendulum import InvertedPendulum as InvertedPendulum
+from .inverted_pendulum import PendulumParams as PendulumParams
+from .van_der_pol import VanDerPol as VanDerPol
+from .van_der_pol import VanDerPolParams as VanDerPolParams

@@ -1,0 +1,101 @@
+"""The plant interface shared by every model.
+
+A plant is a stateless :class:`equinox.Module`; its parameters are a separate pytree (a
+NamedTuple of floats with the thesis's values as defaults), so that gains, parameters and
+initial states can all be vmapped or differentiated independently. Callbacks follow the
+python-control convention ``f(t, x, u, params)``.
+
+Every plant is control-affine in its controlled output y: with r its relative degree,
+
+    y^(r) = F(x, p) + G(x, p) u + d(t)                                    (3.4)
+
+where d is the disturbance. The sliding-mode laws ask the plant for the input that produces
+a desired y^(r) (:meth:`AbstractPlant.invert`); the plant decides how to stay finite where
+G vanishes.
+"""
+
+import abc
+from typing import ClassVar, NamedTuple
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+
+class AbstractPlant(eqx.Module):
+    """Abstract control-affine plant.
+
+    Class attributes
+    ----------------
+    name : str
+        The scenario name of the plant.
+    state_names : tuple of str
+        Names of the displayed state components, in order (the CSV columns).
+    relative_degree : int
+        Relative degree of the controlled output with respect to u (1 or 2).
+    input_sign : float
+        Sign of G near the operating point; the PID baseline multiplies its output by it.
+    """
+
+    name: ClassVar[str]
+    state_names: ClassVar[tuple[str, ...]]
+    relative_degree: ClassVar[int]
+    input_sign: ClassVar[float] = 1.0
+
+    @abc.abstractmethod
+    def default_params(self) -> NamedTuple:
+        """The documented default parameters."""
+
+    @abc.abstractmethod
+    def default_x0(self) -> tuple[float, ...]:
+        """The documented default initial state, in display coordinates."""
+
+    @abc.abstractmethod
+    def dynamics(self, t, x, u, params, d=0.0) -> Float[Array, " n"]:
+        """The state derivative x' = f(x) + g(x) u, with d added to y^(r)."""
+
+    @abc.abstractmethod
+    def output(self, x, params) -> Float[Array, ""]:
+        """The controlled output y."""
+
+    def output_rate(self, x, params) -> Float[Array, ""]:
+        """y' as a function of the state (plants of relative degree 2 only)."""
+        raise NotImplementedError(f"{self.name} has relative degree {self.relative_degree}")
+
+    @abc.abstractmethod
+    def affine_terms(self, x, params) -> tuple[Array, Array]:
+        """``(F, G)`` with y^(r) = F + G u (no disturbance)."""
+
+    def invert(self, x, target, params) -> Float[Array, ""]:
+        """The input u that makes y^(r) equal ``target`` under the model ``params``.
+
+        Where |G| falls below the plant's ``g_min`` the division uses ``g_min`` with G's sign,
+        so the law stays bounded (and the step is counted as near-singular by the metrics).
+        """
+        F, G = self.affine_terms(x, params)
+        return (target - F) / self.regularised_gain(G, params)
+
+    def regularised_gain(self, G, params):
+        g_min = getattr(params, "g_min", 0.0)
+        small = jnp.abs(G) < g_min
+        return jnp.where(small, jnp.where(G >= 0, g_min, -g_min), G)
+
+    def singularity_threshold(self, params) -> Float[Array, ""]:
+        """|G| below this counts as a near-singular step."""
+        return jnp.asarray(getattr(params, "g_min", 0.0), dtype=float)
+
+    def model_params(self, params):
+        """The parameters the controller's internal model uses (default: the true ones)."""
+        return params
+
+    def to_state(self, x_display, params) -> Float[Array, " n"]:
+        """Display coordinates (the scenario's x0, the CSV) to integrated state."""
+        return jnp.asarray(x_display, dtype=float)
+
+    def to_display(self, x, params) -> Float[Array, " n"]:
+        """Integrated state to display coordinates."""
+        return x
+
+    def input_bounds(self, params) -> tuple[Array, Array]:
+        """Physical input range before any controller limit (default unbounded)."""
+        return jnp.asarray(-jnp.inf), jnp.asarray(jnp.inf)

@@ -1,0 +1,118 @@
+"""The conical tank of the thesis's chapter 5, (5.1)-(5.7), integrated in its volume."""
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from .base import AbstractPlant
+
+
+class ConicalTankParams(NamedTuple):
+    """Table 5.1, in cm and s.
+
+    Attributes
+    ----------
+    R : top radius of the cone [cm] (17.5).  H : height [cm] (70).
+    discharge : outflow coefficient k of (5.5), F_out = discharge sqrt(h) [cm^3/s, h in cm]
+        (55; the table's "cm^2/s" is read this way, THESIS-NOTES 11).
+    F_in_max : the largest inflow [cm^3/s] (111.111 = Table 5.1's 400 LPH). The highest level
+        it can hold is (F_in_max/discharge)^2 = 4.08 cm. The rig's pump is rated 1500 LPH
+        (416.667 cm^3/s, up to 57.4 cm); the example scenario uses that value.
+    leak : coefficient of an extra outflow leak sqrt(h) [cm^3/s] (0).
+    leak_start : time the leak opens [s] (0).
+    """
+
+    R: float = 17.5
+    H: float = 70.0
+    discharge: float = 55.0
+    F_in_max: float = 400.0 * 1000.0 / 3600.0
+    leak: float = 0.0
+    leak_start: float = 0.0
+
+
+def _level_from_volume(V, p):
+    """h = cbrt(3 H^2 V / (pi R^2)): finite, with a finite gradient guard, at an empty tank."""
+    positive = V > 0.0
+    safe_V = jnp.where(positive, V, 1.0)
+    return jnp.where(positive, jnp.cbrt(3.0 * p.H**2 * safe_V / (jnp.pi * p.R**2)), 0.0)
+
+
+def _area(h, p):
+    """Free-surface area A = pi R^2 h^2 / H^2 (5.1)-(5.3)."""
+    return jnp.pi * p.R**2 * h**2 / p.H**2
+
+
+def _sqrt0(h):
+    positive = h > 0.0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, h, 1.0)), 0.0)
+
+
+class ConicalTank(AbstractPlant):
+    """Displayed state ``h`` [cm]; the integrated state is the volume V [cm^3].
+
+    Mass balance (5.4)-(5.6) in the volume V = pi R^2 h^3 / (3 H^2):
+
+        V' = F_in - discharge sqrt(h) - [t >= leak_start] leak sqrt(h) + A(h) d(t),
+
+    which is regular at an empty tank, whereas (5.7), h' = (F_in - k sqrt h) / A(h), is singular
+    there (THESIS-NOTES 10). The level rate is h' = V'/A(h), so y' = F + G u with
+    F = -(outflow)/A and G = 1/A; the law's inverse u = A(h) y'* + outflow is finite everywhere.
+    The inflow u is limited to [0, F_in_max] by the plant itself. Default x0 = (10,) cm.
+    """
+
+    name = "conical_tank"
+    state_names = ("h",)
+    relative_degree = 1
+
+    def default_params(self):
+        return ConicalTankParams()
+
+    def default_x0(self):
+        return (10.0,)
+
+    def level(self, V, params):
+        return _level_from_volume(V, params)
+
+    def outflow(self, t, h, params):
+        leak_open = jnp.asarray(t, dtype=float) >= params.leak_start
+        return (params.discharge + jnp.where(leak_open, params.leak, 0.0)) * _sqrt0(h)
+
+    def dynamics(self, t, x, u, params, d=0.0):
+        h = _level_from_volume(x[0], params)
+        u = jnp.clip(u, 0.0, params.F_in_max)
+        return jnp.stack([u - self.outflow(t, h, params) + _area(h, params) * d])
+
+    def output(self, x, params):
+        return _level_from_volume(x[0], params)
+
+    def affine_terms(self, x, params):
+        h = _level_from_volume(x[0], params)
+        area = _area(h, params)
+        safe_area = jnp.where(area > 0.0, area, 1.0)
+        inv_area = jnp.where(area > 0.0, 1.0 / safe_area, jnp.inf)
+        return -params.discharge * _sqrt0(h) * inv_area, inv_area
+
+    def invert(self, x, target, params):
+        h = _level_from_volume(x[0], params)
+        return _area(h, params) * target + params.discharge * _sqrt0(h)
+
+    def singularity_threshold(self, params):
+        return jnp.asarray(0.0)
+
+    def model_params(self, params):
+        # The leak is a disturbance the controller does not know about.
+        return params._replace(leak=0.0)
+
+    def to_state(self, x_display, params):
+        h = jnp.asarray(x_display, dtype=float)[0]
+        return jnp.stack([jnp.pi * params.R**2 * h**3 / (3.0 * params.H**2)])
+
+    def to_display(self, x, params):
+        return jnp.stack([_level_from_volume(x[0], params)])
+
+    def input_bounds(self, params):
+        return jnp.asarray(0.0), jnp.asarray(params.F_in_max, dtype=float)
+
+    def max_holdable_level(self, params) -> float:
+        """The highest level the largest inflow can hold: (F_in_max / discharge)^2, <= H."""
+        return float(min(params.H, (params.F_in_max / params.discharge) ** 2))

@@ -1,0 +1,22 @@
+"""Sliding-mode building blocks: surfaces, switching functions and reaching laws.
+
+Each is one small pure function of JAX scalars (or arrays, elementwise).
+"""
+
+from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .reaching import constant_rate as constant_rate
+from .reaching import exponential as exponential
+from .reaching import first_order_pd as first_order_pd
+from .reaching import general as general
+from .reaching import power_rate as power_rate
+from .reaching import power_rate_exponential as power_rate_exponential
+from .reaching import second_order as second_order
+from .surfaces import linear_surface as linear_surface
+from .surfaces import pd_surface as pd_surface
+from .surfaces import pi_surface as pi_surface
+from .surfaces import pid_surface as pid_surface
+from .switching import SWITCHING_FUNCTIONS as SWITCHING_FUNCTIONS
+from .switching import sat as sat
+from .switching import sign as sign
+from .switching import switching_function as switching_function
+from .switching import tanh_switch as tanh_switch

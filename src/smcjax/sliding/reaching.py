@@ -1,0 +1,57 @@
+"""Reaching laws: the prescribed dynamics s' (or s'') of the sliding variable.
+
+Each returns the right-hand side of the law. ``sw`` is the switching function already applied
+(sign(s), sat(s/phi) or tanh(s/phi)), so each law is written once for every chattering
+treatment. |s|^alpha with alpha in [0, 2] is accepted as the thesis allows (3.16); only
+alpha < 1 gives finite-time reaching (THESIS-NOTES 5).
+"""
+
+import jax.numpy as jnp
+
+
+def _abs_pow(s, alpha):
+    """|s|^alpha with 0^alpha = 0 for alpha > 0 and a finite gradient at s = 0."""
+    a = jnp.abs(s)
+    positive = a > 0.0
+    safe = jnp.where(positive, a, 1.0)
+    return jnp.where(positive, safe**alpha, jnp.where(alpha == 0, 1.0, 0.0))
+
+
+def constant_rate(sw, eps):
+    """s' = -eps sw(s) (2.22)."""
+    return -eps * sw
+
+
+def exponential(s, sw, eps, k):
+    """s' = -eps sw(s) - k s (2.23)."""
+    return -eps * sw - k * s
+
+
+def power_rate(s, sw, k, alpha):
+    """s' = -k |s|^alpha sw(s) (2.24)."""
+    return -k * _abs_pow(s, alpha) * sw
+
+
+def general(sw, eps, f_of_s):
+    """s' = -eps sw(s) - f(s) with f(0) = 0 and s f(s) > 0 (2.25); ``f_of_s`` is f(s)."""
+    return -eps * sw - f_of_s
+
+
+def power_rate_exponential(s, sw, k, ksc, alpha):
+    """s' = -k s - ksc |s|^alpha sw(s), the thesis's proposed law (3.16)."""
+    return -k * s - ksc * _abs_pow(s, alpha) * sw
+
+
+def second_order(s, ds, sw_s, sw_ds, k1, k2, eps1, eps2, alpha):
+    """s'' = -k1 s' - k2 s - eps1 |s|^alpha sw(s) - eps2 |s|^alpha sw(s') (4.12).
+
+    The printed law has ``sign|s'|``, which is always +1 or 0; the twisting-type term meant is
+    sign(s') (THESIS-NOTES 2), used here.
+    """
+    power = _abs_pow(s, alpha)
+    return -k1 * ds - k2 * s - eps1 * power * sw_s - eps2 * power * sw_ds
+
+
+def first_order_pd(s, sw, k1, eps1, alpha):
+    """s' = -k1 s - eps1 |s|^alpha sw(s), the PD-surface law (4.13)."""
+    return -k1 * s - eps1 * _abs_pow(s, alpha) * sw
