@@ -1,0 +1,209 @@
+"""The defining property of every sliding-mode law: with an exact model, no disturbance and no
+actuator limit, the closed-loop sliding variable obeys the chosen reaching law.
+
+s' (or s'', or e'' for the blended law) is computed from the simulated trajectory by central
+finite differences and compared with the law evaluated on the trajectory. Agreement is
+limited by the solver (rk4, dt = 1e-3) and by the O(dt^2) differencing, so it is checked
+relative to the size of the terms, away from the kinks of |s|^alpha and sat at s = 0.
+"""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import smcjax as sj
+from smcjax import sliding
+
+DT = 1e-3
+
+PLANTS = {
+    "inverted_pendulum": {"x0": [0.3, -0.5], "ref": {"kind": "constant", "value": 0.0}},
+    "cart_pole": {"x0": [0.0, 0.2, 0.3, -0.5], "ref": {"kind": "constant", "value": 0.0}},
+    "van_der_pol": {
+        "x0": [0.2, 0.0],
+        "ref": {"kind": "sine", "amplitude": 0.1, "omega": 1.0},
+    },
+}
+
+# Gains chosen so that s stays away from 0 for a while (the kinks) yet converges.
+FIRST_ORDER = {
+    "smc": {"lam": 5.0, "k": 3.0, "eps": 0.5},
+    "pid_smc_eq": {"Kp": 10.0, "Ki": 4.0, "Kd": 0.8, "eps": 2.0},
+    "pid_smc": {"Kp": 10.0, "Ki": 4.0, "Kd": 0.8, "k": 3.0, "ksc": 1.5},
+}
+
+
+def scenario(plant, controller, gains, switching="sat", t1=1.0, alpha=0.5, **extra):
+    spec = PLANTS[plant]
+    return sj.scenario_from_dict(
+        {
+            "plant": {"name": plant},
+            "controller": {
+                "name": controller,
+                "gains": gains,
+                "alpha": alpha,
+                "switching": switching,
+                "boundary": 0.05,
+                **extra,
+            },
+            "reference": spec["ref"],
+            "disturbance": {"kind": "none"},
+            "simulation": {"t1": t1, "dt": DT, "x0": spec["x0"], "solver": "rk4"},
+        }
+    )
+
+
+def run(sc):
+    system, params, x0, config = sc.build()
+    sol = sj.simulate(system, sc.controller.gains, params, x0, config)
+    assert not bool(sol.diverged)
+    return system, sol
+
+
+def central(v):
+    """Five-point first derivative at v[2:-2], O(dt^4)."""
+    return (-v[4:] + 8 * v[3:-1] - 8 * v[1:-3] + v[:-4]) / (12 * DT)
+
+
+def second(v):
+    """Five-point second derivative at v[2:-2], O(dt^4)."""
+    return (-v[4:] + 16 * v[3:-1] - 30 * v[2:-2] + 16 * v[1:-3] - v[:-4]) / (12 * DT**2)
+
+
+def law_first_order(controller, gains, s, switching, alpha=0.5):
+    sw = sliding.switching_function(switching)(jnp.asarray(s), 0.05)
+    if controller == "smc":
+        return np.asarray(sliding.exponential(s, sw, gains["eps"], gains["k"]))
+    if controller == "pid_smc_eq":
+        return np.asarray(sliding.constant_rate(sw, gains["eps"]))
+    return np.asarray(sliding.power_rate_exponential(s, sw, gains["k"], gains["ksc"], alpha))
+
+
+def assert_matches(measured, predicted, mask):
+    scale = np.max(np.abs(predicted[mask])) + 1e-12
+    err = np.max(np.abs(measured[mask] - predicted[mask]))
+    assert err <= 1e-5 * scale, f"max error {err:.3e} vs scale {scale:.3e}"
+
+
+CASES = [(plant, controller, "sat") for plant in PLANTS for controller in FIRST_ORDER] + [
+    ("van_der_pol", controller, switching)
+    for controller in FIRST_ORDER
+    for switching in ("tanh", "sign")
+]
+
+
+@pytest.mark.parametrize(("plant", "controller", "switching"), CASES)
+def test_first_order_laws_follow_their_reaching_law(plant, controller, switching):
+    """s' along the trajectory equals the law (2.22), (2.23) or (3.16) at s."""
+    gains = FIRST_ORDER[controller]
+    _, sol = run(scenario(plant, controller, gains, switching))
+    s = np.asarray(sol.s)
+    measured = central(s)
+    predicted = law_first_order(controller, gains, s[2:-2], switching)
+    # Away from s = 0, where |s|^alpha, sat and sign have kinks that differencing can't resolve.
+    mask = np.abs(s[2:-2]) > 0.1 if switching == "sign" else np.abs(s[2:-2]) > 0.06
+    if switching == "sign":
+        # With sign the law is discontinuous at s = 0; before first reaching it is smooth.
+        near_zero = np.flatnonzero(np.abs(s) < 0.1)
+        first_zero = near_zero[0] if near_zero.size else s.size
+        mask &= np.arange(mask.size) < max(first_zero - 2, 1)
+    assert mask.sum() > 50
+    assert_matches(measured, predicted, mask)
+
+
+@pytest.mark.parametrize("plant", list(PLANTS))
+def test_power_rate_exponential_reaches_in_finite_time(plant):
+    """With alpha < 1 and ksc > 0 the surface reaches |s| <= phi, then stays near 0."""
+    _, sol = run(scenario(plant, "pid_smc", FIRST_ORDER["pid_smc"], t1=3.0))
+    reach = float(sol.metrics["reaching_time"])
+    assert np.isfinite(reach) and reach < 3.0
+    s = np.asarray(sol.s)
+    assert np.all(np.abs(s[int(reach / DT) + 10 :]) <= 0.05 + 1e-9)
+
+
+def test_tank_pi_smc_follows_its_reaching_law():
+    """On the tank (relative degree 1) the PI surface obeys (3.16) through (5.9)."""
+    gains = {"Kp": 2.0, "Ki": 0.5, "k": 0.5, "ksc": 0.5}
+    sc = sj.scenario_from_dict(
+        {
+            "plant": {"name": "conical_tank", "params": {"F_in_max": 416.6667}},
+            "controller": {"name": "pi_smc", "gains": gains, "boundary": 0.5},
+            "reference": {"kind": "constant", "value": 30.0},
+            "simulation": {"t1": 4.0, "dt": DT, "x0": [28.0]},
+        }
+    )
+    # Drop the plant's own inflow limits: the identity holds for the unsaturated law.
+    system, params, x0, config = sc.build()
+    params = params._replace(F_in_max=1e9)
+    sol = sj.simulate(system, sc.controller.gains, params, x0, config)
+    s = np.asarray(sol.s)
+    predicted = law_first_order("pid_smc", gains, s[2:-2], "sat")
+    mask = np.abs(s[2:-2]) > 0.6
+    assert mask.sum() > 50
+    assert_matches(central(s), predicted, mask)
+
+
+SECOND_ORDER = {"Kp": 2.0, "Ki": 3.0, "k1": 6.0, "k2": 9.0, "eps1": 0.5, "eps2": 0.5}
+
+
+@pytest.mark.parametrize("plant", list(PLANTS))
+def test_pi_2smc_follows_the_second_order_law(plant):
+    """s'' along the trajectory equals (4.12) with sign(s') in place of sign|s'|."""
+    _, sol = run(scenario(plant, "pi_2smc", SECOND_ORDER, "tanh", t1=1.0, alpha=1.5))
+    s = np.asarray(sol.s)
+    ds = central(s)
+    g = SECOND_ORDER
+    sw = sliding.switching_function("tanh")
+    predicted = np.asarray(
+        sliding.second_order(
+            s[2:-2],
+            ds,
+            sw(ds * 0 + s[2:-2], 0.05),
+            sw(ds, 0.05),
+            g["k1"],
+            g["k2"],
+            g["eps1"],
+            g["eps2"],
+            1.5,
+        )
+    )
+    mask = np.ones_like(s[2:-2], dtype=bool)
+    mask[:3] = False
+    assert_matches(second(s), predicted, mask)
+
+
+@pytest.mark.parametrize("blend", [0.0, 0.5, 1.0])
+def test_pi_2smc_pd_blends_the_two_demands(blend):
+    """e'' = (1 - blend) e''_pi + blend e''_pd, each from its own reaching law."""
+    gains = {**SECOND_ORDER, "c": 4.0}
+    sc = scenario("van_der_pol", "pi_2smc_pd", gains, "tanh", t1=1.0, alpha=1.5, blend=blend)
+    _, sol = run(sc)
+    t = np.asarray(sol.ts)
+    e = np.asarray(sol.e)
+    x2 = np.asarray(sol.states)[:, 1]
+    de = 0.1 * np.cos(t) - x2
+    integral = np.asarray(sol.integral)
+    sw = sliding.switching_function("tanh")
+    s = gains["Kp"] * e + gains["Ki"] * integral
+    ds = gains["Kp"] * de + gains["Ki"] * e
+    law_pi = sliding.second_order(
+        s,
+        ds,
+        sw(s, 0.05),
+        sw(ds, 0.05),
+        gains["k1"],
+        gains["k2"],
+        gains["eps1"],
+        gains["eps2"],
+        1.5,
+    )
+    dde_pi = (np.asarray(law_pi) - gains["Ki"] * de) / gains["Kp"]
+    s_pd = gains["c"] * e + de
+    dde_pd = (
+        np.asarray(sliding.first_order_pd(s_pd, sw(s_pd, 0.05), gains["k1"], gains["eps1"], 1.5))
+        - gains["c"] * de
+    )
+    predicted = (1 - blend) * dde_pi + blend * dde_pd
+    mask = np.ones(e.size - 4, dtype=bool)
+    mask[:3] = False
+    assert_matches(second(e), predicted[2:-2], mask)
