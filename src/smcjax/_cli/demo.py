@@ -1,0 +1,130 @@
+"""``smcjax demo``: the main job on the built-in default scenario.
+
+MPSO-tunes the thesis's PID-SMC on Van der Pol tracking (section 3.4, Example 2), then
+simulates the tuned gains against the thesis's gains and writes the gains, a metrics table and
+plots to one folder.
+"""
+
+import argparse
+from importlib import resources
+from pathlib import Path
+
+COMPARED = (
+    "ise",
+    "iae",
+    "itae",
+    "settling_time",
+    "overshoot",
+    "chattering",
+    "effort",
+    "max_abs_u",
+    "reaching_time",
+)
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="tune the built-in default scenario and compare with the thesis's gains",
+        description="MPSO-tune PID-SMC on the thesis's Van der Pol scenario, then compare the "
+        "tuned gains with the thesis's gains (gains.json, metrics.md/json, plots).",
+    )
+    p.add_argument("--out", default="out", help="output folder (default out/)")
+    p.add_argument("--scenario", help="another scenario instead of the built-in default")
+    p.add_argument("--particles", type=int, default=50)
+    p.add_argument("--iterations", type=int, default=90)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=run)
+
+
+def default_scenario_path() -> Path:
+    return Path(str(resources.files("smcjax") / "data" / "default.toml"))
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    from .._cost import objective_value
+    from .._scenario import load_scenario
+    from .._simulate import simulate
+    from .._tune import ProgressLine, tune
+    from ..plot import plot_convergence, plot_response
+    from ._output import dump_json, metrics_dict, to_python, write_trace_csv
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = Path(args.scenario) if args.scenario else default_scenario_path()
+    scenario = load_scenario(path)
+    print(f"scenario: {path.name} ({scenario.plant.name}, {scenario.controller.name})")
+    result = tune(
+        scenario,
+        particles=args.particles,
+        iterations=args.iterations,
+        seed=args.seed,
+        checkpoint=out / "tune.ckpt.npz",
+        progress=ProgressLine(args.iterations),
+    )
+    dump_json(result.to_json(), out / "gains.json")
+
+    runs = {"thesis": scenario.controller.gains, "mpso": result.gains}
+    solutions, table = {}, {}
+    for label, gains in runs.items():
+        system, params, x0, config = scenario.build()
+        sol = simulate(system, gains, params, x0, config)
+        solutions[label] = sol
+        metrics = metrics_dict(sol.metrics)
+        metrics["cost"] = float(
+            objective_value(
+                sol.metrics, scenario.tuning.objective, scenario.tuning.weights, config.t1
+            )
+        )
+        table[label] = {"gains": dict(gains), "metrics": metrics}
+        write_trace_csv(out / f"trace_{label}.csv", system.plant.state_names, sol)
+    (out / "metrics.json").write_text(json.dumps(to_python(table), indent=2) + "\n")
+
+    lines = [
+        f"# {scenario.plant.name} / {scenario.controller.name}: thesis gains vs MPSO-tuned",
+        "",
+        f"Scenario `{path.name}`, solver {scenario.simulation.solver}, dt = "
+        f"{scenario.simulation.dt} s, t1 = {scenario.simulation.t1} s; MPSO "
+        f"{result.particles} particles x {result.iterations} iterations, seed {result.seed}.",
+        "",
+        "| | " + " | ".join(runs) + " |",
+        "|---|" + "---|" * len(runs),
+    ]
+    for name in scenario.controller.gains:
+        lines.append(f"| {name} | " + " | ".join(f"{runs[r][name]:.6g}" for r in runs) + " |")
+    for name in ("cost", *COMPARED):
+        cells = []
+        for r in runs:
+            v = table[r]["metrics"][name]
+            cells.append("n/a" if v != v else f"{v:.6g}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    t = result.timing
+    lines += [
+        "",
+        f"Tuning: compile {t['compile_s']:.2f} s, run {t['run_s']:.2f} s for {t['rollouts']} "
+        f"rollouts of {t['steps_per_rollout']} steps.",
+    ]
+    (out / "metrics.md").write_text("\n".join(lines) + "\n")
+    state_names = scenario.build()[0].plant.state_names
+    plot_response(
+        [solutions["thesis"], solutions["mpso"]],
+        state_names,
+        out / "response.png",
+        labels=["thesis gains", "MPSO-tuned gains"],
+        title=f"{scenario.plant.name}: PID-SMC, thesis vs MPSO-tuned gains",
+    )
+    plot_convergence(
+        [result.history],
+        out / "convergence.png",
+        labels=["MPSO"],
+        title="MPSO convergence",
+        ylabel=f"best {scenario.tuning.objective.upper()}",
+    )
+    print("\n".join(lines))
+    print(
+        f"\nwrote {out}/: gains.json, metrics.md, metrics.json, response.png, convergence.png,"
+        " trace_*.csv"
+    )
+    return 0

@@ -1,0 +1,94 @@
+"""``smcjax tune``: MPSO / PSO tuning of a scenario's gains."""
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "tune",
+        help="tune the scenario's [tuning] gains with MPSO or PSO",
+        description="Tune the gains named in the scenario's [tuning] bounds; the whole swarm's "
+        "rollouts run in one vmapped call per iteration.",
+    )
+    p.add_argument("scenario", help="scenario TOML file with a [tuning] table")
+    p.add_argument("--algorithm", default="mpso", help="mpso (2.33)-(2.35) or pso (2.31)")
+    p.add_argument("--particles", type=int, default=50, help="swarm size (default 50)")
+    p.add_argument("--subswarms", type=int, default=5, help="subpopulations (default 5)")
+    p.add_argument("--iterations", type=int, default=90, help="iterations (default 90)")
+    p.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
+    p.add_argument(
+        "--no-random-factors",
+        action="store_true",
+        help="MPSO exactly as printed in (2.33), without r1, r2",
+    )
+    p.add_argument("--out", required=True, help="GAINS.json to write")
+    p.add_argument("--plot", help="PNG of the convergence curve")
+    p.add_argument("--checkpoint", help="checkpoint file, written every --checkpoint-every")
+    p.add_argument("--checkpoint-every", type=int, default=10, help="iterations (default 10)")
+    p.add_argument("--resume", action="store_true", help="continue from --checkpoint")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from .._errors import ConfigError
+    from .._scenario import load_scenario
+    from .._tune import ProgressLine, tune
+    from ._output import dump_json
+
+    if args.checkpoint_every < 1:
+        raise ConfigError(f"--checkpoint-every must be at least 1, got {args.checkpoint_every}")
+    scenario = load_scenario(args.scenario)
+    progress = None if args.quiet else ProgressLine(args.iterations)
+    try:
+        result = tune(
+            scenario,
+            algorithm=args.algorithm,
+            particles=args.particles,
+            subswarms=args.subswarms,
+            iterations=args.iterations,
+            seed=args.seed,
+            random_factors=not args.no_random_factors,
+            checkpoint=args.checkpoint,
+            resume=args.resume,
+            checkpoint_every=args.checkpoint_every,
+            progress=progress,
+        )
+    except KeyboardInterrupt:
+        if args.checkpoint:
+            print(
+                f"\nsmcjax: interrupted; the last completed iterations are in {args.checkpoint}."
+                f" Resume with: smcjax tune {args.scenario} --out {args.out} "
+                f"--checkpoint {args.checkpoint} --resume (and the same options)",
+                file=sys.stderr,
+            )
+        else:
+            print("\nsmcjax: interrupted (no --checkpoint was given)", file=sys.stderr)
+        return 130
+    dump_json(result.to_json(), args.out)
+    if args.plot:
+        from ..plot import plot_convergence
+
+        plot_convergence(
+            [result.history],
+            args.plot,
+            labels=[result.algorithm.upper()],
+            title=f"{result.algorithm.upper()} on {Path(args.scenario).stem}",
+            ylabel=f"best {scenario.tuning.objective.upper()}",
+        )
+    print(
+        f"tuned {', '.join(result.names)} with {result.algorithm} ({result.particles} x "
+        f"{result.iterations}, seed {result.seed})"
+    )
+    for name, value in result.gains.items():
+        print(f"  {name:<6} {value:.8g}")
+    print(f"  cost ({scenario.tuning.objective}) {result.cost:.8g}")
+    t = result.timing
+    print(
+        f"  compile {t['compile_s']:.2f} s, run {t['run_s']:.2f} s, "
+        f"{t['rollouts'] / max(t['run_s'], 1e-12):,.0f} rollouts/s"
+    )
+    print(f"wrote {args.out}")
+    return 0

@@ -1,0 +1,293 @@
+"""Offline gain tuning: the whole swarm's closed-loop rollouts in one vmapped call.
+
+Each iteration evaluates every particle's gains with one ``jax.vmap``-ed fixed-step rollout
+(``swarm_cost``), then updates the swarm. Iterations run in jitted chunks of
+``checkpoint_every``: a ``lax.scan`` of ask / evaluate / tell compiled ahead of time, so the
+Python loop around it only drives the progress line and the checkpoints, and compile time is
+measured apart from run time. Iteration i uses the key ``fold_in(iteration_key, i)``, so a
+chunked, interrupted or resumed run gives the same gains, bit for bit, as one uninterrupted run
+on the same machine.
+"""
+
+import dataclasses
+import hashlib
+import json
+import os
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _jax_setup  # noqa: F401  (float64 before any array)
+from ._cost import make_cost
+from ._errors import ConfigError
+from ._version import __version__
+from .optim import MPSO, PSO, Bounds, state_from_dict, state_to_dict
+
+ALGORITHMS = ("mpso", "pso")
+GAINS_SCHEMA = "smcjax.gains/1"
+
+
+@dataclasses.dataclass
+class TuneResult:
+    """What a tuning run found.
+
+    Attributes
+    ----------
+    gains : dict
+        All controller gains: the tuned ones and the fixed ones from the scenario.
+    cost : float
+        The objective of ``gains``, re-evaluated by a single rollout (what ``smcjax simulate
+        --gains`` reports).
+    history : list of float
+        Best cost after each iteration.
+    timing : dict
+        ``compile_s``, ``run_s`` (without compilation), ``rollouts``, ``steps_per_rollout``.
+    """
+
+    scenario: object
+    names: tuple
+    gains: dict
+    cost: float
+    swarm_cost: float
+    history: list
+    algorithm: str
+    seed: int
+    particles: int
+    subswarms: int
+    iterations: int
+    timing: dict
+
+    def to_json(self) -> dict:
+        """The GAINS.json document (schema ``smcjax.gains/1``)."""
+        return {
+            "schema": GAINS_SCHEMA,
+            "smcjax_version": __version__,
+            "scenario": self.scenario.replace(gains=self.gains).to_dict(),
+            "controller": self.scenario.controller.name,
+            "gains": dict(self.gains),
+            "tuned": list(self.names),
+            "cost": self.cost,
+            "objective": self.scenario.tuning.objective,
+            "history": list(self.history),
+            "algorithm": self.algorithm,
+            "seed": self.seed,
+            "particles": self.particles,
+            "subswarms": self.subswarms,
+            "iterations": self.iterations,
+            "timing": dict(self.timing),
+        }
+
+
+def make_optimizer(algorithm, bounds, particles, subswarms, iterations, random_factors=True):
+    if algorithm not in ALGORITHMS:
+        raise ConfigError(f"unknown algorithm {algorithm!r}; valid: {', '.join(ALGORITHMS)}")
+    if particles < 1:
+        raise ConfigError(f"particles must be at least 1, got {particles}")
+    if subswarms < 1 or particles % subswarms:
+        raise ConfigError(
+            f"subswarms must divide particles: {particles} particles, {subswarms} subswarms"
+        )
+    if iterations < 1:
+        raise ConfigError(f"iterations must be at least 1, got {iterations}")
+    common = dict(
+        num_particles=particles,
+        num_subswarms=subswarms,
+        num_iterations=iterations,
+        bounds=bounds,
+        boundary="reflect",
+        velocity_limit=0.2,
+    )
+    if algorithm == "mpso":
+        return MPSO(random_factors=random_factors, **common)
+    return PSO(**common)
+
+
+def search_bounds(scenario) -> tuple[tuple, Bounds]:
+    tuning = scenario.tuning
+    if not tuning.bounds:
+        raise ConfigError(
+            "the scenario has no [tuning] bounds; add e.g. bounds = { Kp = [1.0, 300.0] }"
+        )
+    names = tuning.names
+    lower = jnp.array([tuning.bounds[n][0] for n in names])
+    upper = jnp.array([tuning.bounds[n][1] for n in names])
+    log_scale = jnp.array([n in tuning.log_scale for n in names])
+    return names, Bounds(lower, upper, log_scale)
+
+
+def _fingerprint(scenario, algorithm, particles, subswarms, iterations, seed, random_factors):
+    text = json.dumps(
+        [scenario.to_dict(), algorithm, particles, subswarms, iterations, seed, random_factors],
+        sort_keys=True,
+        default=str,
+    )
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _save_checkpoint(path: Path, state, history, fingerprint) -> None:
+    """Atomic write: a crash during the write leaves the previous checkpoint intact."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as handle:
+        np.savez(
+            handle,
+            history=np.asarray(history, dtype=float),
+            fingerprint=np.asarray(fingerprint),
+            **{f"state_{k}": v for k, v in state_to_dict(state).items()},
+        )
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+
+
+def _load_checkpoint(path: Path, fingerprint):
+    try:
+        data = np.load(path)
+    except (OSError, ValueError) as err:
+        raise ConfigError(f"cannot read checkpoint {str(path)!r}: {err}") from None
+    if str(data["fingerprint"]) != fingerprint:
+        raise ConfigError(
+            f"checkpoint {str(path)!r} belongs to another tuning run (scenario, algorithm, "
+            "swarm size, iterations or seed differ)"
+        )
+    state = state_from_dict({k[6:]: data[k] for k in data.files if k.startswith("state_")})
+    return state, list(data["history"])
+
+
+class ProgressLine:
+    """A dependency-free progress bar on stderr: iteration, best cost, rollouts per second."""
+
+    def __init__(self, total: int, stream=None, width: int = 28):
+        self.total, self.width = total, width
+        self.stream = stream or sys.stderr
+        self.tty = getattr(self.stream, "isatty", lambda: False)()
+
+    def __call__(self, iteration: int, best: float, rate: float) -> None:
+        filled = int(self.width * iteration / self.total)
+        bar = "#" * filled + "-" * (self.width - filled)
+        text = f"[{bar}] iter {iteration}/{self.total}  best {best:.6g}  {rate:,.0f} rollouts/s"
+        self.stream.write(("\r" + text) if self.tty else text + "\n")
+        if self.tty and iteration == self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def tune(
+    scenario,
+    *,
+    algorithm: str = "mpso",
+    particles: int = 50,
+    subswarms: int = 5,
+    iterations: int = 90,
+    seed: int = 0,
+    random_factors: bool = True,
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
+    checkpoint_every: int = 10,
+    progress: Callable[[int, float, float], None] | None = None,
+    cost_fn=None,
+) -> TuneResult:
+    """Tune the scenario's ``[tuning]`` gains with MPSO (2.33)-(2.35) or PSO (2.31)-(2.32).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        With a ``[tuning]`` table: the bounds name the tuned gains, the others stay fixed.
+    algorithm : {"mpso", "pso"}
+    particles, subswarms, iterations : int
+        Swarm size, number of subswarms (DMS-PSO regrouping, docs/optimisers.md), iterations.
+    seed : int
+        PRNG seed; the same seed gives the same gains bit for bit on the same machine.
+    random_factors : bool
+        MPSO only: keep the r1, r2 of (2.31) (True) or use the printed (2.33) without them.
+    checkpoint : path, optional
+        Saved every ``checkpoint_every`` iterations (atomically); with ``resume`` the run
+        continues from it to the same result as an uninterrupted run.
+    progress : callable, optional
+        Called as ``progress(iteration, best_cost, rollouts_per_second)`` after each chunk.
+    cost_fn : callable, optional
+        ``f(vector) -> cost`` replacing the scenario's nominal cost (robust tuning passes an
+        aggregate over a scenario grid here).
+
+    Raises
+    ------
+    KeyboardInterrupt
+        After saving the last completed chunk to ``checkpoint`` (if given).
+    """
+    names, bounds = search_bounds(scenario)
+    optimizer = make_optimizer(algorithm, bounds, particles, subswarms, iterations, random_factors)
+    cost_fn = cost_fn or make_cost(scenario, names)
+    batch_cost = jax.vmap(cost_fn)
+    key_init, key_iterations = jax.random.split(jax.random.PRNGKey(seed))
+
+    def run_chunk(state, length):
+        return optimizer.run(key_iterations_as_run_key, batch_cost, length, state)
+
+    # ``optimizer.run`` splits its key into (init, iteration) keys; pass the key whose split
+    # gives ``key_iterations`` back so every chunk uses the iteration keys of one long run.
+    key_iterations_as_run_key = jax.random.PRNGKey(seed)
+
+    fingerprint = _fingerprint(
+        scenario, algorithm, particles, subswarms, iterations, seed, random_factors
+    )
+    checkpoint = Path(checkpoint) if checkpoint else None
+    if resume:
+        if checkpoint is None:
+            raise ConfigError("--resume needs --checkpoint FILE")
+        if not checkpoint.exists():
+            raise ConfigError(f"no checkpoint to resume at {str(checkpoint)!r}")
+        state, history = _load_checkpoint(checkpoint, fingerprint)
+    else:
+        state, history = optimizer.init(key_init), []
+
+    compiled = {}
+    compile_s = 0.0
+    run_s = 0.0
+    done = int(state.iteration)
+    while done < iterations:
+        length = min(checkpoint_every, iterations - done)
+        if length not in compiled:
+            start = time.perf_counter()
+            compiled[length] = jax.jit(run_chunk, static_argnums=1).lower(state, length).compile()
+            compile_s += time.perf_counter() - start
+        start = time.perf_counter()
+        new_state, chunk_history = compiled[length](state)
+        chunk_history = np.asarray(jax.block_until_ready(chunk_history))
+        elapsed = time.perf_counter() - start
+        run_s += elapsed
+        state = new_state
+        history.extend(float(v) for v in chunk_history)
+        done += length
+        if checkpoint is not None:
+            _save_checkpoint(checkpoint, state, history, fingerprint)
+        if progress is not None:
+            progress(done, history[-1], length * particles / max(elapsed, 1e-12))
+
+    best = np.asarray(state.best_position)
+    gains = dict(scenario.controller.gains)
+    gains.update({name: float(best[i]) for i, name in enumerate(names)})
+    cost = float(jax.jit(cost_fn)(jnp.asarray(best)))
+    system, _, _, config = scenario.build()
+    return TuneResult(
+        scenario=scenario,
+        names=names,
+        gains=gains,
+        cost=cost,
+        swarm_cost=float(state.best_fitness),
+        history=history,
+        algorithm=algorithm,
+        seed=seed,
+        particles=particles,
+        subswarms=subswarms,
+        iterations=iterations,
+        timing={
+            "compile_s": compile_s,
+            "run_s": run_s,
+            "rollouts": particles * iterations,
+            "steps_per_rollout": config.num_steps,
+        },
+    )
