@@ -1,0 +1,144 @@
+"""Which fixed-step design should the swarm's hot path use?
+
+Three ways to roll out the Van der Pol PID-SMC closed loop (T = 10 s, dt = 0.01, RK4, float64)
+for a vmapped swarm of 50 particles, all computing the ISE:
+
+1. ``diffeqsolve``: diffrax's own loop with a constant step, the trajectory saved on the grid,
+   ISE computed afterwards (stores O(N) per particle);
+2. ``scan + diffrax step``: a ``lax.scan`` over the classic RK4 tableau's ``solver.step`` with
+   the online metrics (smcjax's ``rk4_diffrax``);
+3. ``scan + fused rk4``: smcjax's ``rk4``, whose first stage is also the output evaluation.
+
+Writes benchmarks/results/stepper.json and stepper.md. Ratios are measured in one run.
+"""
+
+import json
+import platform
+import time
+from pathlib import Path
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import smcjax as sj
+from smcjax._solvers import ClassicRK4
+
+ROOT = Path(__file__).resolve().parent
+SCENARIO = ROOT.parent / "examples" / "van_der_pol_tracking.toml"
+PARTICLES = 50
+REPEATS = 20
+
+
+def gains_batch(scenario, particles, seed=0):
+    rng = np.random.default_rng(seed)
+    names = scenario.tuning.names
+    lo = np.array([scenario.tuning.bounds[n][0] for n in names])
+    hi = np.array([scenario.tuning.bounds[n][1] for n in names])
+    return names, jnp.asarray(lo + (hi - lo) * rng.random((particles, len(names))))
+
+
+def diffeqsolve_cost(scenario, names):
+    system, params, x0, config = scenario.build()
+    z0 = jnp.concatenate([jnp.asarray(x0), jnp.zeros(1)])
+    ts = jnp.linspace(0.0, config.t1, config.num_steps + 1)
+
+    def one(vector):
+        gains = {**scenario.controller.gains, **{n: vector[i] for i, n in enumerate(names)}}
+        term = diffrax.ODETerm(lambda t, z, args: system.vector_field(t, z, gains, params))
+        sol = diffrax.diffeqsolve(
+            term,
+            ClassicRK4(),
+            0.0,
+            config.t1,
+            config.dt,
+            z0,
+            saveat=diffrax.SaveAt(ts=ts),
+            stepsize_controller=diffrax.ConstantStepSize(),
+            max_steps=config.num_steps + 1,
+        )
+        e = system.reference(ts)[0] - sol.ys[:, 0]
+        return config.dt * (jnp.sum(e**2) - 0.5 * (e[0] ** 2 + e[-1] ** 2))
+
+    return jax.jit(jax.vmap(one))
+
+
+def timed(fn, arg):
+    start = time.perf_counter()
+    jax.block_until_ready(fn(arg))
+    compile_and_first = time.perf_counter() - start
+    times = []
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        jax.block_until_ready(fn(arg))
+        times.append(time.perf_counter() - start)
+    return compile_and_first, float(np.median(times)), float(np.min(times))
+
+
+def main():
+    scenario = sj.load_scenario(SCENARIO)
+    names, batch = gains_batch(scenario, PARTICLES)
+    variants = {
+        "diffeqsolve": diffeqsolve_cost(scenario, names),
+        "scan + diffrax step": sj.swarm_cost(scenario.replace(solver="rk4_diffrax"), names),
+        "scan + fused rk4": sj.swarm_cost(scenario, names),
+    }
+    steps = scenario.build()[3].num_steps
+    rows, costs = {}, {}
+    for label, fn in variants.items():
+        first, median, best = timed(fn, batch)
+        costs[label] = np.asarray(fn(batch))
+        rows[label] = {
+            "first_call_s": first,
+            "median_s": median,
+            "min_s": best,
+            "particle_steps_per_s": PARTICLES * steps / median,
+        }
+    reference = rows["scan + fused rk4"]["median_s"]
+    for label in rows:
+        rows[label]["time_vs_fused"] = rows[label]["median_s"] / reference
+    # Same scheme, so costs agree to rounding; a few random gain vectors make the loop stiff
+    # for RK4 at dt = 0.01 (oscillating against the actuator limit), where rounding differences
+    # grow: hence the median and the maximum.
+    relative = {
+        label: np.abs(costs[label] - costs["scan + fused rk4"]) / np.abs(costs["scan + fused rk4"])
+        for label in costs
+    }
+    agree = {
+        label: {"median": float(np.median(r)), "max": float(np.max(r))}
+        for label, r in relative.items()
+    }
+    result = {
+        "scenario": "examples/van_der_pol_tracking.toml",
+        "particles": PARTICLES,
+        "steps": steps,
+        "machine": {
+            "processor": platform.processor(),
+            "python": platform.python_version(),
+            "jax": jax.__version__,
+            "diffrax": diffrax.__version__,
+        },
+        "variants": rows,
+        "relative_cost_difference_vs_fused": agree,
+    }
+    out = ROOT / "results"
+    out.mkdir(exist_ok=True)
+    (out / "stepper.json").write_text(json.dumps(result, indent=2) + "\n")
+    lines = [
+        "| design | median per swarm call [ms] | particle-steps/s | time vs fused rk4 | "
+        "first call (compile) [s] |",
+        "|---|---|---|---|---|",
+    ]
+    for label, r in rows.items():
+        lines.append(
+            f"| {label} | {1e3 * r['median_s']:.2f} | {r['particle_steps_per_s']:.3g} | "
+            f"{r['time_vs_fused']:.2f} | {r['first_call_s']:.2f} |"
+        )
+    (out / "stepper.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    print("max relative cost difference vs fused:", agree)
+
+
+if __name__ == "__main__":
+    main()
