@@ -1,0 +1,218 @@
+"""The tuning driver: reproducibility, checkpoints, and that tuning actually helps."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import smcjax as sj
+from smcjax._tune import tune
+
+ROOT = Path(__file__).resolve().parents[2]
+VDP = ROOT / "examples" / "van_der_pol_tracking.toml"
+
+
+@pytest.fixture(scope="module")
+def short_vdp():
+    """The thesis's Van der Pol scenario on a 2 s horizon (same laws, cheaper rollouts)."""
+    return sj.load_scenario(VDP).replace(t1=2.0)
+
+
+SMALL = dict(particles=12, subswarms=3, iterations=6, checkpoint_every=2)
+
+
+def test_same_seed_same_gains_bit_for_bit(short_vdp):
+    """Two runs with one seed give identical gains and histories; another seed differs."""
+    a = tune(short_vdp, seed=3, **SMALL)
+    b = tune(short_vdp, seed=3, **SMALL)
+    c = tune(short_vdp, seed=4, **SMALL)
+    assert a.gains == b.gains and a.history == b.history
+    assert a.gains != c.gains
+    assert all(np.diff(a.history) <= 0), "the best cost never increases"
+
+
+def test_resume_equals_uninterrupted(short_vdp, tmp_path):
+    """Stopping after a checkpoint and resuming reaches exactly the uninterrupted result."""
+    full = tune(short_vdp, seed=1, **SMALL)
+    ckpt = tmp_path / "run.npz"
+
+    def stop_after_first_chunk(iteration, best, rate):
+        if iteration == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        tune(short_vdp, seed=1, checkpoint=ckpt, progress=stop_after_first_chunk, **SMALL)
+    resumed = tune(short_vdp, seed=1, checkpoint=ckpt, resume=True, **SMALL)
+    assert resumed.gains == full.gains
+    assert resumed.history == full.history
+
+
+def test_checkpoint_of_another_run_is_refused(short_vdp, tmp_path):
+    ckpt = tmp_path / "run.npz"
+    tune(short_vdp, seed=1, checkpoint=ckpt, **SMALL)
+    with pytest.raises(sj.ConfigError, match="another tuning run"):
+        tune(short_vdp, seed=2, checkpoint=ckpt, resume=True, **SMALL)
+
+
+def test_tuned_gains_beat_the_thesis_gains():
+    """On the thesis's own Van der Pol scenario (10 s, ISE), MPSO beats Kp=105, Ki=8, Kd=0.8,
+    k=35, ksc=1.5 under the same objective."""
+    scenario = sj.load_scenario(VDP)
+    system, params, x0, config = scenario.build()
+    thesis = sj.simulate(system, scenario.controller.gains, params, x0, config, save_trace=False)
+    thesis_cost = float(thesis.metrics["ise"])
+    result = tune(scenario, particles=20, subswarms=4, iterations=20, seed=0)
+    assert np.isfinite(result.cost)
+    assert result.cost < thesis_cost
+    for name, (lo, hi) in scenario.tuning.bounds.items():
+        assert lo <= result.gains[name] <= hi
+
+
+def run_cli(*args, cwd, check=True):
+    proc = subprocess.run(
+        [sys.executable, "-m", "smcjax", *map(str, args)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def short_scenario_file(tmp_path):
+    text = VDP.read_text().replace("t1 = 10.0", "t1 = 2.0")
+    path = tmp_path / "vdp.toml"
+    path.write_text(text)
+    return path
+
+
+def test_cli_tune_writes_gains_whose_cost_simulate_reproduces(tmp_path):
+    """GAINS.json's cost equals what `smcjax simulate --gains` reports for those gains."""
+    scenario = short_scenario_file(tmp_path)
+    run_cli(
+        "tune",
+        scenario,
+        "--particles",
+        10,
+        "--subswarms",
+        2,
+        "--iterations",
+        4,
+        "--out",
+        "gains.json",
+        "--plot",
+        "conv.png",
+        cwd=tmp_path,
+    )
+    doc = json.loads((tmp_path / "gains.json").read_text())
+    assert doc["schema"] == "smcjax.gains/1"
+    for key in (
+        "scenario",
+        "controller",
+        "gains",
+        "cost",
+        "history",
+        "algorithm",
+        "seed",
+        "smcjax_version",
+        "timing",
+    ):
+        assert key in doc
+    assert set(doc["timing"]) >= {"compile_s", "run_s", "rollouts", "steps_per_rollout"}
+    assert doc["timing"]["rollouts"] == 40 and doc["timing"]["steps_per_rollout"] == 200
+    assert len(doc["history"]) == 4
+    assert (tmp_path / "conv.png").stat().st_size > 1000
+    sim = run_cli(
+        "simulate", scenario, "--gains", "gains.json", "--out", "t.csv", "--json", cwd=tmp_path
+    )
+    reported = json.loads(sim.stdout)
+    assert reported["cost"] == pytest.approx(doc["cost"], rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (("Kp = [1.0, 300.0]", "Kp = [300.0, 1.0]"), "must be below"),
+        (("Kp = [1.0, 300.0]", "Kx = [1.0, 300.0]"), "does not have"),
+        (('objective = "ise"', 'objective = "mse"'), "valid: ise"),
+    ],
+)
+def test_cli_tune_rejects_bad_tuning_tables(tmp_path, edit, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(VDP.read_text().replace(*edit))
+    proc = run_cli("tune", path, "--out", "g.json", cwd=tmp_path, check=False)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("smcjax: error:") and message in proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (["--particles", "0"], "particles"),
+        (["--particles", "10", "--subswarms", "3"], "subswarms must divide"),
+        (["--algorithm", "ga"], "valid: mpso, pso"),
+        (["--iterations", "0"], "iterations"),
+        (["--resume"], "--checkpoint"),
+    ],
+)
+def test_cli_tune_rejects_bad_options(tmp_path, options, message):
+    proc = run_cli("tune", VDP, "--out", "g.json", *options, cwd=tmp_path, check=False)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("smcjax: error:") and message in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_cli_ctrl_c_leaves_a_checkpoint_to_resume(tmp_path):
+    """SIGINT mid-run exits 130 with the resume command; resuming equals an uninterrupted run."""
+    scenario = short_scenario_file(tmp_path)
+    # A checkpoint every iteration keeps the run going for seconds after the first one.
+    common = ["--particles", 10, "--subswarms", 2, "--iterations", 1000, "--checkpoint-every", 1]
+    ckpt = tmp_path / "ck.npz"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "smcjax",
+            "tune",
+            scenario,
+            "--out",
+            "a.json",
+            "--checkpoint",
+            ckpt,
+            *map(str, common),
+        ],
+        cwd=tmp_path,
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.time() + 300
+    while not ckpt.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, "the run should still have been going when interrupted"
+    assert "--resume" in stderr
+    run_cli(
+        "tune",
+        scenario,
+        "--out",
+        "a.json",
+        "--checkpoint",
+        ckpt,
+        "--resume",
+        *common,
+        cwd=tmp_path,
+    )
+    run_cli("tune", scenario, "--out", "b.json", *common, cwd=tmp_path)
+    a = json.loads((tmp_path / "a.json").read_text())
+    b = json.loads((tmp_path / "b.json").read_text())
+    assert a["gains"] == b["gains"] and a["history"] == b["history"]
