@@ -73,7 +73,8 @@ def evosax_histories(scenario):
 
         def step(state, key):
             population, state = strategy.ask(key, state, params)
-            fitness = jnp.where(jnp.isfinite(evaluate(population)), evaluate(population), jnp.inf)
+            raw = evaluate(population)
+            fitness = jnp.where(jnp.isfinite(raw), raw, jnp.inf)
             state, _ = strategy.tell(key, population, fitness, state, params)
             return state, state.best_fitness
 
