@@ -20,7 +20,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import demo, simulate, tune
+    from . import demo, simulate, tank, tune
 
     parser = _Parser(
         prog="smcjax",
@@ -28,7 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"smcjax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for module in (simulate, tune, demo):
+    for module in (simulate, tune, demo, tank):
         module.register(sub)
     return parser
 

@@ -1,0 +1,691 @@
+"""The fixed-rate real-time loop: schedule, signal chain, interlocks, log and summary.
+
+Scheduling
+    Step k is due at the absolute deadline start + k * period on a monotonic clock, so the
+    schedule never drifts (sleeping one period after each step would add every step's own
+    duration). A step that starts late runs at once; if it is late by a whole period or more
+    the deadlines already passed are skipped (counted as ``missed``), keeping the grid. The
+    integral then advances by the nominal time since the last executed sample. The clock and
+    the sleep are injected: :class:`ScaledClock` runs ``speed`` times faster than real time
+    (for tests against the simulated process), :class:`VirtualClock` never waits at all.
+
+One step
+    read the transmitter current -> NAMUR check -> level -> high-high interlock -> law (5.9)
+    -> inverse valve characteristic -> valve current -> write. Any fault closes the valve in
+    the same step, i.e. within one period of the fault's first sample:
+
+    * ``sensor_fault``: a current <= 3.6 mA or >= 21 mA (NAMUR NE 43) or not a number. The
+      law is held (its integral frozen); when the signal returns it restarts bumpless from
+      the closed valve.
+    * ``high_high``: the level reached the high-high limit (default 95 % of H). The valve
+      stays closed until the level falls below the high limit (default 90 %), then the law
+      restarts bumpless.
+    * ``nonfinite``: the law's output was NaN or inf (never sent: the valve closes).
+    * ``io_lost``: a read or write failed. The loop retries every step at first, then with
+      a doubling back-off (up to ``max_backoff``); on reconnecting it first commands the valve
+      closed (``reconnected``) and then restarts the law bumpless. If the process stays lost
+      for longer than ``lost_after`` the run ends with exit code 3.
+    * a stop request (Ctrl-C, SIGTERM, :meth:`RealTimeLoop.request_stop`) ends the run after
+      the current step with exit code 0.
+
+    Whatever ends the run, the last command is the safe one (4 mA: closed) and a final log
+    row says so (status ``safe_stop``).
+
+Log
+    One CSV row per step (see :data:`LOG_COLUMNS`), written and flushed as soon as the step
+    ends, so a killed process leaves every completed step on disk. Times (``t_*``,
+    ``lateness_s``) are on the loop's clock, which is process time: wall time times
+    ``speed``. ``compute_s`` and ``io_s`` are always wall seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from .._errors import ConfigError
+from ._gains import Reference, TankParams
+from ._law import PiSmcLaw
+from ._process import ProcessIO, ProcessIOError
+from ._signals import (
+    SAFE_VALVE_MA,
+    EqualPercentageValve,
+    LevelTransmitter,
+    current_to_position,
+    current_to_pressure,
+    is_namur_failure,
+    position_to_current,
+)
+
+LOG_COLUMNS = (
+    "k",
+    "t_planned_s",
+    "t_actual_s",
+    "lateness_s",
+    "compute_s",
+    "io_s",
+    "setpoint_cm",
+    "level_cm",
+    "sensor_ma",
+    "u_law_cm3s",
+    "u_cmd_cm3s",
+    "valve_x",
+    "valve_ma",
+    "valve_psi",
+    "e_cm",
+    "s",
+    "integral",
+    "status",
+)
+
+STATUSES = (
+    "ok",
+    "sensor_fault",
+    "high_high",
+    "nonfinite",
+    "io_lost",
+    "reconnected",
+    "safe_stop",
+)
+
+#: Exit codes of a run: completed or stopped on request, and process lost.
+EXIT_OK = 0
+EXIT_PROCESS_LOST = 3
+
+
+class ScaledClock:
+    """A monotonic clock starting at 0 that runs ``speed`` times faster than real time.
+
+    ``now()`` is in process seconds; ``sleep(d)`` waits d / speed wall seconds.
+    """
+
+    def __init__(self, speed: float = 1.0) -> None:
+        if not (speed > 0.0 and math.isfinite(speed)):
+            raise ConfigError(f"speed must be a finite number > 0, got {speed}")
+        self.speed = float(speed)
+        self._origin = time.monotonic()
+
+    def restart(self) -> None:
+        """Make now() read 0 again."""
+        self._origin = time.monotonic()
+
+    def now(self) -> float:
+        """Process time since the clock was made [s]."""
+        return (time.monotonic() - self._origin) * self.speed
+
+    def sleep(self, seconds: float) -> None:
+        """Wait ``seconds`` of process time."""
+        if seconds > 0.0:
+            time.sleep(seconds / self.speed)
+
+
+class VirtualClock:
+    """A clock that only moves when slept on (or advanced): a run takes no wall time at all.
+
+    :meth:`advance` lets time pass without a sleep, which is how tests emulate a slow step.
+    """
+
+    def __init__(self, start: float = 0.0) -> None:
+        self.time = float(start)
+        self.speed = math.inf
+
+    def restart(self) -> None:
+        """Make now() read 0 again."""
+        self.time = 0.0
+
+    def now(self) -> float:
+        """The virtual time [s]."""
+        return self.time
+
+    def sleep(self, seconds: float) -> None:
+        """Advance the virtual time by ``seconds``."""
+        if seconds > 0.0:
+            self.time += seconds
+
+    def advance(self, seconds: float) -> None:
+        """Let time pass without sleeping (a slow step)."""
+        self.time += seconds
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Settings of a real-time run.
+
+    Attributes
+    ----------
+    period : float
+        Sample period Ts [s of process time].
+    duration : float or None
+        Run length [s]: round(duration / period) steps; None runs until stopped.
+    high_high_cm, high_cm : float
+        Interlock: close the valve at level >= high_high_cm, release below high_cm.
+    lost_after : float
+        End the run (exit code 3) if the process has not answered for this long [s].
+    max_backoff : float
+        Longest wait between reconnection attempts [s].
+    bumpless : bool
+        Start (and restart after a fault) bumpless from the valve's current command.
+    rangeability : float
+        R_v of the valve, for the inverse characteristic.
+    """
+
+    period: float = 0.1
+    duration: float | None = 200.0
+    high_high_cm: float = 0.95 * 70.0
+    high_cm: float = 0.90 * 70.0
+    lost_after: float = 5.0
+    max_backoff: float = 2.0
+    bumpless: bool = True
+    rangeability: float = 50.0
+
+    def __post_init__(self) -> None:
+        if not (self.period > 0.0 and math.isfinite(self.period)):
+            raise ConfigError(f"period must be a finite number > 0 s, got {self.period}")
+        if self.duration is not None and not self.duration > 0.0:
+            raise ConfigError(f"duration must be > 0 s, got {self.duration}")
+        if not self.high_cm < self.high_high_cm:
+            raise ConfigError(
+                f"the high limit ({self.high_cm:g} cm) must be below the high-high limit "
+                f"({self.high_high_cm:g} cm)"
+            )
+        if not self.lost_after >= 0.0:
+            raise ConfigError(f"lost-after must be >= 0 s, got {self.lost_after}")
+
+    @staticmethod
+    def for_plant(plant: TankParams, **kwargs: Any) -> LoopConfig:
+        """Default interlock limits at 95 % / 90 % of the tank's height H."""
+        kwargs.setdefault("high_high_cm", 0.95 * plant.H)
+        kwargs.setdefault("high_cm", 0.90 * plant.H)
+        return LoopConfig(**kwargs)
+
+
+def _percentiles(values: list[float]) -> dict[str, float]:
+    if not values:
+        return {"p50": math.nan, "p99": math.nan, "max": math.nan}
+    array = np.asarray(values, dtype=np.float64)
+    return {
+        "p50": float(np.percentile(array, 50)),
+        "p99": float(np.percentile(array, 99)),
+        "max": float(array.max()),
+    }
+
+
+@dataclass
+class RunSummary:
+    """What a run did, printed at its end and written next to the log as JSON."""
+
+    steps: int = 0
+    overruns: int = 0
+    missed: int = 0
+    status_counts: dict[str, int] = field(default_factory=dict)
+    lateness_s: dict[str, float] = field(default_factory=dict)
+    compute_s: dict[str, float] = field(default_factory=dict)
+    io_s: dict[str, float] = field(default_factory=dict)
+    exit_reason: str = "completed"
+    exit_code: int = EXIT_OK
+    message: str = ""
+    period_s: float = 0.0
+    speed: float = 1.0
+    io: str = ""
+    log: str = ""
+    wall_s: float = 0.0
+    final_level_cm: float = math.nan
+    final_setpoint_cm: float = math.nan
+    safe_stop_sent: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict (schema ``smcjax.tank-run/1``; non-finite numbers become null)."""
+
+        def clean(value: Any) -> Any:
+            if isinstance(value, float) and not math.isfinite(value):
+                return None
+            if isinstance(value, dict):
+                return {key: clean(item) for key, item in value.items()}
+            return value
+
+        return clean(
+            {
+                "schema": "smcjax.tank-run/1",
+                "io": self.io,
+                "log": self.log,
+                "period_s": self.period_s,
+                "speed": self.speed,
+                "steps": self.steps,
+                "overruns": self.overruns,
+                "missed_deadlines": self.missed,
+                "lateness_s": self.lateness_s,
+                "compute_s": self.compute_s,
+                "io_s": self.io_s,
+                "status_counts": self.status_counts,
+                "final_level_cm": self.final_level_cm,
+                "final_setpoint_cm": self.final_setpoint_cm,
+                "wall_s": self.wall_s,
+                "safe_stop_sent": self.safe_stop_sent,
+                "exit_reason": self.exit_reason,
+                "exit_code": self.exit_code,
+                "message": self.message,
+            }
+        )
+
+    def format(self) -> str:
+        """A few lines for the terminal."""
+
+        def ms(stats: dict[str, float], key: str, scale: float = 1e3) -> str:
+            value = stats.get(key, math.nan)
+            return "n/a" if not math.isfinite(value) else f"{value * scale:.3f}"
+
+        counts = ", ".join(f"{k} {v}" for k, v in sorted(self.status_counts.items())) or "none"
+        valve = (
+            "valve commanded closed"
+            if self.safe_stop_sent
+            else "the valve could NOT be commanded closed (process unreachable)"
+        )
+        lines = [
+            f"tank run: {self.exit_reason} after {self.steps} steps "
+            f"(period {self.period_s:g} s, speed {self.speed:g}, io {self.io})",
+            f"  overruns {self.overruns}, missed deadlines {self.missed}; statuses: {counts}",
+            f"  lateness p50 {ms(self.lateness_s, 'p50')} ms, p99 {ms(self.lateness_s, 'p99')} "
+            f"ms, max {ms(self.lateness_s, 'max')} ms (process time)",
+            f"  compute p50 {ms(self.compute_s, 'p50', 1e6)} us, p99 "
+            f"{ms(self.compute_s, 'p99', 1e6)} us, max {ms(self.compute_s, 'max', 1e6)} us; "
+            f"io p50 {ms(self.io_s, 'p50', 1e6)} us (wall time)",
+            f"  final level {self.final_level_cm:.3f} cm, set-point "
+            f"{self.final_setpoint_cm:.3f} cm; {valve}; log {self.log}",
+        ]
+        if self.message:
+            lines.append(f"  {self.message}")
+        return "\n".join(lines)
+
+
+def summary_path_for(log_path: str | Path) -> Path:
+    """``run.csv`` -> ``run.summary.json`` (next to the log)."""
+    path = Path(log_path)
+    return (
+        path.with_name(path.stem + ".summary.json")
+        if path.suffix
+        else Path(f"{path}.summary.json")
+    )
+
+
+class StepLog:
+    """The CSV log, one line per step, flushed line by line.
+
+    Parameters
+    ----------
+    stream : text stream
+        Where to write; the caller owns it.
+    """
+
+    def __init__(self, stream: IO[str]) -> None:
+        self.stream = stream
+        self.stream.write(",".join(LOG_COLUMNS) + "\n")
+        self.stream.flush()
+
+    def write(self, row: dict[str, Any]) -> None:
+        """Write one row (missing numbers as empty fields: NaN reads back as NaN in NumPy)."""
+        fields = []
+        for name in LOG_COLUMNS:
+            value = row.get(name, math.nan)
+            if isinstance(value, float):
+                fields.append("nan" if math.isnan(value) else f"{value:.10g}")
+            else:
+                fields.append(str(value))
+        self.stream.write(",".join(fields) + "\n")
+        self.stream.flush()
+
+
+class RealTimeLoop:
+    """Run the PI-SMC law against a process at a fixed rate (see the module docstring).
+
+    Parameters
+    ----------
+    io : ProcessIO
+        The process: :class:`~smcjax.bridge.SimIO` or :class:`~smcjax.bridge.ModbusProcessIO`.
+    law : PiSmcLaw
+        The controller; its ``sample_time`` should equal ``config.period``.
+    reference : Reference
+        h_d(t), with t the run's time from its first deadline.
+    plant : TankParams
+        The tank (transmitter span H, valve's F_in_max).
+    config : LoopConfig
+        Period, duration, limits.
+    log : StepLog, optional
+        Where the rows go (none: not logged).
+    clock : ScaledClock or VirtualClock, optional
+        Default ``ScaledClock(1.0)``: real time. :meth:`run` restarts it at 0, so that the
+        run's time is the clock's (and the simulated rig's, for :class:`SimIO`).
+    notify : callable, optional
+        Called with one-line messages on fault transitions; default prints to stderr.
+    """
+
+    def __init__(
+        self,
+        io: ProcessIO,
+        law: PiSmcLaw,
+        reference: Reference,
+        plant: TankParams,
+        config: LoopConfig,
+        *,
+        log: StepLog | None = None,
+        clock: ScaledClock | VirtualClock | None = None,
+        notify: Callable[[str], None] | None = None,
+    ) -> None:
+        self.io = io
+        self.law = law
+        self.reference = reference
+        self.plant = plant
+        self.config = config
+        self.log = log
+        self.clock = clock if clock is not None else ScaledClock(1.0)
+        self.notify = notify if notify is not None else _print_stderr
+        self.transmitter = LevelTransmitter(span_cm=plant.H)
+        self.valve = EqualPercentageValve(plant.F_in_max, config.rangeability)
+        self._stop_reason: str | None = None
+        self.rows: list[dict[str, Any]] = []
+        self.keep_rows = False
+
+    # ------------------------------------------------------------- control
+    def request_stop(self, reason: str = "stopped") -> None:
+        """Ask the loop to end after the current step (safe from a signal handler)."""
+        self._stop_reason = reason
+
+    @property
+    def stop_requested(self) -> bool:
+        """A stop has been requested."""
+        return self._stop_reason is not None
+
+    # ------------------------------------------------------------------ run
+    def run(self) -> RunSummary:
+        """Run until the duration is over, a stop is requested or the process is lost."""
+        cfg = self.config
+        period = cfg.period
+        clock = self.clock
+        wall_start = time.perf_counter()
+        summary = RunSummary(period_s=period, speed=getattr(clock, "speed", 1.0))
+        summary.io = getattr(self.io, "description", "")
+        lateness: list[float] = []
+        compute: list[float] = []
+        io_times: list[float] = []
+        counts: dict[str, int] = {}
+        n_steps = None if cfg.duration is None else max(1, round(cfg.duration / period))
+
+        connected = False
+        lost_since: float | None = None
+        backoff = period
+        next_retry = -math.inf
+        last_error = ""
+        restart_pending = True  # the first good sample starts the law (bumpless if asked)
+        held_inflow = 0.0  # the inflow the process was last told to pass
+        sensor_failed = False
+        tripped = False
+        last_level = math.nan
+        last_setpoint = math.nan
+        k = 0
+        k_last: int | None = None
+
+        # Run time and clock time coincide (the simulated rig's clock is the loop's).
+        clock.restart()
+        start = clock.now()
+        try:
+            try:
+                self.io.connect()
+                connected = True
+                held_inflow = self.valve.flow(current_to_position(self.io.read_valve_ma()))
+            except ProcessIOError as exc:
+                connected, lost_since, last_error = False, start, str(exc)
+                self.notify(f"cannot reach the process at {summary.io}: {exc}; retrying")
+            while not self.stop_requested and (n_steps is None or k < n_steps):
+                planned = start + k * period
+                now = clock.now()
+                if now < planned:
+                    clock.sleep(planned - now)
+                    now = clock.now()
+                if self.stop_requested:
+                    break
+                t_run = planned - start
+                setpoint, setpoint_rate = self.reference(t_run)
+                row: dict[str, Any] = {
+                    "k": k,
+                    "t_planned_s": t_run,
+                    "t_actual_s": now - start,
+                    "lateness_s": now - planned,
+                    "setpoint_cm": setpoint,
+                }
+                status = "ok"
+                io_time = 0.0
+                compute_time = 0.0
+                valve_ma = SAFE_VALVE_MA
+                inflow = 0.0
+
+                if not connected:
+                    status = "io_lost"
+                    if now >= next_retry:
+                        io_start = time.perf_counter()
+                        try:
+                            self.io.connect()
+                            self.io.write_valve_ma(SAFE_VALVE_MA)
+                            connected, status = True, "reconnected"
+                            held_inflow, restart_pending = 0.0, True
+                            self.notify(
+                                f"reconnected to the process at {summary.io} after "
+                                f"{now - (lost_since if lost_since is not None else now):.3g} s;"
+                                " valve commanded closed, control resumes bumpless"
+                            )
+                            lost_since, backoff = None, period
+                        except ProcessIOError as exc:
+                            last_error = str(exc)
+                            self.io.close()
+                            next_retry = now + backoff
+                            backoff = min(2.0 * backoff, max(cfg.max_backoff, period))
+                        io_time = time.perf_counter() - io_start
+                else:
+                    io_start = time.perf_counter()
+                    try:
+                        sensor_ma = float(self.io.read_sensor_ma())
+                    except ProcessIOError as exc:
+                        status, sensor_ma = "io_lost", math.nan
+                        connected, last_error = False, str(exc)
+                        lost_since, next_retry, backoff = now, now + period, 2.0 * period
+                        self.io.close()
+                        self.notify(f"lost the process at {summary.io}: {exc}; retrying")
+                    io_time = time.perf_counter() - io_start
+                    if connected:
+                        compute_start = time.perf_counter()
+                        row["sensor_ma"] = sensor_ma
+                        status, inflow, valve_ma, sensor_failed, tripped, restart_pending = (
+                            self._control(
+                                row,
+                                sensor_ma,
+                                setpoint,
+                                setpoint_rate,
+                                held_inflow,
+                                sensor_failed,
+                                tripped,
+                                restart_pending,
+                                dt=period * (k - k_last if k_last is not None else 1),
+                            )
+                        )
+                        compute_time = time.perf_counter() - compute_start
+                        io_start = time.perf_counter()
+                        try:
+                            self.io.write_valve_ma(valve_ma)
+                            held_inflow = inflow
+                        except ProcessIOError as exc:
+                            status = "io_lost"
+                            connected, last_error = False, str(exc)
+                            lost_since, next_retry, backoff = now, now + period, 2.0 * period
+                            self.io.close()
+                            self.notify(f"lost the process at {summary.io}: {exc}; retrying")
+                        io_time += time.perf_counter() - io_start
+                        if math.isfinite(row.get("level_cm", math.nan)):
+                            last_level = row["level_cm"]
+                last_setpoint = setpoint
+                row.update(
+                    {
+                        "compute_s": compute_time,
+                        "io_s": io_time,
+                        "u_cmd_cm3s": inflow,
+                        "valve_x": current_to_position(valve_ma),
+                        "valve_ma": valve_ma,
+                        "valve_psi": current_to_pressure(valve_ma),
+                        "status": status,
+                    }
+                )
+                self._write(row)
+                counts[status] = counts.get(status, 0) + 1
+                lateness.append(row["lateness_s"])
+                compute.append(compute_time)
+                io_times.append(io_time)
+                summary.steps += 1
+                k_last = k
+
+                finished = clock.now()
+                if finished > planned + period:
+                    summary.overruns += 1
+                if lost_since is not None and finished - lost_since > cfg.lost_after:
+                    summary.exit_reason, summary.exit_code = "process_lost", EXIT_PROCESS_LOST
+                    summary.message = (
+                        f"lost the process at {summary.io} for {finished - lost_since:.3g} s "
+                        f"(--lost-after {cfg.lost_after:g}): {last_error}"
+                    )
+                    break
+                # Skip deadlines that have already passed; the grid start + k*period stays.
+                next_k = k + 1
+                behind = math.floor((clock.now() - start) / period)
+                if n_steps is not None:
+                    behind = min(behind, n_steps)
+                if behind > next_k:
+                    summary.missed += behind - next_k
+                    next_k = behind
+                k = next_k
+        except KeyboardInterrupt:
+            self.request_stop("interrupted")
+        finally:
+            if self.stop_requested and summary.exit_code == EXIT_OK:
+                summary.exit_reason = self._stop_reason or "stopped"
+            summary.safe_stop_sent = self._safe_stop(start, k, last_setpoint)
+
+        summary.status_counts = counts
+        summary.lateness_s = _percentiles(lateness)
+        summary.compute_s = _percentiles(compute)
+        summary.io_s = _percentiles(io_times)
+        summary.final_level_cm = last_level
+        summary.final_setpoint_cm = last_setpoint
+        summary.wall_s = time.perf_counter() - wall_start
+        return summary
+
+    def _control(
+        self,
+        row: dict[str, Any],
+        sensor_ma: float,
+        setpoint: float,
+        setpoint_rate: float,
+        held_inflow: float,
+        sensor_failed: bool,
+        tripped: bool,
+        restart_pending: bool,
+        *,
+        dt: float,
+    ) -> tuple[str, float, float, bool, bool, bool]:
+        """One step of the signal chain and the interlocks.
+
+        Returns ``(status, inflow, valve_ma, sensor_failed, tripped, restart_pending)``.
+        """
+        cfg = self.config
+        law = self.law
+        if is_namur_failure(sensor_ma):
+            if not sensor_failed:
+                self.notify(
+                    f"sensor fault: transmitter current {sensor_ma:.3f} mA is outside 3.6..21 mA "
+                    "(NAMUR NE 43); valve closed until it returns"
+                )
+            row.update({"level_cm": math.nan, "u_law_cm3s": math.nan})
+            return "sensor_fault", 0.0, SAFE_VALVE_MA, True, tripped, True
+        if sensor_failed:
+            self.notify(f"sensor signal back ({sensor_ma:.3f} mA); control resumes bumpless")
+        # Inside 3.6..21 mA a reading slightly outside 4..20 mA is a saturated transmitter:
+        # the level is clipped to the span before it reaches the law.
+        level = min(max(self.transmitter.level(sensor_ma), 0.0), self.plant.H)
+        row["level_cm"] = level
+        if tripped and level < cfg.high_cm:
+            tripped = False
+            restart_pending = True
+            self.notify(f"level {level:.2f} cm below the high limit; control resumes bumpless")
+        elif not tripped and level >= cfg.high_high_cm:
+            tripped = True
+            self.notify(
+                f"high-high: level {level:.2f} cm >= {cfg.high_high_cm:.2f} cm; valve closed "
+                f"until it falls below {cfg.high_cm:.2f} cm"
+            )
+        if tripped:
+            row.update({"u_law_cm3s": math.nan})
+            return "high_high", 0.0, SAFE_VALVE_MA, False, True, True
+        if restart_pending:
+            if cfg.bumpless:
+                law.bumpless(level, setpoint, held_inflow, setpoint_rate)
+            restart_pending = False
+            dt = law.sample_time
+        integral = law.integral
+        inflow = law(level, setpoint, setpoint_rate, dt=dt)
+        step = law.last
+        row.update({"u_law_cm3s": step.u_raw, "e_cm": step.e, "s": step.s, "integral": integral})
+        if not step.finite:
+            self.notify(f"law output {step.u_raw} is not finite; valve closed this step")
+            return "nonfinite", 0.0, SAFE_VALVE_MA, False, False, False
+        valve_ma = position_to_current(self.valve.position(inflow))
+        return "ok", inflow, valve_ma, False, False, False
+
+    def _write(self, row: dict[str, Any]) -> None:
+        if self.log is not None:
+            self.log.write(row)
+        if self.keep_rows:
+            self.rows.append(row)
+
+    def _safe_stop(self, start: float, k: int, setpoint: float) -> bool:
+        """Command the valve closed, log it, close the connection; True if the command went."""
+        now = self.clock.now()
+        status_note = "safe_stop"
+        sent = False
+        try:
+            self.io.write_valve_ma(SAFE_VALVE_MA)
+            sent = True
+        except Exception as exc:  # whatever went wrong, the log must still be completed
+            self.notify(f"could not command the valve closed at the end: {exc}")
+        finally:
+            self.io.close()
+        self._write(
+            {
+                "k": k,
+                "t_planned_s": now - start,
+                "t_actual_s": now - start,
+                "lateness_s": 0.0,
+                "compute_s": 0.0,
+                "io_s": 0.0,
+                "setpoint_cm": setpoint,
+                "u_cmd_cm3s": 0.0,
+                "valve_x": 0.0,
+                "valve_ma": SAFE_VALVE_MA,
+                "valve_psi": current_to_pressure(SAFE_VALVE_MA),
+                "status": status_note,
+            }
+        )
+        return sent
+
+
+def _print_stderr(message: str) -> None:
+    print(f"smcjax tank: {message}", file=sys.stderr, flush=True)
+
+
+def write_summary(summary: RunSummary, path: str | Path) -> Path:
+    """Write the summary as JSON and return the path."""
+    target = Path(path)
+    target.write_text(json.dumps(summary.to_dict(), indent=2) + "\n", encoding="utf-8")
+    return target

@@ -1,0 +1,98 @@
+"""``smcjax tank run`` as a user runs it: a subprocess against the sim, sped up."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import numpy as np
+import pytest
+from tank_helpers import run_cli, start_cli
+
+
+def read_log(path) -> np.ndarray:
+    return np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding="utf-8")
+
+
+@pytest.mark.parametrize("command", [["tank"], ["tank", "run"], ["tank", "serve"]])
+def test_help(command):
+    done = run_cli(*command, "--help")
+    assert done.returncode == 0 and "usage:" in done.stdout
+
+
+def test_a_sped_up_run_settles_and_recovers_from_the_leak(gains_file, tmp_path):
+    log = tmp_path / "run.csv"
+    done = run_cli(
+        "tank", "run", "--gains", gains_file(), "--setpoint", "30", "--duration", "100",
+        "--speed", "20", "--leak-at", "60", "--log", log,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr
+    assert "tank run: completed after" in done.stdout
+    summary = json.loads((tmp_path / "run.summary.json").read_text())
+    # On a busy machine some deadlines are missed at 20x; they are skipped, never run late.
+    assert summary["steps"] + summary["missed_deadlines"] == 1000
+    assert summary["exit_code"] == 0 and summary["speed"] == 20.0
+    assert set(summary["lateness_s"]) == {"p50", "p99", "max"}
+    data = read_log(log)
+    assert len(data) == summary["steps"] + 1
+    t, level, status = data["t_planned_s"][:-1], data["level_cm"][:-1], data["status"]
+    assert status[-1] == "safe_stop" and data["valve_ma"][-1] == 4.0
+    assert np.all(status[:-1] == "ok")
+    before = (t >= 40) & (t < 60)
+    assert abs(level[before].mean() - 30.0) < 0.3
+    after = (t >= 85) & (t < 100)
+    assert abs(level[after].mean() - 30.0) < 0.3
+    inflow = data["u_cmd_cm3s"][:-1]
+    assert inflow[after].mean() > inflow[before].mean() + 20.0  # the law makes up the leak
+
+
+def test_a_fault_option_drives_the_sim(gains_file, tmp_path):
+    log = tmp_path / "run.csv"
+    done = run_cli(
+        "tank", "run", "--gains", gains_file(), "--duration", "40", "--speed", "40",
+        "--fault", "sensor:0.5@20:25", "--log", log,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    data = read_log(log)
+    t = data["t_planned_s"]
+    faulted = data["status"] == "sensor_fault"
+    # Sampled on the loop's clock, which lags the rig's by at most one step.
+    assert faulted.any() and np.all((t[faulted] >= 19.9) & (t[faulted] < 25.1))
+    assert np.all(data["valve_ma"][faulted] == 4.0)
+    assert "sensor fault" in done.stderr
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_the_run_with_the_valve_closed_and_the_log_intact(
+    signum, gains_file, tmp_path
+):
+    log = tmp_path / "run.csv"
+    process = start_cli(
+        "tank", "run", "--gains", gains_file(), "--duration", "inf", "--speed", "20",
+        "--log", log,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline:
+            if log.exists() and len(log.read_text().splitlines()) > 30:
+                break
+            assert process.poll() is None, process.stderr.read()
+            time.sleep(0.05)
+        process.send_signal(signum)
+        stdout, stderr = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 0, stderr
+    assert "Traceback" not in stderr
+    assert "tank run: " in stdout and "lateness p50" in stdout
+    expected = "interrupted" if signum == signal.SIGINT else "terminated"
+    summary = json.loads((tmp_path / "run.summary.json").read_text())
+    assert summary["exit_reason"] == expected and summary["exit_code"] == 0
+    lines = log.read_text().splitlines()
+    assert all(line.count(",") == lines[0].count(",") for line in lines)
+    data = read_log(log)
+    assert data["status"][-1] == "safe_stop" and data["valve_ma"][-1] == 4.0
+    assert len(data) == summary["steps"] + 1
