@@ -74,4 +74,10 @@ def swarm_cost(
     ``jax.vmap`` over particles of the fixed-step rollout, no trajectories stored.
     """
     cost = make_cost(scenario, names, objective)
-    return eqx.filter_jit(jax.vmap(lambda vector: cost(vector)))
+    batched = eqx.filter_jit(jax.vmap(lambda vector: cost(vector)))
+
+    def evaluate(vectors):
+        # An array made before smcjax enabled float64 would silently run in float32.
+        return batched(jnp.asarray(vectors, dtype=jnp.float64))
+
+    return evaluate

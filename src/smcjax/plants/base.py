@@ -76,7 +76,10 @@ class AbstractPlant(eqx.Module):
         return (target - F) / self.regularised_gain(G, params)
 
     def regularised_gain(self, G, params):
-        g_min = getattr(params, "g_min", 0.0)
+        if not hasattr(params, "g_min"):
+            # A plant whose G never vanishes (Van der Pol) needs no regularisation.
+            return G
+        g_min = params.g_min
         small = jnp.abs(G) < g_min
         return jnp.where(small, jnp.where(G >= 0, g_min, -g_min), G)
 

@@ -10,11 +10,23 @@ import jax.numpy as jnp
 
 
 def _abs_pow(s, alpha):
-    """|s|^alpha with 0^alpha = 0 for alpha > 0 and a finite gradient at s = 0."""
+    """|s|^alpha with 0^alpha = 0 for alpha > 0 and a finite gradient at s = 0.
+
+    A Python ``alpha`` (the usual case: a controller setting) is specialised at trace time, so
+    the hot path carries no select for it; alpha = 1/2 compiles to a square root.
+    """
+    if isinstance(alpha, int | float):
+        if alpha == 0:
+            return jnp.ones_like(s)
+        if alpha == 1:
+            return jnp.abs(s)
     a = jnp.abs(s)
     positive = a > 0.0
     safe = jnp.where(positive, a, 1.0)
-    return jnp.where(positive, safe**alpha, jnp.where(alpha == 0, 1.0, 0.0))
+    power = jnp.sqrt(safe) if isinstance(alpha, float) and alpha == 0.5 else safe**alpha
+    if isinstance(alpha, int | float):
+        return jnp.where(positive, power, 0.0)
+    return jnp.where(positive, power, jnp.where(alpha == 0, 1.0, 0.0))
 
 
 def constant_rate(sw, eps):
