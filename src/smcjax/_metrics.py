@@ -135,7 +135,10 @@ def update_metrics(m: MetricState, r: StepRecord, weight, ctx: MetricContext) ->
     decay = jnp.exp(-ctx.dt / ctx.hf_tau)
     u_lowpass = jnp.where(m.started, decay * m.u_lowpass + (1.0 - decay) * r.u, r.u)
     outside = jnp.abs(r.s) > ctx.boundary
-    in_tail = r.t >= 0.9 * ctx.t1 - 1e-12
+    tail_start = 0.9 * ctx.t1 - 1e-12
+    in_tail = r.t >= tail_start
+    # The first tail point closes the tail's trapezoid: half weight, like the last one.
+    tail_weight = jnp.where(r.t - ctx.dt < tail_start, 0.5 * ctx.dt, weight)
     return MetricState(
         ise=m.ise + weight * r.e**2,
         iae=m.iae + weight * abs_e,
@@ -150,7 +153,7 @@ def update_metrics(m: MetricState, r: StepRecord, weight, ctx: MetricContext) ->
         t90=jnp.where(jnp.isnan(m.t90) & (progress >= 0.9), r.t, m.t90),
         t_last_out=jnp.where(abs_e > ctx.band * ctx.scale, r.t, m.t_last_out),
         overshoot=jnp.maximum(m.overshoot, direction * (r.y - ctx.y_final)),
-        tail_abs_e=m.tail_abs_e + jnp.where(in_tail, weight * abs_e, 0.0),
+        tail_abs_e=m.tail_abs_e + jnp.where(in_tail, tail_weight * abs_e, 0.0),
         reach=jnp.where(jnp.isnan(m.reach) & ~outside, r.t, m.reach),
         n_singular=m.n_singular + (r.abs_g < ctx.g_threshold).astype(jnp.int32),
         min_abs_g=jnp.minimum(m.min_abs_g, r.abs_g),
@@ -167,8 +170,10 @@ def finalize_metrics(m: MetricState, ctx: MetricContext, diverged) -> dict:
         0.0,
         jnp.where(m.t_last_out >= ctx.t1 - 0.5 * ctx.dt, jnp.nan, m.t_last_out + ctx.dt),
     )
-    tail_length = ctx.t1 - (0.9 * ctx.t1)
-    lyap = jnp.where(m.n_outside > 0, m.n_outside_ok / jnp.maximum(m.n_outside, 1), 1.0)
+    # The tail starts at the first grid point at or after 0.9 t1.
+    tail_length = ctx.t1 - ctx.dt * jnp.ceil(0.9 * ctx.t1 / ctx.dt - 1e-9)
+    outside = m.n_outside.astype(float)
+    lyap = jnp.where(outside > 0, m.n_outside_ok.astype(float) / jnp.maximum(outside, 1.0), 1.0)
     return {
         "ise": m.ise,
         "iae": m.iae,

@@ -34,6 +34,7 @@ from ._metrics import MetricContext, StepRecord, finalize_metrics, init_metrics,
 from ._solvers import DIFFRAX_SOLVERS, check_solver, rk4_step
 
 MODES = ("continuous", "sampled")
+MAX_STEPS = 10_000_000
 
 
 class SimulationConfig(eqx.Module):
@@ -80,6 +81,11 @@ class SimulationConfig(eqx.Module):
             raise ConfigError(f"dt must be a positive number of seconds, got {self.dt}")
         if self.dt > self.t1:
             raise ConfigError(f"dt ({self.dt}) must not exceed t1 ({self.t1})")
+        if self.t1 / self.dt > MAX_STEPS:
+            raise ConfigError(
+                f"t1/dt = {self.t1 / self.dt:.4g} steps is more than {MAX_STEPS:,}; "
+                "raise dt or shorten t1"
+            )
         if abs(self.num_steps * self.dt - self.t1) > 1e-9 * self.t1:
             raise ConfigError(f"t1 ({self.t1}) must be a whole multiple of dt ({self.dt})")
         check_solver(self.solver)

@@ -90,7 +90,9 @@ class ConicalTank(AbstractPlant):
         area = _area(h, params)
         safe_area = jnp.where(area > 0.0, area, 1.0)
         inv_area = jnp.where(area > 0.0, 1.0 / safe_area, jnp.inf)
-        return -params.discharge * _sqrt0(h) * inv_area, inv_area
+        # F = -discharge sqrt(h) / A(h) tends to -inf at an empty tank (0 * inf would be NaN).
+        F = jnp.where(area > 0.0, -params.discharge * _sqrt0(h) * inv_area, -jnp.inf)
+        return F, inv_area
 
     def invert(self, x, target, params):
         h = _level_from_volume(x[0], params)

@@ -1,0 +1,470 @@
+"""``smcjax simulate`` end to end, and its handling of every kind of bad input.
+
+The good runs and a sample of the bad ones go through a real ``python -m smcjax`` process.
+The full matrix of bad inputs calls the same entry point (``smcjax._cli.main.main``, which
+``python -m smcjax`` exits with) in-process, so that each case costs milliseconds instead of
+a JAX import: the exit status and stderr are the ones the process would produce, and an
+uncaught exception (what would print a traceback) fails the test.
+"""
+
+import copy
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+from smcjax._cli.main import main
+
+BASE = {
+    "plant": {"name": "van_der_pol"},
+    "controller": {
+        "name": "pid_smc",
+        "gains": {"Kp": 105.0, "Ki": 8.0, "Kd": 0.8, "k": 35.0, "ksc": 1.5},
+        "alpha": 0.5,
+        "switching": "sat",
+        "boundary": 0.05,
+        "u_limit": 200.0,
+    },
+    "reference": {"kind": "sine", "amplitude": 0.1, "omega": 1.0},
+    "disturbance": {"kind": "sine", "amplitude": 10.0, "omega": 1.0},
+    "simulation": {"t1": 0.5, "dt": 0.01, "sample_time": 0.02},
+    "tuning": {"bounds": {"Kp": [1.0, 300.0]}},
+}
+TANK = {
+    "plant": {"name": "conical_tank"},
+    "controller": {"name": "pi_smc", "gains": {"Kp": 105.0, "Ki": 4.2, "k": 35.0, "ksc": 1.5}},
+    "reference": {"kind": "constant", "value": 3.0},
+    "simulation": {"t1": 1.0, "dt": 0.01},
+}
+GAINS_SCHEMA = "smcjax.gains/1"
+
+
+def toml_value(value):
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {toml_value(v)}" for k, v in value.items()) + " }"
+    raise TypeError(value)
+
+
+def to_toml(data):
+    lines = []
+    for table, content in data.items():
+        lines.append(f"[{table}]")
+        lines.extend(f"{key} = {toml_value(value)}" for key, value in content.items())
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_scenario(directory, data, name="scenario.toml"):
+    path = directory / name
+    path.write_text(data if isinstance(data, str) else to_toml(data))
+    return path
+
+
+def write_gains(directory, payload, name="GAINS.json"):
+    path = directory / name
+    path.write_text(payload if isinstance(payload, str) else json.dumps(payload))
+    return path
+
+
+def smcjax_process(args, cwd, timeout=300):
+    env = {**os.environ, "MPLCONFIGDIR": str(cwd / ".mpl")}
+    return subprocess.run(
+        [sys.executable, "-m", "smcjax", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
+
+
+def assert_usage_error(rc, stderr, *fragments, prefix="smcjax: error:"):
+    """Exit status 2, one stderr line with the prefix, no traceback, the fragments in it."""
+    assert rc == 2, stderr
+    assert "Traceback" not in stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1, stderr
+    assert lines[0].startswith(prefix), stderr
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, stderr)
+
+
+def _reject_non_json(token):
+    raise AssertionError(f"{token} is not JSON (NaN and infinities must be written as null)")
+
+
+def read_csv(path):
+    with path.open() as handle:
+        rows = list(csv.reader(handle))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+# --- good runs (real processes) -------------------------------------------------------------
+
+
+def test_help(tmp_path):
+    """``smcjax simulate --help`` documents the command's options and exits 0."""
+    proc = smcjax_process(["simulate", "--help"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    for option in ("--out", "--gains", "--mode", "--plot", "--json"):
+        assert option in proc.stdout
+
+
+def _edit(base, path, value):
+    """A deep copy of ``base`` with the dotted ``path`` set to ``value`` (deleted if None)."""
+    data = copy.deepcopy(base)
+    *parents, last = path.split(".")
+    node = data
+    for key in parents:
+        node = node.setdefault(key, {})
+    if value is None:
+        node.pop(last)
+    else:
+        node[last] = value
+    return data
+
+
+# Every real ``python -m smcjax`` run of this module, each in its own directory, started two
+# at a time (one per core) in this order: name -> (files to write, command line). "table" and
+# "sampled" compile different programs; "json" and "gains" then reuse "table"'s program from
+# the persistent compilation cache when the session has one (tests/conftest.py).
+RUNS = {
+    "table": ({}, ["--out", "trace.csv"]),
+    "sampled": ({}, ["--out", "sampled.csv", "--mode", "sampled"]),
+    "json": ({}, ["--out", "trace2.csv", "--json", "--plot", "fig.png"]),
+    "gains": (
+        {
+            "GAINS.json": {
+                "schema": GAINS_SCHEMA,
+                "controller": "pid_smc",
+                "gains": {"Kp": 20.0, "k": 5.0},
+            }
+        },
+        ["--out", "tuned.csv", "--gains", "GAINS.json", "--json"],
+    ),
+    "bad malformed TOML": ({"bad.toml": "[plant\nname = 'van_der_pol'\n"}, ["--out", "x.csv"]),
+    "bad zero Kd": ({"bad.toml": _edit(BASE, "controller.gains.Kd", 0.0)}, ["--out", "x.csv"]),
+    "bad CLI option": ({}, ["--out", "x.csv", "--frobnicate"]),
+    "too many steps": (
+        {"bad.toml": _edit(_edit(BASE, "simulation.t1", 1e6), "simulation.dt", 1e-6)},
+        ["--out", "x.csv"],
+    ),
+}
+
+
+@pytest.fixture(scope="module")
+def processes(tmp_path_factory):
+    """name -> (directory, CompletedProcess) for every entry of RUNS."""
+    root = tmp_path_factory.mktemp("cli")
+
+    def start(name):
+        files, args = RUNS[name]
+        directory = root / name.replace(" ", "_")
+        directory.mkdir()
+        write_scenario(directory, BASE)
+        scenario = "scenario.toml"
+        for filename, content in files.items():
+            if filename.endswith(".toml"):
+                write_scenario(directory, content, filename)
+                scenario = filename
+            else:
+                write_gains(directory, content, filename)
+        return directory, smcjax_process(["simulate", scenario, *args], directory, timeout=120)
+
+    with ThreadPoolExecutor(2) as pool:
+        return dict(zip(RUNS, pool.map(start, RUNS), strict=True))
+
+
+def test_run_writes_trace_csv_and_prints_metrics(processes):
+    """A run writes one CSV row per grid point t = 0, dt, ..., t1 (t1/dt + 1 rows) with
+    columns t, the state names, u, e, s, and prints the metric table."""
+    directory, proc = processes["table"]
+    assert proc.returncode == 0, proc.stderr
+    header, rows = read_csv(directory / "trace.csv")
+    assert ",".join(header).startswith("t,x1,x2,u,e,s")
+    assert rows.shape[0] == 51
+    np.testing.assert_allclose(rows[:, 0], np.arange(51) * 0.01, atol=1e-12)
+    assert np.all(np.isfinite(rows))
+    for name in ("ise", "settling_time", "chattering", "max_abs_u"):
+        assert any(line.split()[0] == name for line in proc.stdout.splitlines() if line.split())
+
+
+def test_json_output_and_plot(processes):
+    """``--json`` prints exactly one JSON object with the metrics; ``--plot`` writes a PNG;
+    the trace is the same as without these options."""
+    directory, proc = processes["json"]
+    assert proc.returncode == 0, proc.stderr
+    assert len(proc.stdout.strip().splitlines()) == 1
+    metrics = json.loads(proc.stdout, parse_constant=_reject_non_json)  # strict JSON
+    assert isinstance(metrics, dict)
+    keys = (
+        "ise",
+        "iae",
+        "itae",
+        "rise_time",
+        "settling_time",
+        "overshoot",
+        "chattering",
+        "effort",
+        "max_abs_u",
+    )
+    for key in keys:
+        assert key in metrics
+    assert metrics["max_abs_u"] <= 200.0 + 1e-9
+    assert (directory / "fig.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    table_dir, _ = processes["table"]
+    assert (directory / "trace2.csv").read_text() == (table_dir / "trace.csv").read_text()
+
+
+def test_sampled_mode(processes):
+    """``--mode sampled`` runs the zero-order hold: u is constant over each sample period
+    (sample_time / dt = 2 rows) and the trace differs from the continuous one."""
+    directory, proc = processes["sampled"]
+    assert proc.returncode == 0, proc.stderr
+    header, rows = read_csv(directory / "sampled.csv")
+    u = rows[:-1, header.index("u")].reshape(-1, 2)
+    assert np.all(u[:, 0] == u[:, 1])
+    table_dir, _ = processes["table"]
+    _, continuous = read_csv(table_dir / "trace.csv")
+    assert not np.allclose(rows, continuous)
+
+
+def test_gains_file_changes_result(processes):
+    """``--gains GAINS.json`` (schema smcjax.gains/1) overrides the scenario's gains."""
+    _, proc = processes["gains"]
+    assert proc.returncode == 0, proc.stderr
+    tuned, base = json.loads(proc.stdout), json.loads(processes["json"][1].stdout)
+    assert tuned["ise"] != pytest.approx(base["ise"], rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    "name, fragment",
+    [
+        ("bad malformed TOML", "malformed TOML"),
+        ("bad zero Kd", "Kd"),
+        ("bad CLI option", "--frobnicate"),
+    ],
+)
+def test_bad_input_in_a_real_process(processes, name, fragment):
+    """A sample of the bad inputs through a real process: exit 2, one line, no traceback,
+    no trace file."""
+    directory, proc = processes[name]
+    assert_usage_error(proc.returncode, proc.stderr, fragment)
+    assert not (directory / "x.csv").exists()
+
+
+def test_horizon_with_too_many_steps(processes):
+    """t1 = 1e6 s at dt = 1e-6 s asks for 1e12 steps (a 16 TB trace): a bad input like any
+    other, so it must be refused with exit 2 and one line, not crash in the allocator.
+    (Run in its own process: the failure mode is an out-of-memory error.)"""
+    _, proc = processes["too many steps"]
+    assert_usage_error(proc.returncode, proc.stderr)
+
+
+# --- the matrix of bad inputs (same entry point, in-process) --------------------------------
+
+
+BAD_SCENARIOS = {
+    # unknown names, each message listing the valid choices
+    "unknown plant": (_edit(BASE, "plant.name", "pendulum"), "inverted_pendulum"),
+    "unknown controller": (_edit(BASE, "controller.name", "pd"), "pid_smc"),
+    "unknown solver": (_edit(BASE, "simulation.solver", "rk5"), "tsit5"),
+    "unknown switching": (_edit(BASE, "controller.switching", "sigmoid"), "tanh"),
+    "unknown reference kind": (_edit(BASE, "reference.kind", "ramp"), "sine"),
+    "unknown disturbance kind": (_edit(BASE, "disturbance.kind", "noise"), "pulse"),
+    "unknown mode": (_edit(BASE, "simulation.mode", "realtime"), "sampled"),
+    "unknown objective": (_edit(BASE, "tuning.objective", "mse"), "itae"),
+    # unknown keys and tables
+    "unknown key [plant]": (_edit(BASE, "plant.colour", 1.0), "name"),
+    "unknown key [controller]": (_edit(BASE, "controller.colour", 1.0), "switching"),
+    "unknown key [reference]": (_edit(BASE, "reference.colour", 1.0), "amplitude"),
+    "unknown key [disturbance]": (_edit(BASE, "disturbance.colour", 1.0), "amplitude"),
+    "unknown key [simulation]": (_edit(BASE, "simulation.colour", 1.0), "t1"),
+    "unknown key [tuning]": (_edit(BASE, "tuning.colour", 1.0), "bounds"),
+    "unknown key [robust]": (_edit(BASE, "robust.colour", 1.0), "vary"),
+    "unknown table": (_edit(BASE, "plots.colour", 1.0), "[simulation]"),
+    "unknown plant parameter": (_edit(BASE, "plant.params", {"mass": 1.0}), "mu"),
+    "unknown scale factor": (_edit(BASE, "plant.scale", {"mass": 1.1}), "mu"),
+    "key of another reference kind": (_edit(BASE, "reference.value", 1.0), "amplitude"),
+    # missing keys, tables and gains
+    "missing plant name": (_edit(BASE, "plant.name", None), "'name'"),
+    "missing t1": (_edit(BASE, "simulation.t1", None), "'t1'"),
+    "missing dt": (_edit(BASE, "simulation.dt", None), "'dt'"),
+    "missing table": ({k: v for k, v in BASE.items() if k != "controller"}, "[controller]"),
+    "missing gain": (_edit(BASE, "controller.gains.ksc", None), "ksc"),
+    # gains
+    "infinite gain": (_edit(BASE, "controller.gains.Kp", math.inf), "finite"),
+    "nan gain": (_edit(BASE, "controller.gains.k", math.nan), "finite"),
+    "negative gain": (_edit(BASE, "controller.gains.Ki", -1.0), "Ki"),
+    "zero Kd": (_edit(BASE, "controller.gains.Kd", 0.0), "Kd"),
+    "gain not a number": (_edit(BASE, "controller.gains.Kp", "big"), "Kp"),
+    "gain the controller lacks": (_edit(BASE, "controller.gains.lam", 1.0), "lam"),
+    "pid_smc on the tank": (_edit(TANK, "controller.name", "pid_smc"), "pi_smc"),
+    "tank pid with Kd": (
+        _edit(TANK, "controller", {"name": "pid", "gains": {"Kp": 1.0, "Ki": 1.0, "Kd": 0.8}}),
+        "Kd = 0",
+    ),
+    # controller settings
+    "alpha out of range": (_edit(BASE, "controller.alpha", 3.0), "alpha"),
+    "zero boundary": (_edit(BASE, "controller.boundary", 0.0), "boundary"),
+    "negative u_limit": (_edit(BASE, "controller.u_limit", -1.0), "u_limit"),
+    "motor on a non-cart plant": (_edit(BASE, "plant.motor", True), "motor"),
+    "non-positive scale": (_edit(BASE, "plant.scale", {"mu": 0.0}), "scale"),
+    # time grid
+    "zero t1": (_edit(BASE, "simulation.t1", 0.0), "t1"),
+    "negative t1": (_edit(BASE, "simulation.t1", -1.0), "t1"),
+    "zero dt": (_edit(BASE, "simulation.dt", 0.0), "dt"),
+    "negative dt": (_edit(BASE, "simulation.dt", -0.01), "dt"),
+    "dt above t1": (_edit(BASE, "simulation.dt", 1.0), "exceed"),
+    "t1 not a multiple of dt": (_edit(BASE, "simulation.t1", 0.505), "multiple"),
+    "infinite t1": (_edit(BASE, "simulation.t1", math.inf), "t1"),
+    "sample_time not a multiple": (
+        _edit(_edit(BASE, "simulation.mode", "sampled"), "simulation.sample_time", 0.015),
+        "sample_time",
+    ),
+    "sampled without sample_time": (
+        _edit(_edit(BASE, "simulation.mode", "sampled"), "simulation.sample_time", None),
+        "sample_time",
+    ),
+    "adaptive in sampled mode": (
+        _edit(_edit(BASE, "simulation.mode", "sampled"), "simulation.solver", "adaptive"),
+        "adaptive",
+    ),
+    "pulse narrower than dt": (
+        _edit(BASE, "disturbance", {"kind": "pulse", "area": 1.0, "width": 0.001}),
+        "width",
+    ),
+    # initial state
+    "x0 too short": (_edit(BASE, "simulation.x0", [0.1]), "2 states"),
+    "x0 too long": (_edit(BASE, "simulation.x0", [0.1, 0.0, 0.0]), "x1, x2"),
+    "x0 not numbers": (_edit(BASE, "simulation.x0", ["a", 0.0]), "x0"),
+    "x0 not finite": (_edit(BASE, "simulation.x0", [math.nan, 0.0]), "x0"),
+    # tank: initial level and set-points inside the physical range
+    "tank x0 below 0": (_edit(TANK, "simulation.x0", [-5.0]), "x0"),
+    "tank x0 above H": (_edit(TANK, "simulation.x0", [100.0]), "x0"),
+    "tank set-point below 0": (_edit(TANK, "reference.value", -1.0), "below 0"),
+    "tank set-point above H": (_edit(TANK, "reference.value", 80.0), "70"),
+    "tank set-point not holdable": (_edit(TANK, "reference.value", 10.0), "4.08"),
+    "tank sine not holdable": (
+        _edit(TANK, "reference", {"kind": "sine", "offset": 3.0, "amplitude": 2.0}),
+        "4.08",
+    ),
+    # tuning
+    "tuning bounds reversed": (_edit(BASE, "tuning.bounds", {"Kp": [5.0, 1.0]}), "Kp"),
+    "tuning bound on a missing gain": (_edit(BASE, "tuning.bounds", {"lam": [1.0, 2.0]}), "lam"),
+}
+
+
+def run_main(args, capsys):
+    """``smcjax ARGS`` in-process: ``(exit status, stdout, stderr)``."""
+    try:
+        rc = main(args)
+    except SystemExit as stop:  # argparse usage errors
+        rc = stop.code
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+@pytest.mark.parametrize("case", list(BAD_SCENARIOS))
+def test_bad_scenario(case, tmp_path, capsys):
+    """Every invalid scenario exits 2 with one ``smcjax: error:`` line naming the problem
+    (and, for a fixed set of choices, a valid one), without a traceback or any output."""
+    data, fragment = BAD_SCENARIOS[case]
+    path = write_scenario(tmp_path, data)
+    rc, out, err = run_main(["simulate", str(path), "--out", str(tmp_path / "o.csv")], capsys)
+    assert_usage_error(rc, err, fragment)
+    assert out == ""
+    assert not (tmp_path / "o.csv").exists()
+
+
+BAD_FILES = {
+    "malformed TOML": ("[plant\nname = 1\n", None, "malformed TOML"),
+    "TOML not a table": (
+        "plant = 3\n[controller]\nname = 'none'\n[simulation]\nt1 = 1.0\ndt = 0.1\n",
+        None,
+        "[plant]",
+    ),
+    "missing scenario file": (None, None, "cannot read"),
+    "gains wrong schema": (BASE, {"schema": "smcjax.gains/0", "gains": {"Kp": 1.0}}, "schema"),
+    "gains not JSON": (BASE, "{'Kp': 1}", "not valid JSON"),
+    "gains JSON a list": (BASE, "[1, 2]", "schema"),
+    "gains non-finite": (BASE, '{"schema": "smcjax.gains/1", "gains": {"Kp": NaN}}', "Kp"),
+    "gains infinite": (BASE, '{"schema": "smcjax.gains/1", "gains": {"Kp": Infinity}}', "Kp"),
+    "gains not a number": (BASE, {"schema": GAINS_SCHEMA, "gains": {"Kp": "1"}}, "Kp"),
+    "gains empty": (BASE, {"schema": GAINS_SCHEMA, "gains": {}}, "gains"),
+    "gain the controller lacks": (BASE, {"schema": GAINS_SCHEMA, "gains": {"lam": 1.0}}, "lam"),
+    "gains for another controller": (
+        BASE,
+        {"schema": GAINS_SCHEMA, "controller": "smc", "gains": {"Kp": 1.0}},
+        "smc",
+    ),
+    "gains negative": (BASE, {"schema": GAINS_SCHEMA, "gains": {"Ki": -2.0}}, "Ki"),
+    "gains zero Kd": (BASE, {"schema": GAINS_SCHEMA, "gains": {"Kd": 0.0}}, "Kd"),
+    "missing gains file": (BASE, None, "cannot read"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_FILES))
+def test_bad_files(case, tmp_path, capsys):
+    """Unreadable or invalid scenario and GAINS.json files: exit 2, one line, no traceback."""
+    scenario, gains, fragment = BAD_FILES[case]
+    path = tmp_path / "scenario.toml"
+    if scenario is not None:
+        write_scenario(tmp_path, scenario)
+    args = ["simulate", str(path), "--out", str(tmp_path / "o.csv")]
+    if case == "missing gains file" or gains is not None:
+        gains_path = tmp_path / "GAINS.json"
+        if gains is not None:
+            write_gains(tmp_path, gains)
+        args += ["--gains", str(gains_path)]
+    rc, out, err = run_main(args, capsys)
+    assert_usage_error(rc, err, fragment)
+    assert out == ""
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["simulate", "s.toml", "--out", "o.csv", "--frobnicate"], "--frobnicate"),
+        (["--frobnicate", "simulate", "s.toml", "--out", "o.csv"], "--frobnicate"),
+        (["frobnicate"], "frobnicate"),
+        ([], "command"),
+    ],
+)
+def test_usage_errors(args, fragment, capsys):
+    """argparse usage errors (unknown option or command, missing command): exit 2 and the
+    same one-line ``smcjax: error:`` form."""
+    rc, _, err = run_main(args, capsys)
+    assert_usage_error(rc, err, fragment)
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["simulate", "s.toml", "--out", "o.csv", "--mode", "realtime"], "sampled"),
+        (["simulate", "s.toml"], "--out"),
+    ],
+)
+def test_subcommand_usage_errors(args, fragment, capsys):
+    """Usage errors of the subcommand itself (bad --mode choice, missing --out): exit 2 with
+    one argparse line naming the subcommand (``smcjax simulate: error: ...``)."""
+    rc, _, err = run_main(args, capsys)
+    assert_usage_error(rc, err, fragment, prefix="smcjax simulate: error:")

@@ -1,0 +1,385 @@
+"""Physics of the plant models: conservation laws, equilibria, singularities, the tank's empty
+state, the DC-motor actuator, the Van der Pol equation and parameter scaling."""
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import smcjax as sj
+from smcjax.control import AbstractController, error_signals
+from smcjax.plants import (
+    CartPole,
+    CartPoleParams,
+    ConicalTank,
+    InvertedPendulum,
+    PendulumParams,
+    VanDerPol,
+    VanDerPolParams,
+)
+from smcjax.signals import ConstantReference, NoDisturbance
+
+PROPERTY = settings(max_examples=40, deadline=None, database=None, derandomize=True)
+finite = st.floats(-1e3, 1e3, allow_nan=False)
+angles = st.floats(-2 * math.pi, 2 * math.pi, allow_nan=False)
+
+
+# --- cart-pole conservation laws ----------------------------------------------------------
+
+
+def _free_cart_pole(dt):
+    """u = 0, b = 0, d = 0 from a large swing (theta = 2.5 rad from upright, cart moving)."""
+    data = {
+        "plant": {"name": "cart_pole", "params": {"b": 0.0}},
+        "controller": {"name": "none"},
+        "disturbance": {"kind": "none"},
+        "simulation": {"t1": 3.0, "dt": dt, "x0": [0.0, 0.3, 2.5, 0.0], "solver": "rk4"},
+    }
+    scenario = sj.scenario_from_dict(data)
+    system, params, x0, config = scenario.build()
+    sol = sj.simulate(system, {}, params, x0, config)
+    states = np.asarray(sol.states)
+    energy = np.asarray(CartPole.energy(states, params))
+    momentum = np.asarray(CartPole.momentum(states, params))
+    return (
+        states,
+        np.max(np.abs(energy - energy[0])) / abs(energy[0]),
+        np.max(np.abs(momentum - momentum[0])) / abs(momentum[0]),
+    )
+
+
+@pytest.fixture(scope="module")
+def free_cart_pole():
+    return {dt: _free_cart_pole(dt) for dt in (2e-3, 1e-3)}
+
+
+def test_cart_pole_conserves_energy_and_momentum(free_cart_pole):
+    """Without force, friction or disturbance the cart-pole is a conservative Lagrangian
+    system with a cyclic coordinate x: E and p_x = (M+m) v + m l cos(th) omega are constant
+    (to rk4 accuracy, relative drift < 1e-8 at dt = 1e-3 over 3 s of a large swing)."""
+    states, energy_drift, momentum_drift = free_cart_pole[1e-3]
+    assert np.all(np.isfinite(states))
+    assert np.ptp(states[:, 2]) > 1.0, "the swing must be large"
+    assert energy_drift < 1e-8
+    assert momentum_drift < 1e-8
+
+
+def test_cart_pole_invariant_drift_is_fourth_order(free_cart_pole):
+    """The drift of the invariants is rk4's global error: halving dt divides it by ~2^4."""
+    _, e_coarse, p_coarse = free_cart_pole[2e-3]
+    _, e_fine, p_fine = free_cart_pole[1e-3]
+    assert 3.3 < math.log2(e_coarse / e_fine) < 5.0
+    assert 3.3 < math.log2(p_coarse / p_fine) < 5.0
+
+
+# --- reduced pendulum vs full cart-pole ---------------------------------------------------
+
+_pendulum_rate = jax.jit(lambda x, u, p: InvertedPendulum().dynamics(0.0, x, u, p))
+_cart_pole_rate = jax.jit(lambda x, u, p: CartPole().dynamics(0.0, x, u, p))
+
+
+@PROPERTY
+@given(
+    theta=angles,
+    omega=st.floats(-20, 20),
+    u=st.floats(-50, 50),
+    x=finite,
+    v=st.floats(-20, 20),
+    M=st.floats(0.2, 5.0),
+    m=st.floats(0.01, 1.0),
+    inertia=st.floats(1e-4, 0.05),
+    l=st.floats(0.05, 1.0),
+)
+def test_reduced_pendulum_equals_cart_pole_theta_subsystem(
+    theta, omega, u, x, v, M, m, inertia, l
+):
+    """For b = 0 the cart-pole's theta'' does not depend on the cart's position or velocity,
+    and the 2-state pendulum reproduces it exactly for the same (theta, omega, u)."""
+    pend = PendulumParams(M=M, m=m, I=inertia, l=l)
+    cart = CartPoleParams(M=M, m=m, I=inertia, l=l, b=0.0)
+    reduced = _pendulum_rate(jnp.array([theta, omega]), u, pend)
+    full = _cart_pole_rate(jnp.array([x, v, theta, omega]), u, cart)
+    assert float(reduced[0]) == omega and float(full[2]) == omega
+    np.testing.assert_allclose(float(reduced[1]), float(full[3]), rtol=1e-12, atol=1e-12)
+
+
+def test_reduced_pendulum_matches_thesis_formula():
+    """theta'' = [(M+m) m g l sin th - m^2 l^2 th'^2 sin th cos th - m l cos th u] / D with
+    D = (M+m)(I+ml^2) - m^2 l^2 cos^2 th (theta from upright), at a few hand-picked points."""
+    p = PendulumParams()
+    M, m, I, l, g = p.M, p.m, p.I, p.l, p.g
+    for theta, omega, u in [(0.3, -1.2, 4.0), (2.0, 3.0, -7.5), (-1.0, 0.5, 0.0), (3.1, 0.0, 1.0)]:
+        s, c = math.sin(theta), math.cos(theta)
+        D = (M + m) * (I + m * l**2) - (m * l * c) ** 2
+        expected = ((M + m) * m * g * l * s - (m * l * omega) ** 2 * s * c - m * l * c * u) / D
+        got = float(_pendulum_rate(jnp.array([theta, omega]), u, p)[1])
+        assert got == pytest.approx(expected, rel=1e-13, abs=1e-13)
+
+
+# --- pendulum equilibria ------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def free_pendulum():
+    """Two free (u = 0) rollouts: a tiny tilt from upright and a 0.1 rad tilt from hanging."""
+    data = {
+        "plant": {"name": "inverted_pendulum"},
+        "controller": {"name": "none"},
+        "simulation": {"t1": 2.0, "dt": 1e-3, "x0": [1e-6, 0.0]},
+    }
+    scenario = sj.scenario_from_dict(data)
+    system, params, _, config = scenario.build()
+    upright = sj.simulate(system, {}, params, [1e-6, 0.0], config)
+    hanging = sj.simulate(system, {}, params, [math.pi - 0.1, 0.0], config)
+    return params, upright, hanging
+
+
+def test_upright_is_unstable(free_pendulum):
+    """theta = 0 is a saddle: a 1e-6 rad tilt grows like cosh(lambda t) with
+    lambda^2 = (M+m) m g l / ((M+m)(I+ml^2) - m^2 l^2), the linearisation at the top."""
+    p, sol, _ = free_pendulum
+    D0 = (p.M + p.m) * (p.I + p.m * p.l**2) - (p.m * p.l) ** 2
+    lam = math.sqrt((p.M + p.m) * p.m * p.g * p.l / D0)
+    ts, theta = np.asarray(sol.ts), np.asarray(sol.states)[:, 0]
+    i = int(np.searchsorted(ts, 1.0))  # still linear: theta ~ 1e-4
+    assert theta[i] == pytest.approx(1e-6 * math.cosh(lam * ts[i]), rel=1e-4)
+    assert theta[-1] > 1e3 * 1e-6, "the perturbation must grow"
+
+
+def test_hanging_is_stable(free_pendulum):
+    """theta = pi is a centre: from pi - 0.1 the pendulum oscillates about pi within the
+    initial amplitude, and the reduced model's first integral
+    E = D(th) omega^2 / (2 (M+m)) + m g l cos th (the cart-pole energy at fixed momentum)
+    stays constant."""
+    p, _, sol = free_pendulum
+    theta, omega = np.asarray(sol.states).T
+    offset = theta - math.pi
+    assert np.max(np.abs(offset)) <= 0.1 + 1e-9
+    assert np.any(offset > 0.09) and np.any(offset < -0.09), "it must swing to both sides"
+    D = (p.M + p.m) * (p.I + p.m * p.l**2) - (p.m * p.l * np.cos(theta)) ** 2
+    energy = D * omega**2 / (2 * (p.M + p.m)) + p.m * p.g * p.l * np.cos(theta)
+    assert np.max(np.abs(energy - energy[0])) < 1e-10 * abs(energy[0])
+
+
+@pytest.mark.parametrize("theta", [math.pi / 2, -math.pi / 2])
+def test_pendulum_input_gain_vanishes_at_horizontal(theta):
+    """G = -m l cos(th) / D is zero with the pendulum horizontal (the cart cannot torque it);
+    ``invert`` then divides by g_min with G's sign and stays finite."""
+    plant, p = InvertedPendulum(), PendulumParams()
+    x = jnp.array([theta, 0.7])
+    F, G = plant.affine_terms(x, p)
+    assert abs(float(G)) < 1e-15
+    for target in (0.0, 5.0, -300.0):
+        u = float(plant.invert(x, target, p))
+        assert math.isfinite(u)
+        assert abs(u) == pytest.approx(abs(target - float(F)) / p.g_min, rel=1e-12)
+    # Just off the singularity the exact inverse is used again.
+    x_off = jnp.array([theta - 0.3, 0.7])
+    F, G = plant.affine_terms(x_off, p)
+    assert float(plant.invert(x_off, 1.0, p)) == pytest.approx((1.0 - float(F)) / float(G))
+
+
+# --- affine form of every plant -----------------------------------------------------------
+
+
+@PROPERTY
+@given(
+    plant_name=st.sampled_from(["inverted_pendulum", "cart_pole", "van_der_pol"]),
+    state=st.lists(st.floats(-3, 3), min_size=4, max_size=4),
+    u=st.floats(-20, 20),
+    d=st.floats(-5, 5),
+)
+def test_affine_terms_reproduce_dynamics(plant_name, state, u, d):
+    """y^(r) = F + G u + d (3.4): the affine terms the laws invert are the dynamics' own."""
+    plant = {
+        "inverted_pendulum": InvertedPendulum(),
+        "cart_pole": CartPole(),
+        "van_der_pol": VanDerPol(),
+    }[plant_name]
+    p = plant.default_params()
+    x = jnp.asarray(state[: len(plant.state_names)])
+    p = jax.tree.map(jnp.asarray, p)
+    rate = _AFFINE_CHECK(plant, x, jnp.asarray(u), p, jnp.asarray(d))
+    np.testing.assert_allclose(rate[0], rate[1], rtol=1e-12, atol=1e-12)
+
+
+@eqx.filter_jit
+def _AFFINE_CHECK(plant, x, u, p, d):
+    F, G = plant.affine_terms(x, p)
+    index = {"inverted_pendulum": 1, "cart_pole": 3, "van_der_pol": 1}[plant.name]
+    return jnp.stack([plant.dynamics(0.0, x, u, p, d)[index], F + G * u + d])
+
+
+# --- conical tank ---------------------------------------------------------------------------
+
+_tank = ConicalTank()
+
+
+@PROPERTY
+@given(h=st.floats(0.0, 70.0), R=st.floats(5.0, 30.0), H=st.floats(20.0, 120.0))
+def test_tank_volume_level_round_trip(h, R, H):
+    """V = pi R^2 h^3 / (3 H^2) is a bijection of [0, H]: to_display(to_state(h)) = h, and
+    to_state is that formula (to 1e-300 absolute: XLA flushes subnormal volumes to 0)."""
+    p = _tank.default_params()._replace(R=R, H=H)
+    V = _tank.to_state(jnp.array([h]), p)
+    assert float(V[0]) == pytest.approx(math.pi * R**2 * h**3 / (3 * H**2), rel=1e-13, abs=1e-300)
+    assert float(_tank.to_display(V, p)[0]) == pytest.approx(h, rel=1e-12, abs=1e-12)
+
+
+def _tank_rate(V, u, p):
+    return _tank.dynamics(0.0, jnp.stack([V]), u, p, 0.0)[0]
+
+
+_tank_rate_jit = jax.jit(_tank_rate)
+_tank_grad_u = jax.jit(jax.grad(_tank_rate, argnums=1))
+_tank_grad_V = jax.jit(jax.grad(_tank_rate, argnums=0))
+
+
+@pytest.mark.parametrize("V", [0.0, 1e-9, 250.0])
+def test_tank_dynamics_and_gradients_finite_down_to_empty(V):
+    """The volume form V' = F_in - k sqrt(h) is regular at an empty tank (unlike (5.7)):
+    the rate and its derivatives with respect to u and V are finite at V = 0 and V > 0."""
+    p = _tank.default_params()
+    V = jnp.asarray(V)
+    for u in (0.0, 30.0):
+        assert math.isfinite(float(_tank_rate_jit(V, u, p)))
+        assert math.isfinite(float(_tank_grad_u(V, jnp.asarray(u), p)))
+        assert math.isfinite(float(_tank_grad_V(V, jnp.asarray(u), p)))
+    # Inside the pump's range the inflow enters the volume balance one-to-one.
+    assert float(_tank_grad_u(V, jnp.asarray(30.0), p)) == 1.0
+    # The law's inverse u = A(h) y'* + k sqrt(h) is finite everywhere, 0 at an empty tank.
+    u = _tank.invert(jnp.array([V]), 0.5, p)
+    assert math.isfinite(float(u))
+    if float(V) == 0.0:
+        assert float(_tank_rate_jit(V, 0.0, p)) == 0.0 and float(u) == 0.0
+
+
+class ConstantInflow(AbstractController):
+    """Open loop with a constant pump command u = u0 (a test-only controller)."""
+
+    name = "constant_inflow"
+    gain_names = ("u0",)
+    relative_degrees = (1, 2)
+
+    def surface(self, sig, integral, gains):
+        return sig.e
+
+    def control(self, t, x, integral, gains, plant, params, reference):
+        sig = error_signals(t, x, plant, params, reference)
+        return gains["u0"] + 0.0 * sig.e, sig.e
+
+
+# (inflow u0 [cm^3/s], initial level [cm]): an empty tank without inflow, then inflows from
+# 2 cm whose steady levels span the pump's range (the last one beyond F_in_max).
+TANK_RUNS = np.array([[0.0, 0.0], [55.0, 2.0], [80.0, 2.0], [100.0, 2.0], [500.0, 2.0]])
+
+
+@pytest.fixture(scope="module")
+def open_loop_tank():
+    """Traced 40 s open-loop rollouts of the tank under constant inflows (one vmapped call)."""
+    p = _tank.default_params()
+    system = sj.ClosedLoop(_tank, ConstantInflow(), ConstantReference(0.0), NoDisturbance())
+    config = sj.SimulationConfig(t1=40.0, dt=0.01)
+    runs = jnp.asarray(TANK_RUNS)
+    sols = jax.jit(jax.vmap(lambda run: sj.rollout(system, {"u0": run[0]}, p, run[1:], config)))(
+        runs
+    )
+    return p, sols
+
+
+def test_empty_tank_stays_empty(open_loop_tank):
+    """With no inflow an empty tank stays at h = 0 (no negative or NaN level appears)."""
+    _, sols = open_loop_tank
+    assert not bool(sols.diverged[0])
+    assert np.all(np.asarray(sols.states[0]) == 0.0)
+    assert np.all(np.asarray(sols.u[0]) == 0.0)
+
+
+def test_tank_steady_level_under_constant_inflow(open_loop_tank):
+    """A constant inflow u settles where it equals the outflow k sqrt(h): h = (u/k)^2, and a
+    command above F_in_max is limited by the pump to (F_in_max/k)^2 = 4.08 cm."""
+    p, sols = open_loop_tank
+    final = np.asarray(sols.states)[1:, -1, 0]
+    expected = (np.minimum(TANK_RUNS[1:, 0], p.F_in_max) / p.discharge) ** 2
+    np.testing.assert_allclose(final, expected, rtol=1e-8)
+    assert expected[-1] == pytest.approx(4.0812, abs=1e-4)
+    assert np.max(np.asarray(sols.u)[-1]) == pytest.approx(p.F_in_max, rel=1e-15)
+
+
+# --- DC-motor actuator --------------------------------------------------------------------
+
+
+@PROPERTY
+@given(state=st.lists(st.floats(-3, 3), min_size=4, max_size=4), volts=st.floats(-12, 12))
+def test_motor_force_law(state, volts):
+    """With ``motor=True`` u is the motor voltage and the cart force is
+    F = alpha (V - Km Kg v / r_m), alpha = eta_g Kg eta_m Kt / (R_m r_m), with the documented
+    IP02 constants Kt = Km = 0.00767, Kg = 3.71, r_m = 6.35e-3 m, R_m = 2.6 Ohm, eta = 1."""
+    Kt = Km = 0.00767
+    Kg, r_m, R_m = 3.71, 6.35e-3, 2.6
+    alpha = Kg * Kt / (R_m * r_m)
+    x = jnp.asarray(state)
+    force = alpha * (volts - Km * Kg * state[1] / r_m)
+    rates = _MOTOR_CHECK(x, volts, force)
+    np.testing.assert_allclose(rates[0], rates[1], rtol=1e-11, atol=1e-9)
+    np.testing.assert_allclose(rates[2], rates[0][3], rtol=1e-11, atol=1e-9)
+
+
+@jax.jit
+def _MOTOR_CHECK(x, volts, force):
+    p = CartPoleParams()
+    motor = CartPole(motor=True)
+    with_motor = motor.dynamics(0.0, x, volts, p)
+    with_force = CartPole().dynamics(0.0, x, force, p)
+    F, G = motor.affine_terms(x, p)
+    return with_motor, with_force, F + G * volts
+
+
+# --- Van der Pol --------------------------------------------------------------------------
+
+
+@PROPERTY
+@given(
+    x1=st.floats(-5, 5),
+    x2=st.floats(-5, 5),
+    u=st.floats(-50, 50),
+    d=st.floats(-10, 10),
+    a=st.floats(0.1, 5),
+    mu=st.floats(0.0, 5),
+    b=st.floats(0.1, 3),
+)
+def test_van_der_pol_equation(x1, x2, u, d, a, mu, b):
+    """(2.47): x1' = x2, x2' = -a x1 + mu (1 - x1^2) x2 + b u, plus the disturbance."""
+    rate = _VDP_RATE(jnp.array([x1, x2]), u, VanDerPolParams(a=a, mu=mu, b=b), d)
+    assert float(rate[0]) == x2
+    expected = -a * x1 + mu * (1 - x1**2) * x2 + b * u + d
+    assert float(rate[1]) == pytest.approx(expected, rel=1e-12, abs=1e-10)
+
+
+_VDP_RATE = jax.jit(lambda x, u, p, d: VanDerPol().dynamics(0.0, x, u, p, d))
+
+
+# --- scenario parameters ------------------------------------------------------------------
+
+
+def test_plant_scale_multiplies_parameters():
+    """``[plant] scale = {m = 1.1}`` multiplies the (possibly overridden) parameter: the
+    mismatched true plant of a robustness study; ``build(scale=...)`` composes with it."""
+    base = {
+        "plant": {"name": "inverted_pendulum", "scale": {"m": 1.1}},
+        "controller": {"name": "none"},
+        "simulation": {"t1": 0.1, "dt": 0.01},
+    }
+    _, params, _, _ = sj.scenario_from_dict(base).build()
+    assert params.m == pytest.approx(0.1 * 1.1, rel=1e-15)
+    assert params.M == 1.0 and params.l == 0.3
+    base["plant"]["params"] = {"m": 0.2}
+    scenario = sj.scenario_from_dict(base)
+    assert scenario.build()[1].m == pytest.approx(0.22, rel=1e-15)
+    scaled = scenario.build(scale={"l": 2.0})[1]
+    assert scaled.m == pytest.approx(0.22, rel=1e-15) and scaled.l == pytest.approx(0.6)
