@@ -27,6 +27,8 @@ _LAZY = {
     "scenario_from_dict": "._scenario",
     "tune": "._tune",
     "TuneResult": "._tune",
+    "refine": "._refine",
+    "RefineResult": "._refine",
     "plants": ".plants",
     "control": ".control",
     "sliding": ".sliding",
@@ -45,6 +47,8 @@ if TYPE_CHECKING:
     from ._cost import objective_value as objective_value
     from ._cost import swarm_cost as swarm_cost
     from ._metrics import METRIC_NAMES as METRIC_NAMES
+    from ._refine import RefineResult as RefineResult
+    from ._refine import refine as refine
     from ._scenario import Scenario as Scenario
     from ._scenario import load_scenario as load_scenario
     from ._scenario import scenario_from_dict as scenario_from_dict

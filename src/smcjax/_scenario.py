@@ -400,6 +400,12 @@ def _parse_simulation(table: dict, plant: PlantSpec) -> SimulationSpec:
             f"{len(plant_obj.state_names)} states ({', '.join(plant_obj.state_names)})"
         )
     x0 = tuple(_number(v, "simulation.x0") for v in x0)
+    if plant.name == "conical_tank":
+        height = plant.parameters().H
+        if not 0.0 <= x0[0] <= height:
+            raise ConfigError(
+                f"simulation.x0: the tank's initial level {x0[0]} cm must be in [0, {height}] cm"
+            )
     solver = _choice(table.get("solver", "rk4"), SOLVERS, "solver")
     mode = _choice(table.get("mode", "continuous"), MODES, "mode")
     sample_time = table.get("sample_time")
@@ -516,7 +522,9 @@ def scenario_from_dict(data: dict, source: str | None = None) -> Scenario:
     _check_pulse_width(disturbance, simulation.dt)
     _check_feasible_reference(plant, reference)
     tuning = _parse_tuning(_table(data, "tuning"), controller)
-    robust = _table(data, "robust")
+    from ._robust import parse_robust
+
+    robust = parse_robust(_table(data, "robust"), plant, simulation)
     return Scenario(plant, controller, reference, disturbance, simulation, tuning, robust, source)
 
 

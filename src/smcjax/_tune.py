@@ -25,6 +25,7 @@ import numpy as np
 from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._cost import make_cost
 from ._errors import ConfigError
+from ._sharding import shard_batch
 from ._version import __version__
 from .optim import MPSO, PSO, Bounds, state_from_dict, state_to_dict
 
@@ -190,6 +191,7 @@ def tune(
     checkpoint_every: int = 10,
     progress: Callable[[int, float, float], None] | None = None,
     cost_fn=None,
+    devices: int = 1,
 ) -> TuneResult:
     """Tune the scenario's ``[tuning]`` gains with MPSO (2.33)-(2.35) or PSO (2.31)-(2.32).
 
@@ -212,6 +214,9 @@ def tune(
     cost_fn : callable, optional
         ``f(vector) -> cost`` replacing the scenario's nominal cost (robust tuning passes an
         aggregate over a scenario grid here).
+    devices : int
+        Shard the swarm's rollouts over this many JAX devices (``particles`` must be a
+        multiple of it); the result equals the single-device one (``smcjax._sharding``).
 
     Raises
     ------
@@ -221,7 +226,7 @@ def tune(
     names, bounds = search_bounds(scenario)
     optimizer = make_optimizer(algorithm, bounds, particles, subswarms, iterations, random_factors)
     cost_fn = cost_fn or make_cost(scenario, names)
-    batch_cost = jax.vmap(cost_fn)
+    batch_cost = shard_batch(jax.vmap(cost_fn), devices, particles, "particles")
     key_init, key_iterations = jax.random.split(jax.random.PRNGKey(seed))
 
     def run_chunk(state, length):

@@ -1,19 +1,159 @@
 """Matplotlib figures for responses, errors, control, sliding phase portraits, convergence
-curves and metric tables. Used by the CLI, ``smcjax reproduce`` and the notebooks."""
+curves and metric tables. Used by the CLI, ``smcjax reproduce`` and the notebooks.
 
+Every function takes rollouts by duck typing: anything with ``ts``, ``states``, ``u``, ``e``,
+``s`` and ``reference`` arrays (a :class:`smcjax.Solution`, or the NumPy runs of
+``smcjax reproduce``). Each returns the figure and, given ``path``, writes it as a PNG and
+closes it.
+
+The non-interactive Agg backend is selected unless ``MPLBACKEND`` names one (Jupyter's
+kernel does, so figures show inline in notebooks).
+"""
+
+import os
 from pathlib import Path
 
 import matplotlib
 
-matplotlib.use("Agg")
+if "MPLBACKEND" not in os.environ:
+    matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-OUTPUT_UNITS = {"theta": "rad", "x1": "", "h": "cm", "x": "m"}
+DPI = 100
+STATE_UNITS = {
+    "theta": "rad",
+    "omega": "rad/s",
+    "x": "m",
+    "v": "m/s",
+    "h": "cm",
+    "x1": "",
+    "x2": "1/s",
+}
+# Units of the control input u, keyed by the plant's output column.
+CONTROL_UNITS = {"theta": "N", "h": "cm^3/s", "x1": ""}
 
 
 def _output_column(state_names):
     return "h" if "h" in state_names else ("theta" if "theta" in state_names else state_names[0])
+
+
+def _with_unit(text, unit):
+    return f"{text} [{unit}]" if unit else text
+
+
+def _save(fig, path, **savefig):
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=DPI, **savefig)
+        plt.close(fig)
+    return fig
+
+
+def _as_list(solutions):
+    return list(solutions) if isinstance(solutions, list | tuple) else [solutions]
+
+
+def _signal(sol, name, state_names):
+    """The time series and axis label of one named signal of a rollout."""
+    column = _output_column(state_names)
+    unit = STATE_UNITS.get(column, "")
+    if name == "output":
+        index = list(state_names).index(column)
+        return np.asarray(sol.states)[:, index], _with_unit(f"output {column}", unit)
+    if name == "error":
+        return np.asarray(sol.e), _with_unit("error e = y_d - y", unit)
+    if name == "control":
+        return np.asarray(sol.u), _with_unit("control u", CONTROL_UNITS.get(column, ""))
+    if name == "surface":
+        return np.asarray(sol.s), "sliding variable s"
+    if name in state_names:
+        index = list(state_names).index(name)
+        return np.asarray(sol.states)[:, index], _with_unit(name, STATE_UNITS.get(name, ""))
+    valid = ", ".join(("output", "error", "control", "surface", *state_names))
+    raise ValueError(f"unknown signal {name!r}; valid: {valid}")
+
+
+def plot_signals(
+    solutions,
+    state_names,
+    signals=("output", "error", "control"),
+    path=None,
+    *,
+    labels=None,
+    title=None,
+    zoom=None,
+    events=(),
+):
+    """Stacked time plots of named signals of one or several rollouts.
+
+    Parameters
+    ----------
+    solutions : rollout or list of rollouts
+    state_names : the plant's state names (they pick the output column and the units)
+    signals : names among ``output`` (drawn with the reference y_d), ``error``, ``control``,
+        ``surface`` and the plant's state names, one panel each
+    path : PNG to write (the figure is returned either way)
+    labels : legend labels, one per rollout
+    title : figure title
+    zoom : optional (t_start, t_end) for the time axis; the y axes follow the visible data
+    events : (time, text) pairs drawn as labelled vertical lines (e.g. a pulse or a leak)
+    """
+    solutions = _as_list(solutions)
+    labels = list(labels) if labels else [None] * len(solutions)
+    fig, axes = plt.subplots(
+        len(signals), 1, figsize=(8, 2.3 * len(signals) + 0.9), sharex=True, squeeze=False
+    )
+    axes = axes[:, 0]
+    for ax, name in zip(axes, signals, strict=True):
+        for sol, label in zip(solutions, labels, strict=True):
+            values, ylabel = _signal(sol, name, state_names)
+            ax.plot(np.asarray(sol.ts), values, label=label, lw=1.2)
+        if name == "output":
+            ax.plot(
+                np.asarray(solutions[0].ts),
+                np.asarray(solutions[0].reference),
+                "k--",
+                lw=1,
+                label="reference y_d",
+            )
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+        for time, text in events:
+            ax.axvline(time, color="0.4", ls=":", lw=1)
+            if ax is axes[0]:
+                ax.annotate(
+                    text,
+                    (time, 1.0),
+                    xycoords=("data", "axes fraction"),
+                    fontsize=8,
+                    ha="left",
+                    va="bottom",
+                )
+        if zoom:
+            _zoom(ax, zoom)
+    axes[-1].set_xlabel("time t [s]")
+    if any(label is not None for label in labels) or "output" in signals:
+        axes[0].legend(loc="best", fontsize=8)
+    fig.suptitle(title or "closed-loop response")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _zoom(ax, window):
+    """Limit the time axis to ``window`` and fit the y axis to the lines inside it."""
+    ax.set_xlim(*window)
+    low, high = np.inf, -np.inf
+    for line in ax.get_lines():
+        x, y = (np.asarray(v, dtype=float) for v in line.get_data())
+        if x.size < 2:
+            continue
+        inside = (x >= window[0]) & (x <= window[1]) & np.isfinite(y)
+        if inside.any():
+            low, high = min(low, y[inside].min()), max(high, y[inside].max())
+    if np.isfinite(low) and np.isfinite(high):
+        pad = 0.05 * (high - low) or 0.05 * max(abs(high), 1e-12)
+        ax.set_ylim(low - pad, high + pad)
 
 
 def plot_response(solutions, state_names, path=None, *, labels=None, title=None, zoom=None):
@@ -27,43 +167,74 @@ def plot_response(solutions, state_names, path=None, *, labels=None, title=None,
     labels : legend labels, one per solution
     zoom : optional (t_start, t_end) for the time axis
     """
-    if not isinstance(solutions, list | tuple):
-        solutions = [solutions]
-    labels = labels or [None] * len(solutions)
-    column = _output_column(state_names)
-    index = list(state_names).index(column)
-    unit = OUTPUT_UNITS.get(column, "")
-    unit_text = f" [{unit}]" if unit else ""
-    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    for sol, label in zip(solutions, labels, strict=True):
-        ts = np.asarray(sol.ts)
-        axes[0].plot(ts, np.asarray(sol.states)[:, index], label=label)
-        axes[1].plot(ts, np.asarray(sol.e), label=label)
-        axes[2].plot(ts, np.asarray(sol.u), label=label)
-    axes[0].plot(
-        np.asarray(solutions[0].ts), np.asarray(solutions[0].reference), "k--", lw=1, label="y_d"
+    return plot_signals(
+        solutions,
+        state_names,
+        ("output", "error", "control"),
+        path,
+        labels=labels,
+        title=title,
+        zoom=zoom,
     )
-    axes[0].set_ylabel(f"{column}{unit_text}")
-    axes[1].set_ylabel(f"error e = y_d - y{unit_text}")
-    axes[2].set_ylabel("control u")
-    axes[2].set_xlabel("time t [s]")
-    for ax in axes:
+
+
+def surface_rate(solution):
+    """s' along a rollout by central differences of the sampled s (one-sided at the ends)."""
+    s = np.asarray(solution.s, dtype=float)
+    ts = np.asarray(solution.ts, dtype=float)
+    return np.gradient(s, ts)
+
+
+def plot_phase_portrait(solutions, path=None, *, labels=None, boundaries=None, title=None):
+    """The sliding variable's phase portrait (s, s'), one panel per rollout.
+
+    The boundary layer |s| <= phi is shaded grey; outside it, the quadrants where
+    s s' > 0 (V = s^2/2 growing, the Lyapunov condition (3.20)-(3.29) violated) are shaded red.
+
+    Parameters
+    ----------
+    solutions : rollout or list of rollouts
+    labels : panel titles, one per rollout
+    boundaries : the boundary-layer half-width phi of each rollout's law (None: no layer)
+    """
+    solutions = _as_list(solutions)
+    labels = list(labels) if labels else [None] * len(solutions)
+    boundaries = list(boundaries) if boundaries else [None] * len(solutions)
+    columns = min(3, len(solutions))
+    rows = -(-len(solutions) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.6 * rows), squeeze=False)
+    for ax in axes.flat[len(solutions) :]:
+        ax.axis("off")
+    for ax, sol, label, phi in zip(axes.flat, solutions, labels, boundaries, strict=False):
+        s, ds = np.asarray(sol.s, dtype=float), surface_rate(sol)
+        finite = np.isfinite(s) & np.isfinite(ds)
+        ax.plot(s[finite], ds[finite], lw=1)
+        ax.plot(s[finite][:1], ds[finite][:1], "o", color="C1", label="start")
+        reach = max(np.max(np.abs(s[finite]), initial=0.0), 1e-12) * 1.05
+        rate = max(np.max(np.abs(ds[finite]), initial=0.0), 1e-12) * 1.05
+        ax.set_xlim(-reach, reach)
+        ax.set_ylim(-rate, rate)
+        inner = phi if phi is not None else 0.0
+        ax.fill_between([inner, reach], 0, rate, color="red", alpha=0.08, lw=0)
+        ax.fill_between([-reach, -inner], -rate, 0, color="red", alpha=0.08, lw=0)
+        if phi is not None:
+            ax.axvspan(-phi, phi, color="0.5", alpha=0.25, lw=0, label=f"|s| <= phi = {phi:g}")
+        ax.axhline(0, color="0.3", lw=0.6)
+        ax.axvline(0, color="0.3", lw=0.6)
+        ax.set_xlabel("sliding variable s")
+        ax.set_ylabel("s' [s per second]")
+        ax.set_title(label or "phase portrait", fontsize=9)
         ax.grid(True, alpha=0.3)
-        if zoom:
-            ax.set_xlim(*zoom)
-    axes[0].legend(loc="best")
-    fig.suptitle(title or "closed-loop response")
+        ax.legend(loc="lower left", fontsize=7)
+    fig.suptitle(title or "sliding phase portraits (red: s s' > 0)")
     fig.tight_layout()
-    if path:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-    return fig
+    return _save(fig, path)
 
 
 def plot_convergence(histories, path=None, *, labels=None, title=None, ylabel="best cost"):
     """Best cost per iteration; ``histories`` is a list of (iterations,) or (seeds, iterations)
-    arrays: a 2-D array is drawn as its median with the min-max band."""
+    arrays: a 2-D array is drawn as its median with the interquartile band (dark) and the
+    min-max band (light)."""
     fig, ax = plt.subplots(figsize=(7, 4.5))
     labels = labels or [None] * len(histories)
     for hist, label in zip(histories, labels, strict=True):
@@ -74,9 +245,10 @@ def plot_convergence(histories, path=None, *, labels=None, title=None, ylabel="b
             it = np.arange(1, hist.shape[1] + 1)
             median = np.median(hist, axis=0)
             (line,) = ax.plot(it, median, label=label)
-            ax.fill_between(
-                it, hist.min(axis=0), hist.max(axis=0), alpha=0.2, color=line.get_color()
-            )
+            color = line.get_color()
+            ax.fill_between(it, hist.min(axis=0), hist.max(axis=0), alpha=0.12, color=color)
+            q25, q75 = np.percentile(hist, [25, 75], axis=0)
+            ax.fill_between(it, q25, q75, alpha=0.3, color=color)
     ax.set_yscale("log")
     ax.set_xlabel("iteration")
     ax.set_ylabel(ylabel)
@@ -85,8 +257,43 @@ def plot_convergence(histories, path=None, *, labels=None, title=None, ylabel="b
     if any(labels):
         ax.legend()
     fig.tight_layout()
-    if path:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-    return fig
+    return _save(fig, path)
+
+
+def format_cell(value) -> str:
+    """A table cell: numbers to 4 significant digits, NaN/None as a dash, bools as yes/no."""
+    if value is None:
+        return "—"
+    if isinstance(value, bool | np.bool_):
+        return "yes" if value else "no"
+    if isinstance(value, int | np.integer):
+        return str(int(value))
+    if isinstance(value, float | np.floating):
+        if not np.isfinite(value):
+            return "—" if np.isnan(value) else ("inf" if value > 0 else "-inf")
+        return f"{value:.4g}"
+    return str(value)
+
+
+def plot_metric_table(columns, rows, path=None, *, title=None):
+    """A table of metrics as a figure (the thesis's tables beside smcjax's numbers).
+
+    Parameters
+    ----------
+    columns : header strings
+    rows : sequences of cells (numbers, strings, bools, None), one per row
+    """
+    cells = [[format_cell(v) for v in row] for row in rows]
+    width = max(6.0, 1.25 * len(columns))
+    fig, ax = plt.subplots(figsize=(width, 0.3 * (len(rows) + 1) + 0.5))
+    ax.axis("off")
+    table = ax.table(cellText=cells, colLabels=list(columns), loc="center", cellLoc="center")
+    table.auto_set_font_size(False)
+    table.set_fontsize(8)
+    table.scale(1.0, 1.3)
+    for (row, _), cell in table.get_celld().items():
+        if row == 0:
+            cell.set_facecolor("0.88")
+            cell.set_text_props(weight="bold")
+    ax.set_title(title or "metrics", fontsize=10)
+    return _save(fig, path, bbox_inches="tight", pad_inches=0.15)

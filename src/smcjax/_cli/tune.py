@@ -29,6 +29,10 @@ def register(sub) -> None:
     p.add_argument("--checkpoint-every", type=int, default=10, help="iterations (default 10)")
     p.add_argument("--resume", action="store_true", help="continue from --checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument(
+        "--robust", action="store_true", help="tune the [robust] aggregate of the scenario"
+    )
+    p.add_argument("--devices", type=int, default=1, help="shard the swarm over N JAX devices")
     p.set_defaults(func=run)
 
 
@@ -41,6 +45,11 @@ def run(args: argparse.Namespace) -> int:
     if args.checkpoint_every < 1:
         raise ConfigError(f"--checkpoint-every must be at least 1, got {args.checkpoint_every}")
     scenario = load_scenario(args.scenario)
+    cost_fn = None
+    if args.robust:
+        from .._robust import format_robust_report, robust_cost, robust_report
+
+        cost_fn = robust_cost(scenario)
     progress = None if args.quiet else ProgressLine(args.iterations)
     try:
         result = tune(
@@ -55,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
             resume=args.resume,
             checkpoint_every=args.checkpoint_every,
             progress=progress,
+            cost_fn=cost_fn,
+            devices=args.devices,
         )
     except KeyboardInterrupt:
         if args.checkpoint:
@@ -67,7 +78,10 @@ def run(args: argparse.Namespace) -> int:
         else:
             print("\nsmcjax: interrupted (no --checkpoint was given)", file=sys.stderr)
         return 130
-    dump_json(result.to_json(), args.out)
+    document = result.to_json()
+    if args.robust:
+        document["robust"] = robust_report(scenario, result.gains)
+    dump_json(document, args.out)
     if args.plot:
         from ..plot import plot_convergence
 
@@ -84,7 +98,10 @@ def run(args: argparse.Namespace) -> int:
     )
     for name, value in result.gains.items():
         print(f"  {name:<6} {value:.8g}")
-    print(f"  cost ({scenario.tuning.objective}) {result.cost:.8g}")
+    what = f"[robust] {scenario.robust['aggregate']} " if args.robust else ""
+    print(f"  cost ({what}{scenario.tuning.objective}) {result.cost:.8g}")
+    if args.robust:
+        print(format_robust_report(document["robust"]))
     t = result.timing
     print(
         f"  compile {t['compile_s']:.2f} s, run {t['run_s']:.2f} s, "

@@ -1,0 +1,114 @@
+"""``smcjax refine``: gradient refinement of a GAINS.json file's gains."""
+
+import argparse
+import dataclasses
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "refine",
+        help="refine tuned gains by gradient steps through the rollout (optax)",
+        description="Follow the gradient of the tuner's objective, taken through the "
+        "closed-loop rollout, from the gains of GAINS.json, keeping them inside the "
+        "[tuning] bounds. The result never costs more than the start.",
+    )
+    p.add_argument("gains", help="GAINS.json from `smcjax tune` (schema smcjax.gains/1)")
+    p.add_argument("--out", required=True, help="REFINED.json to write")
+    p.add_argument("--steps", type=int, default=200, help="optimiser steps (default 200)")
+    p.add_argument(
+        "--optimizer", default="adam", help="adam (default), adamw, nadam, rmsprop, sgd, lbfgs"
+    )
+    p.add_argument("--lr", type=float, help="learning rate (default: per optimiser)")
+    p.add_argument(
+        "--clip-norm", type=float, default=1.0, help="gradient clipping norm (default 1.0)"
+    )
+    p.add_argument(
+        "--gradient",
+        default="forward",
+        help="forward (default) or reverse mode; the same derivative either way",
+    )
+    p.add_argument(
+        "--robust", action="store_true", help="refine the [robust] aggregate of the scenario"
+    )
+    p.add_argument(
+        "--devices",
+        type=int,
+        default=1,
+        help="shard the --robust grid's parameter variants over N JAX devices",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from .._errors import ConfigError
+    from .._refine import refine, surrogate_scenario
+    from .._robust import format_robust_report, robust_cost, robust_report
+    from .._scenario import scenario_from_dict
+    from .._sharding import device_mesh
+    from ._output import dump_json
+    from .simulate import load_gains_file
+
+    document = load_gains_file(args.gains)
+    if args.devices > 1 and not args.robust:
+        raise ConfigError(
+            "--devices shards the --robust grid; a nominal refinement has one rollout per "
+            "step (use --devices 1)"
+        )
+    device_mesh(args.devices)
+    cost_fn = surrogate_fn = None
+    if args.robust:
+        if not isinstance(document.get("scenario"), dict):
+            raise ConfigError(f"gains file {args.gains!r} has no 'scenario' to refine on")
+        scenario = scenario_from_dict(document["scenario"]).replace(gains=document["gains"])
+        cost_fn = robust_cost(scenario, devices=args.devices)
+        smooth = surrogate_scenario(scenario)
+        if smooth is not None:
+            surrogate_fn = robust_cost(smooth, devices=args.devices)
+    result = refine(
+        document,
+        steps=args.steps,
+        optimizer=args.optimizer,
+        lr=args.lr,
+        clip_norm=args.clip_norm,
+        gradient=args.gradient,
+        cost_fn=cost_fn,
+        surrogate_fn=surrogate_fn,
+    )
+    if surrogate_fn is not None:  # the robust cost of the tanh stand-in, not a user's own
+        result = dataclasses.replace(
+            result,
+            surrogate={
+                "switching": smooth.controller.switching,
+                "boundary": smooth.controller.boundary,
+            },
+        )
+    out = result.to_json()
+    if args.robust:
+        out["robust"] = robust_report(result.scenario, result.gains)
+    dump_json(out, args.out)
+
+    objective = result.scenario.tuning.objective
+    what = (
+        f"[robust] {result.scenario.robust['aggregate']} {objective}" if args.robust else objective
+    )
+    change = 100.0 * (1.0 - result.final_cost / result.start_cost) if result.start_cost else 0.0
+    print(
+        f"refined {', '.join(result.names)} with {result.optimizer} ({result.steps} steps, "
+        f"{result.gradient}-mode gradient)"
+    )
+    if result.surrogate is not None:
+        print(
+            f"  gradient of the {result.surrogate['switching']} surrogate (phi = "
+            f"{result.surrogate['boundary']:g}); the costs are the sign law's"
+        )
+    for name, value in result.gains.items():
+        print(f"  {name:<6} {value:.8g}")
+    print(f"  cost ({what}) {result.start_cost:.8g} -> {result.final_cost:.8g} ({change:.2f} %)")
+    if not result.improved:
+        print("  no step improved on the start: the start gains are kept")
+    t = result.timing
+    print(f"  compile {t['compile_s']:.2f} s, run {t['run_s']:.2f} s")
+    if args.robust:
+        print(format_robust_report(out["robust"]))
+    print(f"wrote {args.out}")
+    return 0

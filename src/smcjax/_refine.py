@@ -1,0 +1,415 @@
+"""Gradient refinement of tuned gains: optax steps on the closed-loop cost.
+
+The swarm finds the basin; a gradient method then walks to the bottom of it. The gradient of
+the tuner's own objective is taken through the whole fixed-step rollout (``jax.value_and_grad``
+of :func:`smcjax.rollout`'s cost), and an optax optimiser (Adam by default) follows it.
+
+Bounds
+    The gains stay inside their ``[tuning]`` bounds by a logistic reparametrisation: each tuned
+    gain is g = c^-1(c(lo) + (c(hi) - c(lo)) sigmoid(z)), where c is log10 for the gains in
+    ``log_scale`` and the identity for the others (the swarm's search coordinates,
+    :class:`smcjax.optim.Bounds`), and the optimiser moves the unconstrained z. A start gain
+    on a bound is moved 1e-6 of the box inside it.
+Gradient
+    ``gradient="forward"`` (default) computes the D partial derivatives in forward mode: one
+    ``jax.vmap`` of D ``jax.jvp`` lanes, wrapped in a ``jax.custom_vjp`` so that
+    ``jax.value_and_grad`` returns them (:func:`forward_mode`). With D <= 7 gains and a
+    1000-step scan this costs a few forward rollouts, whereas reverse mode must store and
+    replay every step (``benchmarks/results/refine.md`` measures both); ``"reverse"`` is plain
+    reverse mode. Both are the exact derivative of the same program.
+Sign switching
+    With ``switching = "sign"`` the loop chatters and the cost is rough in the gains at the
+    scale of the chattering: its gradient carries no information. Refinement then follows the
+    gradient of a smooth surrogate, the same scenario with ``switching = "tanh"`` and the same
+    boundary phi, while every iterate is still judged, and the result chosen, by the real sign
+    law's cost.
+Never worse
+    Every iterate's real cost is recorded (``history``) and the best one is returned; if none
+    is strictly below the start cost, the start gains are returned unchanged. A step that
+    lands on a diverged rollout (or a non-finite gradient) is rejected: refinement goes back
+    to the best point so far, halves its step and restarts the optimiser's moments.
+Scaling
+    The optimiser sees the cost divided by its start value, so learning rates and the
+    gradient clipping (``optax.clip_by_global_norm``, before every first-order optimiser;
+    L-BFGS bounds its steps by its line search instead) do not depend on the cost's units.
+"""
+
+import dataclasses
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from . import _jax_setup  # noqa: F401  (float64 before any array)
+from ._cost import make_cost
+from ._errors import ConfigError
+from ._scenario import Scenario, scenario_from_dict
+from ._tune import GAINS_SCHEMA, search_bounds
+from ._version import __version__
+
+OPTIMIZERS = ("adam", "adamw", "nadam", "rmsprop", "sgd", "lbfgs")
+DEFAULT_LEARNING_RATES = {
+    "adam": 0.05,
+    "adamw": 0.05,
+    "nadam": 0.05,
+    "rmsprop": 0.01,
+    "sgd": 0.1,
+    "lbfgs": None,  # the zoom line search chooses the step
+}
+GRADIENT_MODES = ("forward", "reverse")
+SURROGATE_SWITCHING = "tanh"
+_EDGE = 1e-6  # how far inside the box (as a fraction) a start gain on a bound is moved
+
+
+@dataclasses.dataclass
+class RefineResult:
+    """What a refinement found.
+
+    Attributes
+    ----------
+    gains : dict
+        All controller gains after refinement (the start gains if nothing improved).
+    start_cost, final_cost : float
+        The real cost (the sign law's, with a surrogate) of the start and returned gains,
+        each re-evaluated by a single forward evaluation; ``final_cost <= start_cost``.
+    history : list of float
+        The real cost of every iterate: before step 1, ..., before step ``steps``, and the
+        final iterate (``steps + 1`` values; ``inf`` where a rollout diverged).
+    grad_norm : float
+        Global norm of the optimised gradient (surrogate cost over its start value, with
+        respect to the unconstrained variables, before clipping) at the returned gains.
+    best_step : int
+        Index in ``history`` of the returned gains (0: the start gains).
+    surrogate : dict or str or None
+        ``{"switching": "tanh", "boundary": phi}`` when the sign law was replaced for the
+        gradient, ``"custom"`` for a caller's ``surrogate_fn``, None when the gradient is
+        the real cost's.
+    timing : dict
+        ``compile_s`` and ``run_s`` (without compilation).
+    """
+
+    scenario: Scenario
+    names: tuple
+    start_gains: dict
+    gains: dict
+    start_cost: float
+    final_cost: float
+    history: list
+    grad_norm: float
+    best_step: int
+    steps: int
+    optimizer: str
+    learning_rate: float | None
+    clip_norm: float
+    gradient: str
+    surrogate: dict | str | None
+    timing: dict
+    document: dict | None = None
+
+    @property
+    def improved(self) -> bool:
+        return self.final_cost < self.start_cost
+
+    def to_json(self) -> dict:
+        """The REFINED.json document: the gains schema (``smcjax.gains/1``) plus
+        ``refinement``. Started from a GAINS.json document, its other keys (the tuning run's
+        provenance) are kept; a stale ``robust`` report is dropped."""
+        doc = dict(self.document or {})
+        doc.pop("robust", None)
+        doc.update(
+            {
+                "schema": GAINS_SCHEMA,
+                "smcjax_version": __version__,
+                "scenario": self.scenario.replace(gains=self.gains).to_dict(),
+                "controller": self.scenario.controller.name,
+                "gains": dict(self.gains),
+                "tuned": list(self.names),
+                "cost": self.final_cost,
+                "objective": self.scenario.tuning.objective,
+                "refinement": {
+                    "start_cost": self.start_cost,
+                    "final_cost": self.final_cost,
+                    "steps": self.steps,
+                    "grad_norm": self.grad_norm,
+                    "history": list(self.history),
+                    "history_of": "real cost of each iterate (steps + 1 values)",
+                    "best_step": self.best_step,
+                    "start_gains": dict(self.start_gains),
+                    "optimizer": self.optimizer,
+                    "learning_rate": self.learning_rate,
+                    "clip_norm": self.clip_norm,
+                    "gradient": self.gradient,
+                    "surrogate": self.surrogate,
+                    "timing": dict(self.timing),
+                },
+            }
+        )
+        return doc
+
+
+def forward_mode(fn):
+    """``fn`` (vector -> scalar) with its reverse-mode derivative computed in forward mode.
+
+    ``jax.value_and_grad(forward_mode(fn))(x)`` evaluates ``fn`` and its derivatives along
+    the D unit vectors in one ``jax.vmap`` of ``jax.jvp``. Each vmap lane also recomputes the
+    primal: the lanes are then uniform vectors, which XLA runs faster than one scalar primal
+    beside D tangents.
+    """
+
+    @jax.custom_vjp
+    def wrapped(x):
+        return fn(x)
+
+    def forward(x):
+        basis = jnp.eye(x.shape[-1], dtype=x.dtype)
+        values, slopes = jax.vmap(lambda p, t: jax.jvp(fn, (p,), (t,)))(
+            jnp.broadcast_to(x, basis.shape), basis
+        )
+        return values[0], slopes
+
+    def backward(slopes, cotangent):
+        return (cotangent * slopes,)
+
+    wrapped.defvjp(forward, backward)
+    return wrapped
+
+
+def make_gradient_transformation(optimizer: str, lr: float | None, clip_norm: float):
+    """The optax transformation: clipping then the optimiser (L-BFGS: its line search)."""
+    if optimizer == "lbfgs":
+        return optax.lbfgs(learning_rate=lr)
+    factory = {
+        "adam": optax.adam,
+        "adamw": optax.adamw,
+        "nadam": optax.nadam,
+        "rmsprop": optax.rmsprop,
+        "sgd": optax.sgd,
+    }[optimizer]
+    return optax.chain(optax.clip_by_global_norm(clip_norm), factory(lr))
+
+
+def surrogate_scenario(scenario: Scenario) -> Scenario | None:
+    """The smooth stand-in for a sign-switching scenario (tanh, same phi); None otherwise."""
+    if scenario.controller.switching != "sign":
+        return None
+    data = scenario.to_dict()
+    data["controller"]["switching"] = SURROGATE_SWITCHING
+    return scenario_from_dict(data, source=scenario.source)
+
+
+def _scenario_and_document(source) -> tuple[Scenario, dict | None]:
+    if isinstance(source, Scenario):
+        return source, None
+    if not isinstance(source, dict) or source.get("schema") != GAINS_SCHEMA:
+        found = source.get("schema") if isinstance(source, dict) else type(source).__name__
+        raise ConfigError(
+            f"refine needs a Scenario or a gains document of schema {GAINS_SCHEMA!r}, "
+            f"got {found!r}"
+        )
+    if not isinstance(source.get("scenario"), dict):
+        raise ConfigError("the gains document has no 'scenario'; refine needs the tuned scenario")
+    scenario = scenario_from_dict(source["scenario"])
+    if source.get("controller", scenario.controller.name) != scenario.controller.name:
+        raise ConfigError(
+            f"the gains document is for controller {source['controller']!r}, its scenario "
+            f"uses {scenario.controller.name!r}"
+        )
+    return scenario, source
+
+
+def _check_settings(steps, optimizer, lr, clip_norm, gradient):
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ConfigError(f"steps must be a whole number >= 1, got {steps!r}")
+    if optimizer not in OPTIMIZERS:
+        raise ConfigError(f"unknown optimizer {optimizer!r}; valid: {', '.join(OPTIMIZERS)}")
+    if gradient not in GRADIENT_MODES:
+        raise ConfigError(
+            f"unknown gradient mode {gradient!r}; valid: {', '.join(GRADIENT_MODES)}"
+        )
+    for name, value in (("learning rate", lr), ("clip norm", clip_norm)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"the {name} must be a positive number, got {value}")
+
+
+def refine(
+    scenario_or_gains_doc,
+    gains: dict | None = None,
+    *,
+    steps: int = 200,
+    optimizer: str = "adam",
+    lr: float | None = None,
+    clip_norm: float = 1.0,
+    gradient: str = "forward",
+    cost_fn=None,
+    surrogate_fn=None,
+) -> RefineResult:
+    """Refine gains by gradient steps on the tuner's objective, inside the tuning bounds.
+
+    Parameters
+    ----------
+    scenario_or_gains_doc : Scenario or dict
+        A scenario with a ``[tuning]`` table, or a GAINS.json document (schema
+        ``smcjax.gains/1``; its ``scenario`` carries the ``[tuning]`` table).
+    gains : dict, optional
+        Start gains (any subset; the rest from the document or scenario). Default: the
+        document's or scenario's gains. The tuned ones must lie inside their bounds.
+    steps : int
+        Optimiser steps (each one gradient evaluation; L-BFGS adds its line search).
+    optimizer : {"adam", "adamw", "nadam", "rmsprop", "sgd", "lbfgs"}
+    lr : float, optional
+        Learning rate in the unconstrained variables; default per optimiser
+        (:data:`DEFAULT_LEARNING_RATES`; L-BFGS: none, the line search decides).
+    clip_norm : float
+        ``optax.clip_by_global_norm`` threshold on the gradient of cost / start cost.
+    gradient : {"forward", "reverse"}
+        How the derivative is computed (see the module docstring); same value either way.
+    cost_fn : callable, optional
+        ``f(vector) -> cost`` of the tuned gains (in ``[tuning]`` order) replacing the
+        scenario's nominal cost, e.g. ``smcjax._robust.robust_cost``; the returned gains never
+        cost more than the start under it.
+    surrogate_fn : callable, optional
+        ``f(vector) -> cost`` whose gradient is followed. Default: the tanh surrogate for a
+        sign-switching scenario without ``cost_fn``, else the cost itself (pass the robust
+        cost of :func:`surrogate_scenario` here with a robust ``cost_fn`` and sign switching).
+
+    Raises
+    ------
+    ConfigError
+        Bad settings, a document of another schema, start gains outside their bounds or a
+        start whose rollout diverges.
+    """
+    _check_settings(steps, optimizer, lr, clip_norm, gradient)
+    scenario, document = _scenario_and_document(scenario_or_gains_doc)
+    start = dict(scenario.controller.gains)
+    start.update((document or {}).get("gains", {}))
+    start.update(gains or {})
+    unknown = sorted(set(start) - set(scenario.controller.gains))
+    if unknown:
+        raise ConfigError(
+            f"gain {', '.join(map(repr, unknown))} is not a gain of controller "
+            f"{scenario.controller.name!r}; valid: {', '.join(scenario.controller.gains)}"
+        )
+    scenario = scenario.replace(gains=start)
+    start = dict(scenario.controller.gains)
+    names, bounds = search_bounds(scenario)
+    for name in names:
+        lo, hi = scenario.tuning.bounds[name]
+        if not lo <= start[name] <= hi:
+            raise ConfigError(
+                f"start gain {name} = {start[name]:g} lies outside its [tuning] bounds "
+                f"[{lo:g}, {hi:g}]; refinement keeps the gains inside them"
+            )
+    lr = DEFAULT_LEARNING_RATES[optimizer] if lr is None else float(lr)
+
+    real_cost = cost_fn or make_cost(scenario, names)
+    surrogate = None
+    if surrogate_fn is not None:
+        surrogate = "custom"
+    elif cost_fn is None and (smooth := surrogate_scenario(scenario)) is not None:
+        surrogate_fn = make_cost(smooth, names)
+        surrogate = {"switching": SURROGATE_SWITCHING, "boundary": scenario.controller.boundary}
+    else:
+        surrogate_fn = real_cost
+
+    start_vector = jnp.asarray([start[n] for n in names])
+    width = bounds.search_upper - bounds.search_lower
+
+    def to_gains(z):
+        return bounds.to_real_space(bounds.search_lower + width * jax.nn.sigmoid(z))
+
+    fraction = (bounds.to_search_space(start_vector) - bounds.search_lower) / width
+    z_start = jax.scipy.special.logit(jnp.clip(fraction, _EDGE, 1.0 - _EDGE))
+
+    def objective(z):
+        return surrogate_fn(to_gains(z))
+
+    value_and_grad = jax.value_and_grad(
+        forward_mode(objective) if gradient == "forward" else objective
+    )
+    transformation = make_gradient_transformation(optimizer, lr, clip_norm)
+    same_cost = surrogate_fn is real_cost
+
+    def run(z0, start_vector):
+        def step(carry, index):
+            z, state, step_scale, scale, best = carry
+            value, grad = value_and_grad(z)
+            real = value if same_cost else real_cost(to_gains(z))
+            # The optimiser sees the cost over its value at the start (iterate 0).
+            usable = jnp.isfinite(value) & (value > 0)
+            scale = jnp.where(index == 0, jnp.where(usable, value, 1.0), scale)
+            grad = grad / scale
+            grad_norm = optax.tree.norm(grad)
+            ok = jnp.isfinite(value) & jnp.isfinite(real) & jnp.isfinite(grad_norm)
+            real = jnp.where(ok, real, jnp.inf)
+            # Iterate 0 is the start point itself (up to the round trip through z).
+            better = (index > 0) & (real < best["cost"])
+            candidate = {"z": z, "cost": real, "index": index}
+            best = jax.tree.map(lambda new, old: jnp.where(better, new, old), candidate, best)
+            updates, new_state = transformation.update(
+                grad,
+                state,
+                z,
+                value=value / scale,
+                grad=grad,
+                value_fn=lambda w: objective(w) / scale,
+            )
+            # A rejected step returns to the best point with half the step, moments reset.
+            z_next = jnp.where(ok, z + step_scale * updates, best["z"])
+            new_state = jax.tree.map(
+                lambda a, b: jnp.where(ok, a, b), new_state, transformation.init(best["z"])
+            )
+            step_scale = jnp.where(ok, step_scale, 0.5 * step_scale)
+            return (z_next, new_state, step_scale, scale, best), (real, grad_norm)
+
+        best = {"z": z0, "cost": jnp.asarray(jnp.inf), "index": jnp.asarray(0)}
+        carry = (z0, transformation.init(z0), jnp.asarray(1.0), jnp.asarray(1.0), best)
+        # steps + 1 evaluations: the iterates before each step and the last one (whose own
+        # update is never used).
+        (*_, best), (history, grad_norms) = jax.lax.scan(step, carry, jnp.arange(steps + 1))
+        # Start and returned gains are both judged by one plain evaluation of the real cost.
+        best_vector = to_gains(best["z"])
+        costs = jax.vmap(real_cost)(jnp.stack([start_vector, best_vector]))
+        return best_vector, best["index"], costs, history, grad_norms
+
+    begin = time.perf_counter()
+    compiled = jax.jit(run).lower(z_start, start_vector).compile()
+    compile_s = time.perf_counter() - begin
+    begin = time.perf_counter()
+    best_vector, best_step, costs, history, grad_norms = jax.block_until_ready(
+        compiled(z_start, start_vector)
+    )
+    run_s = time.perf_counter() - begin
+
+    start_cost, final_cost = map(float, costs)
+    if not math.isfinite(start_cost):
+        raise ConfigError(
+            "the start gains' rollout diverges (cost inf); refinement needs a finite start"
+        )
+    best_step = int(best_step)
+    if best_step == 0 or not final_cost < start_cost:
+        best_step, final_cost, best_vector = 0, start_cost, start_vector
+    refined = dict(start)
+    if best_step > 0:
+        refined.update({n: float(v) for n, v in zip(names, np.asarray(best_vector), strict=True)})
+    return RefineResult(
+        scenario=scenario,
+        names=names,
+        start_gains=start,
+        gains=refined,
+        start_cost=start_cost,
+        final_cost=final_cost,
+        history=[float(v) for v in np.asarray(history)],
+        grad_norm=float(grad_norms[best_step]),
+        best_step=best_step,
+        steps=steps,
+        optimizer=optimizer,
+        learning_rate=lr,
+        clip_norm=clip_norm,
+        gradient=gradient,
+        surrogate=surrogate,
+        timing={"compile_s": compile_s, "run_s": run_s},
+        document=document,
+    )

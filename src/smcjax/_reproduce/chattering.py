@@ -1,0 +1,144 @@
+"""Case 8: chattering of the switching functions sign, sat and tanh against the second-order
+law, on the pendulum held upright against d = 10 sin t."""
+
+import math
+
+import numpy as np
+
+from ..plot import plot_signals
+from .context import Context
+from .laws import PI_2SMC, PID_SMC, solver_text
+from .report import Section, Table
+from .runs import Batch, closed_loop, variant, with_settings
+
+KEY = "chattering"
+SCENARIO = "pendulum_swing_up.toml"
+SECOND_ORDER_SCENARIO = "chapter4_swing_up.toml"
+SWITCHING = ("sign", "sat", "tanh")
+STEPS = len(SWITCHING) + 1
+# Three degrees from upright: the stabilisation start of case 1.
+X0 = (math.pi / 60, 0.0)
+ZOOM = (2.0, 2.1)
+# A constant-rate switching term, ksc sw(s) (alpha = 0), larger than Kd |d| = 8: the laws
+# then slide on s = 0, where the switching function decides the chattering.
+SWITCHING_GAIN = 30.0
+# The sliding phase, after the initial transient [s].
+SLIDING_FROM = 1.0
+
+
+def sliding_chattering(run) -> float:
+    """Total variation of u in the sliding phase, t >= SLIDING_FROM."""
+    u = run.u[run.ts >= SLIDING_FROM - 1e-12]
+    return float(np.sum(np.abs(np.diff(u))))
+
+
+def run(ctx: Context) -> Section:
+    base = ctx.scenario(SCENARIO)
+    amplitude = base.disturbance.fields["amplitude"]
+    alpha, ksc = base.controller.alpha, PID_SMC.gains["ksc"]
+    runs = {}
+    for switching in SWITCHING:
+        scenario = variant(base, PID_SMC.controller(switching=switching), PID_SMC.bounds)
+        batch = Batch(scenario, *closed_loop(scenario), ctx.settings.particles)
+        constant_rate = with_settings(batch.system, controller_alpha=0.0)
+        gains = {**PID_SMC.gains, "ksc": SWITCHING_GAIN}
+        runs[f"PID-SMC, {switching}, thesis (alpha = {alpha:g}, ksc = {ksc:g})"] = batch.run(
+            PID_SMC.gains, x0=X0
+        )
+        runs[f"PID-SMC, {switching}, alpha = 0, ksc = {SWITCHING_GAIN:g}"] = batch.run(
+            gains, constant_rate, x0=X0
+        )
+        ctx.progress.advance(f"chattering: {switching}")
+    second = ctx.scenario(SECOND_ORDER_SCENARIO)
+    scenario = variant(second, PI_2SMC.controller(), PI_2SMC.bounds)
+    batch = Batch(scenario, *closed_loop(scenario), ctx.settings.particles)
+    system = with_settings(batch.system, disturbance_amplitude=amplitude)
+    runs[f"{PI_2SMC.label} (second order), sat"] = batch.run(PI_2SMC.gains, system, x0=X0)
+    ctx.progress.advance("chattering: second-order law")
+
+    section = Section(KEY, "Case 8: chattering, sign vs sat vs tanh vs the second-order law")
+    section.text(
+        f"Scenario `{base.source}` (and `{second.source}` for the second-order law), the "
+        f"pendulum held upright from 3 degrees against d = {amplitude:g} sin t, |u| <= "
+        f"{base.controller.u_limit:g} N, {solver_text(base.simulation)}, t1 = "
+        f"{base.simulation.t1:g} s: the proposed PID-SMC with the thesis's chapter-3 gains "
+        f"and the switching function sign, sat or tanh (phi = {base.controller.boundary:g}); "
+        f"the same law with a constant-rate switching term, alpha = 0 and ksc = "
+        f"{SWITCHING_GAIN:g}; and PI-2SMC (chapter-4 gains), whose discontinuity acts on s'' "
+        "so that u is continuous. Chattering index: the total variation of u, sum |u_n - "
+        f"u_(n-1)|, over the whole run and over the sliding phase t >= {SLIDING_FROM:g} s; "
+        f"and the high-frequency power, the mean square of u minus its "
+        f"{base.simulation.hf_tau:g} s low-pass.",
+        "Why two settings. With the thesis's power-rate term ksc |s|^alpha, alpha = "
+        f"{alpha:g}, the switching action vanishes as s -> 0, so it cannot hold s = 0 against "
+        "the matched disturbance Kd d: s settles where k |s| + ksc |s|^alpha balances "
+        "Kd |d| instead of at 0, there is no sliding on s = 0, and the switching function "
+        f"hardly matters. With alpha = 0 and ksc = {SWITCHING_GAIN:g} > Kd |d|_max = "
+        f"{PID_SMC.gains['Kd'] * amplitude:g} the law slides on s = 0 and the switching "
+        "function sets the chattering.",
+    )
+    table = section.table(
+        Table(
+            "Chattering index",
+            [
+                "law",
+                "chattering TV(u) [N]",
+                f"TV(u), t >= {SLIDING_FROM:g} s [N]",
+                "HF power [N^2]",
+                "max |u| [N]",
+                "effort int u^2 [N^2 s]",
+                "ISE [rad^2 s]",
+                "steady-state |e| [rad]",
+            ],
+            [],
+        )
+    )
+    results = {}
+    for label, r in runs.items():
+        m = r.metrics
+        results[label] = {
+            "chattering": m["chattering"],
+            "sliding_chattering": sliding_chattering(r),
+            **{
+                k: m[k]
+                for k in (
+                    "chattering_hf_power",
+                    "max_abs_u",
+                    "effort",
+                    "ise",
+                    "steady_state_error",
+                )
+            },
+        }
+        table.add(label, *results[label].values())
+    section.data["measures"] = results
+    smooth = min(r["sliding_chattering"] for r in results.values())
+    chattering = [k for k, r in results.items() if r["sliding_chattering"] > 2.0 * smooth]
+    calm = [k for k in results if k not in chattering]
+    section.text(
+        "**Findings.** The smallest variation of u in the sliding phase, TV(u) = "
+        f"{smooth:.3g} N, is about what rejecting d = {amplitude:g} sin t takes. "
+        + (
+            f"{'; '.join(chattering)} chatter"
+            + " ("
+            + ", ".join(f"{results[k]['sliding_chattering']:.3g} N" for k in chattering)
+            + "): the sign function switches u between the limits at the sample rate. "
+            if chattering
+            else "No law chatters. "
+        )
+        + f"{'; '.join(calm)} stay within a factor 2 of it. The thesis adopts sat for the "
+        "first-order laws and credits the second-order law with removing chattering: both "
+        "hold here, and so does tanh; with the thesis's own power-rate gains even sign does "
+        "not chatter, because the switching term vanishes near s = 0.",
+    )
+    plot_signals(
+        list(runs.values()),
+        base.plant.plant().state_names,
+        ("control", "surface"),
+        ctx.figure_path("chattering_zoom.png"),
+        labels=list(runs),
+        title=f"Control input and sliding variable, zoom on t = {ZOOM[0]:g}-{ZOOM[1]:g} s",
+        zoom=ZOOM,
+    )
+    section.figure("chattering_zoom.png", "A zoom of u and s for each switching function.")
+    return section

@@ -1,0 +1,166 @@
+"""The compared laws: their stated gains (the thesis's where it prints them), where those come
+from, and the MPSO search box of each; and the loop that runs a set of laws on one case."""
+
+import dataclasses
+
+from .context import STATED, TUNED, ComparedLoop, Context
+from .runs import Batch, Request, closed_loop, tune_seeds, variant
+
+CHAPTER3_GAINS = {"Kp": 105.0, "Ki": 4.0, "Kd": 0.8, "k": 35.0, "ksc": 1.5}
+CHAPTER4_GAINS = {"Kp": 2.0, "Ki": 125.0, "k1": 125.0, "k2": 95.0, "eps1": 5.0, "eps2": 5.0}
+TANK_GAINS = {"Kp": 105.0, "Ki": 4.2, "k": 35.0, "ksc": 1.5}
+
+
+@dataclasses.dataclass(frozen=True)
+class Law:
+    """A controller as compared in the report.
+
+    Attributes
+    ----------
+    name : str
+        The scenario controller name.
+    label : str
+        The thesis's name for it.
+    gains : dict
+        The stated gains.
+    origin : str
+        Where the stated gains come from.
+    bounds : dict or None
+        The MPSO search box (searched on a log scale); None keeps the scenario's [tuning].
+    settings : dict
+        Other [controller] settings (``blend``).
+    """
+
+    name: str
+    label: str
+    gains: dict
+    origin: str
+    bounds: dict
+    settings: dict = dataclasses.field(default_factory=dict)
+
+    def controller(self, **overrides) -> dict:
+        """The [controller] table of this law (gains, name, settings, overrides)."""
+        return {"name": self.name, "gains": dict(self.gains), **self.settings, **overrides}
+
+
+PID = Law(
+    "pid",
+    "PID",
+    {"Kp": 60.0, "Ki": 10.0, "Kd": 6.0},
+    "not printed; smcjax's choice: the linearised loop at upright has "
+    "omega_n = 9.7 rad/s, zeta = 0.59",
+    {"Kp": [1.0, 1000.0], "Ki": [0.1, 1000.0], "Kd": [0.1, 100.0]},
+)
+SMC = Law(
+    "smc",
+    "1-SMC",
+    {"lam": 10.0, "k": 35.0, "eps": 1.5},
+    "not printed; smcjax's choice: lam = 10 1/s, k and eps = the thesis's k and ksc",
+    {"lam": [1.0, 200.0], "k": [1.0, 500.0], "eps": [0.01, 100.0]},
+)
+PID_SMC_EQ = Law(
+    "pid_smc_eq",
+    "PID-SMC (eq.)",
+    {"Kp": 105.0, "Ki": 4.0, "Kd": 0.8, "eps": 1.0},
+    "the thesis's chapter-3 surface gains; eps = 1, the unit switching gain of (3.31)",
+    {"Kp": [1.0, 1000.0], "Ki": [0.1, 1000.0], "Kd": [0.05, 10.0], "eps": [0.1, 5000.0]},
+)
+PID_SMC = Law(
+    "pid_smc",
+    "proposed PID-SMC",
+    dict(CHAPTER3_GAINS),
+    "the thesis's chapter-3 gains",
+    {
+        "Kp": [1.0, 1000.0],
+        "Ki": [0.1, 1000.0],
+        "Kd": [0.05, 10.0],
+        "k": [1.0, 500.0],
+        "ksc": [0.01, 100.0],
+    },
+)
+PI_2SMC = Law(
+    "pi_2smc",
+    "PI-2SMC",
+    dict(CHAPTER4_GAINS),
+    "the thesis's chapter-4 gains (K1, K2 -> k1, k2; eta -> eps1 = eps2)",
+    {
+        "Kp": [0.1, 100.0],
+        "Ki": [1.0, 2000.0],
+        "k1": [1.0, 2000.0],
+        "k2": [1.0, 2000.0],
+        "eps1": [0.01, 100.0],
+        "eps2": [0.01, 100.0],
+    },
+)
+PI_2SMC_PD = Law(
+    "pi_2smc_pd",
+    "PI-2SMC + PD-SMC",
+    {**CHAPTER4_GAINS, "c": 25.0},
+    "the thesis's chapter-4 gains, c = 25 the PD slope; blend = 0.5 (smcjax's reading)",
+    {**PI_2SMC.bounds, "c": [1.0, 500.0]},
+    {"blend": 0.5},
+)
+VAN_DER_POL_PID_SMC = Law(
+    "pid_smc",
+    "proposed PID-SMC",
+    {**CHAPTER3_GAINS, "Ki": 8.0},
+    "the thesis's Example-2 gains (Ki = 8)",
+    None,
+)
+PI_SMC = Law(
+    "pi_smc",
+    "PI-SMC (tank)",
+    dict(TANK_GAINS),
+    "the thesis's chapter-5 gains (its Kd = 0.8 has no role on the PI surface)",
+    {"Kp": [1.0, 1000.0], "Ki": [0.01, 100.0], "k": [0.1, 500.0], "ksc": [0.01, 100.0]},
+)
+
+
+def gains_text(gains: dict) -> str:
+    """``Kp = 105, Ki = 4, ...`` with 4 significant digits."""
+    return ", ".join(f"{name} = {value:.4g}" for name, value in gains.items())
+
+
+def solver_text(sim) -> str:
+    """``solver rk4, dt = 0.001 s (sampled, u held over 0.001 s samples)``."""
+    held = f", u held over {sim.sample_time:g} s samples" if sim.mode == "sampled" else ""
+    return f"solver {sim.solver}, dt = {sim.dt:g} s ({sim.mode}{held})"
+
+
+def objective_text(tuning) -> str:
+    """``ISE + 1e-06 x chattering``."""
+    terms = [f"{w:g} x {name}" for name, w in tuning.weights.items()]
+    return " + ".join([tuning.objective.upper(), *terms])
+
+
+def compare_laws(ctx: Context, case: str, scenario, laws, *, tuned_on=None) -> dict:
+    """Run each law on ``scenario`` with its stated gains and MPSO-tuned gains.
+
+    The laws share the scenario's plant, reference, disturbance, simulation and [tuning]
+    objective and weights. The MPSO gains are tuned here, or taken from ``tuned_on`` (the
+    loops of another case with the same laws, e.g. the reduced pendulum for the cart-pole).
+    Each law is registered for the robustness and Lyapunov sections. Returns
+    ``{law.name: ComparedLoop}``.
+    """
+    loops = {}
+    for law in laws:
+        law_scenario = variant(scenario, law.controller(), law.bounds)
+        batch = Batch(law_scenario, *closed_loop(law_scenario), ctx.settings.particles)
+        gains = {STATED: dict(law.gains)}
+        if tuned_on is None:
+            gains[TUNED] = tune_seeds(batch, ctx.settings).gains[0]
+        else:
+            gains[TUNED] = dict(tuned_on[law.name].gains[TUNED])
+        stated, tuned = batch.runs([Request(gains[STATED]), Request(gains[TUNED])])
+        ctx.progress.advance(f"{case}: {law.label}")
+        loops[law.name] = ctx.register(
+            ComparedLoop(
+                case=case,
+                law=law.label,
+                scenario=law_scenario,
+                batch=batch,
+                gains=gains,
+                runs={STATED: stated, TUNED: tuned},
+            )
+        )
+    return loops

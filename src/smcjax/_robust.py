@@ -1,0 +1,456 @@
+"""Robust tuning: one cost over a grid of plant-parameter and disturbance variants.
+
+A scenario's ``[robust]`` table (``docs/refine-robust.md``) names
+
+- the plant parameters to vary and by how much, relative to their nominal values:
+  ``vary = { m = 0.1, l = 0.1 }`` is the box m in [0.9, 1.1] m_nominal, l likewise, taken at
+  its 2^k corners (``method = "corners"``, the default) or at ``samples`` Latin-hypercube
+  points (``method = "lhs"``, with ``seed``);
+- a list of disturbance variants, each written like ``[disturbance]`` (default: the
+  scenario's own disturbance);
+- how the grid's costs become one number: ``aggregate = "worst"`` (the default, minimax),
+  ``"mean"``, or ``"cvar"``, the mean of the worst ``1 - cvar_level`` fraction of scenarios.
+
+Only the true plant varies: the controller's model keeps the nominal parameters
+(:class:`MismatchedPlant`), as it would on the rig; the plant's own ``model_params`` still
+applies (the tank's controller never knows the leak). The grid is every parameter variant
+under every disturbance variant.
+
+:func:`grid_costs` evaluates one gain vector on the whole grid in one traced call: a
+``jax.vmap`` over the stacked parameter variants inside a ``jax.vmap`` over the disturbance
+variants of one kind (their stacked pytrees), one such block per kind. ``tune`` vmaps it over
+the swarm, so one jitted call evaluates particles x scenarios.
+"""
+
+import dataclasses
+import itertools
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _jax_setup  # noqa: F401  (float64 before any array)
+from ._cost import gains_from_vector, objective_value
+from ._errors import ConfigError
+from ._scenario import (
+    DISTURBANCE_FIELDS,
+    _check_keys,
+    _check_pulse_width,
+    _choice,
+    _number,
+    _parse_signal,
+    scenario_from_dict,
+)
+from ._sharding import shard_batch
+from ._simulate import rollout
+from .plants.base import AbstractPlant
+
+ROBUST_KEYS = ("vary", "method", "samples", "seed", "disturbances", "aggregate", "cvar_level")
+GRID_METHODS = ("corners", "lhs")
+AGGREGATES = ("mean", "worst", "cvar")
+MAX_CORNER_PARAMETERS = 12
+
+
+def _whole_number(value, where: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(f"{where} must be a whole number >= {minimum}, got {value!r}")
+    return value
+
+
+def parse_robust(table: dict, plant, simulation) -> dict:
+    """Validate a ``[robust]`` table; return it fully resolved (``{}`` for no table).
+
+    Parameters
+    ----------
+    table : dict
+        The ``[robust]`` table as read from TOML (or GAINS.json's scenario).
+    plant : PlantSpec
+        Names the valid parameters and gives their nominal values.
+    simulation : SimulationSpec
+        Its ``dt`` bounds the width of pulse disturbances, as for ``[disturbance]``.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the bad key, parameter, method or aggregate and the valid choices.
+    """
+    if not table:
+        return {}
+    _check_keys(table, ROBUST_KEYS, "robust")
+    nominal = plant.parameters()
+    vary = table.get("vary", {})
+    if not isinstance(vary, dict):
+        raise ConfigError("[robust] vary must be a table of relative variations, e.g. { m = 0.1 }")
+    unknown = sorted(set(vary) - set(nominal._fields))
+    if unknown:
+        raise ConfigError(
+            f"unknown {plant.name} parameter {', '.join(map(repr, unknown))} in [robust] vary; "
+            f"valid: {', '.join(nominal._fields)}"
+        )
+    resolved_vary = {}
+    for name, value in vary.items():
+        fraction = _number(value, f"robust.vary.{name}")
+        if not 0.0 < fraction < 1.0:
+            raise ConfigError(
+                f"robust.vary.{name} must be a fraction in (0, 1) (0.1 means +-10 %), got {value}"
+            )
+        if getattr(nominal, name) == 0.0:
+            raise ConfigError(
+                f"robust.vary.{name}: the nominal {name} is 0, which a relative variation "
+                "leaves at 0"
+            )
+        resolved_vary[name] = fraction
+
+    method = _choice(
+        table.get("method", "lhs" if "samples" in table else "corners"),
+        GRID_METHODS,
+        "robust method",
+    )
+    out = {"vary": resolved_vary, "method": method}
+    if method == "lhs":
+        if "samples" not in table:
+            raise ConfigError("robust method 'lhs' needs samples = N")
+        if not resolved_vary:
+            raise ConfigError(
+                "robust method 'lhs' needs parameters to vary, e.g. vary = { m = 0.1 }"
+            )
+        out["samples"] = _whole_number(table["samples"], "robust.samples", 1)
+        out["seed"] = _whole_number(table.get("seed", 0), "robust.seed", 0)
+    else:
+        for key in ("samples", "seed"):
+            if key in table:
+                raise ConfigError(f"robust.{key} is a setting of method 'lhs' only")
+        if len(resolved_vary) > MAX_CORNER_PARAMETERS:
+            raise ConfigError(
+                f"robust: {len(resolved_vary)} varied parameters make "
+                f"{2 ** len(resolved_vary)} corners; use method = 'lhs' with samples = N"
+            )
+
+    if "disturbances" in table:
+        variants = table["disturbances"]
+        if not isinstance(variants, list) or not variants:
+            raise ConfigError("[robust] disturbances must be a non-empty list of tables")
+        specs = []
+        for i, variant in enumerate(variants):
+            if not isinstance(variant, dict):
+                raise ConfigError(f"robust.disturbances[{i}] must be a table")
+            spec = _parse_signal(variant, f"robust.disturbances[{i}]", DISTURBANCE_FIELDS, "none")
+            _check_pulse_width(spec, simulation.dt)
+            specs.append(spec.to_dict())
+        out["disturbances"] = specs
+    elif not resolved_vary:
+        raise ConfigError(
+            "[robust] needs parameters to vary (vary = { m = 0.1 }) or a list of disturbances"
+        )
+
+    out["aggregate"] = _choice(table.get("aggregate", "worst"), AGGREGATES, "robust aggregate")
+    if out["aggregate"] == "cvar":
+        level = _number(table.get("cvar_level", 0.9), "robust.cvar_level")
+        if not 0.0 < level < 1.0:
+            raise ConfigError(f"robust.cvar_level must be in (0, 1), got {level}")
+        out["cvar_level"] = level
+    elif "cvar_level" in table:
+        raise ConfigError("robust.cvar_level is a setting of aggregate 'cvar' only")
+    return out
+
+
+class MismatchedPlant(AbstractPlant):
+    """The true plant under a controller whose model keeps fixed parameters.
+
+    Every method is the wrapped plant's; only :meth:`model_params` ignores the true
+    parameters and returns ``model`` (already passed through the plant's own
+    ``model_params``).
+
+    Parameters
+    ----------
+    plant : AbstractPlant
+    model : NamedTuple
+        The parameters the controller's internal model uses.
+    """
+
+    plant: AbstractPlant
+    model: NamedTuple
+
+    @property
+    def name(self):
+        return self.plant.name
+
+    @property
+    def state_names(self):
+        return self.plant.state_names
+
+    @property
+    def relative_degree(self):
+        return self.plant.relative_degree
+
+    @property
+    def input_sign(self):
+        return self.plant.input_sign
+
+    def model_params(self, params):
+        return self.model
+
+    def default_params(self):
+        return self.plant.default_params()
+
+    def default_x0(self):
+        return self.plant.default_x0()
+
+    def dynamics(self, t, x, u, params, d=0.0):
+        return self.plant.dynamics(t, x, u, params, d)
+
+    def output(self, x, params):
+        return self.plant.output(x, params)
+
+    def output_rate(self, x, params):
+        return self.plant.output_rate(x, params)
+
+    def affine_terms(self, x, params):
+        return self.plant.affine_terms(x, params)
+
+    def invert(self, x, target, params):
+        return self.plant.invert(x, target, params)
+
+    def regularised_gain(self, G, params):
+        return self.plant.regularised_gain(G, params)
+
+    def singularity_threshold(self, params):
+        return self.plant.singularity_threshold(params)
+
+    def to_state(self, x_display, params):
+        return self.plant.to_state(x_display, params)
+
+    def to_display(self, x, params):
+        return self.plant.to_display(x, params)
+
+    def input_bounds(self, params):
+        return self.plant.input_bounds(params)
+
+
+@dataclasses.dataclass(frozen=True)
+class RobustGrid:
+    """The scenarios of a ``[robust]`` table.
+
+    Attributes
+    ----------
+    factors : tuple of dict
+        Per parameter variant, the factor on each varied parameter (1 +- fraction at a
+        corner).
+    params : NamedTuple of (V,) arrays
+        The true plant's parameters of the V variants, stacked for ``jax.vmap``.
+    disturbances : tuple of dict
+        The disturbance variants, as ``[disturbance]`` tables.
+    aggregate : str
+    cvar_level : float
+    """
+
+    factors: tuple
+    params: NamedTuple
+    disturbances: tuple
+    aggregate: str
+    cvar_level: float
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(disturbance variants, parameter variants)``, the shape of :func:`grid_costs`."""
+        return len(self.disturbances), len(self.factors)
+
+
+def _variant_factors(robust: dict) -> list[dict]:
+    names = list(robust["vary"])
+    fractions = np.array([robust["vary"][n] for n in names])
+    if robust["method"] == "corners":
+        signs = np.array(list(itertools.product((-1.0, 1.0), repeat=len(names))))
+        factors = 1.0 + signs * fractions
+    else:
+        # One sample per stratum of every axis, the strata matched by random permutations.
+        n = robust["samples"]
+        rng = np.random.default_rng(robust["seed"])
+        unit = np.stack([(rng.permutation(n) + rng.random(n)) / n for _ in names], axis=1)
+        factors = 1.0 - fractions + 2.0 * fractions * unit
+    return [dict(zip(names, map(float, row), strict=True)) for row in factors]
+
+
+def robust_grid(scenario) -> RobustGrid:
+    """The parameter and disturbance variants of the scenario's ``[robust]`` table.
+
+    Raises
+    ------
+    ConfigError
+        If the scenario has no ``[robust]`` table.
+    """
+    robust = scenario.robust
+    if not robust:
+        raise ConfigError(
+            "the scenario has no [robust] table; add e.g. [robust] vary = { m = 0.1 } "
+            "aggregate = 'worst'"
+        )
+    nominal = scenario.plant.parameters()
+    factors = _variant_factors(robust)
+    variants = [
+        nominal._replace(**{k: getattr(nominal, k) * f for k, f in factor.items()})
+        for factor in factors
+    ]
+    params = jax.tree.map(lambda *values: jnp.asarray(values, dtype=float), *variants)
+    disturbances = robust.get("disturbances", [scenario.disturbance.to_dict()])
+    return RobustGrid(
+        factors=tuple(factors),
+        params=params,
+        disturbances=tuple(disturbances),
+        aggregate=robust["aggregate"],
+        cvar_level=robust.get("cvar_level", 0.9),
+    )
+
+
+def aggregate_costs(costs, aggregate: str = "worst", cvar_level: float = 0.9):
+    """One number from the grid's costs: their ``mean``, ``worst`` (max) or ``cvar``.
+
+    ``cvar`` is the conditional value at risk at ``cvar_level``: the mean of the worst
+    ``(1 - cvar_level) n`` of the n costs, the boundary one weighted by its fraction (so it is
+    the worst cost when that tail holds one scenario or less). Any infinite cost (a diverged
+    rollout) makes every aggregate infinite.
+    """
+    costs = jnp.ravel(costs)
+    if aggregate == "mean":
+        return jnp.mean(costs)
+    if aggregate == "worst":
+        return jnp.max(costs)
+    if aggregate != "cvar":
+        raise ConfigError(
+            f"unknown robust aggregate {aggregate!r}; valid: {', '.join(AGGREGATES)}"
+        )
+    tail = (1.0 - cvar_level) * costs.size
+    weights = np.clip(tail - np.arange(costs.size), 0.0, 1.0) / tail
+    ranked = jnp.sort(costs)[::-1]
+    value = jnp.sum(weights * jnp.where(weights > 0.0, ranked, 0.0))
+    return jnp.where(jnp.all(jnp.isfinite(costs)), value, jnp.inf)
+
+
+def grid_costs(scenario, names=None, *, devices: int = 1):
+    """``f(vector) -> (D, V)`` costs of one gain vector on every scenario of the grid.
+
+    Row i is the i-th disturbance variant, column j the j-th parameter variant
+    (:class:`RobustGrid`). The function is pure and traceable; ``devices > 1`` shards the V
+    parameter variants over that many devices (V must be a multiple of it).
+    """
+    grid = robust_grid(scenario)
+    tuning = scenario.tuning
+    names = tuple(names if names is not None else tuning.names)
+    objective, weights = tuning.objective, dict(tuning.weights)
+    fixed = dict(scenario.controller.gains)
+    system, nominal, x0, config = scenario.build()
+    system = eqx.tree_at(
+        lambda s: s.plant,
+        system,
+        MismatchedPlant(system.plant, system.plant.model_params(nominal)),
+    )
+    data = scenario.to_dict()
+    built = [
+        scenario_from_dict({**data, "disturbance": spec}).build()[0].disturbance
+        for spec in grid.disturbances
+    ]
+
+    def cost(vector, params, disturbance):
+        gains = gains_from_vector(vector, names, fixed)
+        loop = eqx.tree_at(lambda s: s.disturbance, system, disturbance)
+        sol = rollout(loop, gains, params, x0, config, save_trace=False)
+        return objective_value(sol.metrics, objective, weights, config.t1)
+
+    over_params = shard_batch(
+        jax.vmap(cost, in_axes=(None, 0, None)),
+        devices,
+        len(grid.factors),
+        "robust parameter variants",
+        batched_argnums=(1,),
+    )
+    # Disturbance variants of one kind share a pytree structure: stack them and vmap.
+    groups: dict = {}
+    for index, disturbance in enumerate(built):
+        groups.setdefault(jax.tree.structure(disturbance), []).append(index)
+    blocks = [
+        (
+            indices,
+            jax.tree.map(lambda *leaves: jnp.asarray(leaves), *[built[i] for i in indices]),
+        )
+        for indices in groups.values()
+    ]
+    order = np.argsort(np.concatenate([indices for indices, _ in blocks]))
+
+    def costs(vector):
+        rows = [
+            jax.vmap(over_params, in_axes=(None, None, 0), axis_size=len(indices))(
+                vector, grid.params, stacked
+            )
+            for indices, stacked in blocks
+        ]
+        return jnp.concatenate(rows)[order]
+
+    return costs
+
+
+def robust_cost(scenario, names=None, *, devices: int = 1):
+    """``f(vector) -> scalar``: the ``[robust]`` aggregate of :func:`grid_costs`.
+
+    Pass it as ``cost_fn`` to :func:`smcjax.tune` or :func:`smcjax.refine`.
+    """
+    grid = robust_grid(scenario)
+    costs = grid_costs(scenario, names, devices=devices)
+    return lambda vector: aggregate_costs(costs(vector), grid.aggregate, grid.cvar_level)
+
+
+def robust_report(scenario, gains: dict) -> dict:
+    """The cost of ``gains`` on every scenario of the grid, and their aggregate (JSON-ready)."""
+    scenario = scenario.replace(gains=gains)
+    grid = robust_grid(scenario)
+    names = scenario.tuning.names
+    vector = jnp.asarray([scenario.controller.gains[n] for n in names])
+    costs = np.asarray(jax.jit(grid_costs(scenario, names))(vector))
+    nominal = scenario.plant.parameters()
+    entries = [
+        {
+            "disturbance": disturbance,
+            "factors": factors,
+            "params": {k: getattr(nominal, k) * f for k, f in factors.items()},
+            "cost": float(costs[i, j]),
+        }
+        for i, disturbance in enumerate(grid.disturbances)
+        for j, factors in enumerate(grid.factors)
+    ]
+    report = {
+        "aggregate": grid.aggregate,
+        "value": float(aggregate_costs(costs, grid.aggregate, grid.cvar_level)),
+        "worst": float(np.max(costs)),
+        "mean": float(np.mean(costs)),
+        "shape": list(grid.shape),
+        "scenarios": entries,
+    }
+    if grid.aggregate == "cvar":
+        report["cvar_level"] = grid.cvar_level
+    return report
+
+
+def _describe_disturbance(spec: dict) -> str:
+    if spec["kind"] == "sum":
+        return " + ".join(_describe_disturbance(term) for term in spec["terms"]) or "none"
+    fields = ", ".join(f"{k}={v:g}" for k, v in spec.items() if k != "kind")
+    return f"{spec['kind']}({fields})" if fields else spec["kind"]
+
+
+def format_robust_report(report: dict) -> str:
+    """The report as text: one line per scenario, then the aggregate."""
+    rows = [
+        (
+            " ".join(f"{k}={v:.6g}" for k, v in entry["params"].items()) or "nominal",
+            _describe_disturbance(entry["disturbance"]),
+            entry["cost"],
+        )
+        for entry in report["scenarios"]
+    ]
+    width = max(len(r[0]) for r in rows)
+    lines = [f"robust grid: {report['shape'][1]} parameter x {report['shape'][0]} disturbance"]
+    lines += [f"  {params:<{width}}  {dist:<28} {cost:.8g}" for params, dist, cost in rows]
+    level = f" at {report['cvar_level']:g}" if report["aggregate"] == "cvar" else ""
+    lines.append(f"  {report['aggregate']}{level}: {report['value']:.8g}")
+    return "\n".join(lines)

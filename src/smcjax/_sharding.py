@@ -1,0 +1,101 @@
+"""Sharding a batch of rollouts over several JAX devices.
+
+The tuner's batch is the swarm (particles, each possibly a whole robust grid of scenarios);
+the refiner's is the robust grid of one gain vector. Both are embarrassingly parallel along
+their leading axis, so :func:`shard_batch` wraps the batched function in
+:func:`jax.shard_map` over a one-dimensional :class:`jax.sharding.Mesh`: every device runs the
+same vmapped rollout on its contiguous block of the batch, the other arguments are
+replicated, and the results come back as one array sharded along that axis. Nothing is
+padded: the batch size must be a multiple of the device count (a one-line
+:class:`~smcjax.ConfigError` otherwise).
+
+Each device computes exactly what a single device computes for the same elements, so the
+sharded result equals the single-device one (``tests/sharding`` checks it bit for bit on
+forced host devices). ``docs/scaling.md`` describes multi-host runs and GPUs.
+"""
+
+from collections.abc import Callable, Sequence
+
+import jax
+from jax.sharding import Mesh, PartitionSpec
+
+from ._errors import ConfigError
+
+BATCH_AXIS = "batch"
+
+
+def device_mesh(devices: int) -> Mesh:
+    """A one-dimensional mesh named ``"batch"`` over the first ``devices`` JAX devices.
+
+    Raises
+    ------
+    ConfigError
+        If ``devices`` is below 1 or above ``jax.device_count()``.
+    """
+    available = jax.devices()
+    if isinstance(devices, bool) or not isinstance(devices, int) or devices < 1:
+        raise ConfigError(f"devices must be a positive whole number, got {devices!r}")
+    if devices > len(available):
+        hint = (
+            "; on CPU set XLA_FLAGS=--xla_force_host_platform_device_count=N before JAX starts"
+            if available[0].platform == "cpu"
+            else ""
+        )
+        raise ConfigError(
+            f"--devices {devices} asks for more devices than the {len(available)} "
+            f"{available[0].platform} device{'s' if len(available) > 1 else ''} JAX sees{hint}"
+        )
+    return Mesh(available[:devices], (BATCH_AXIS,))
+
+
+def shard_batch(
+    fn: Callable,
+    devices: int,
+    size: int,
+    what: str = "batch",
+    batched_argnums: Sequence[int] = (0,),
+) -> Callable:
+    """Run ``fn`` with the leading axis of its batched arguments split over ``devices``.
+
+    Parameters
+    ----------
+    fn : callable
+        A batched function: every leaf of the arguments in ``batched_argnums`` has a leading
+        axis of length ``size``, every output leaf has one too (e.g. ``jax.vmap(cost)``).
+    devices : int
+        Number of devices; 1 returns ``fn`` itself.
+    size : int
+        The batch size, checked to be a multiple of ``devices``.
+    what : str
+        What the batch is, for the error message (``"particles"``, ``"robust scenarios"``).
+    batched_argnums : sequence of int
+        Positions of the sharded arguments; the others are replicated on every device.
+
+    Returns
+    -------
+    callable
+        Same signature and results as ``fn``; traceable (jit, vmap, grad).
+    """
+    mesh = device_mesh(devices)
+    if devices == 1:
+        return fn
+    if size % devices:
+        raise ConfigError(
+            f"{size} {what} do not divide over {devices} devices; use a multiple of {devices}"
+        )
+
+    def sharded(*args):
+        specs = tuple(
+            PartitionSpec(BATCH_AXIS) if i in batched_argnums else PartitionSpec()
+            for i in range(len(args))
+        )
+        # check_vma=False: the rollout's scan starts from constant (unvarying) carries.
+        return jax.shard_map(
+            fn,
+            mesh=mesh,
+            in_specs=specs,
+            out_specs=PartitionSpec(BATCH_AXIS),
+            check_vma=False,
+        )(*args)
+
+    return sharded

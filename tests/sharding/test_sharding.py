@@ -1,0 +1,118 @@
+"""Sharding over devices: the same results on two forced CPU devices as on one.
+
+JAX fixes its device count when it starts, so the two-device runs happen in a subprocess
+started with ``XLA_FLAGS=--xla_force_host_platform_device_count=2``. It tunes a short Van der
+Pol scenario on one and on two devices, evaluates a robust grid both ways, and tries the
+refusals; this process compares what it prints.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import smcjax as sj
+from smcjax._cli.main import main
+from smcjax._tune import tune
+
+ROOT = Path(__file__).resolve().parents[2]
+VDP = ROOT / "examples" / "van_der_pol_tracking.toml"
+# A cheap closed loop (the PID baseline on Van der Pol, 20 steps) keeps compilation short.
+SCENARIO = {
+    "plant": {"name": "van_der_pol"},
+    "controller": {"name": "pid", "gains": {"Kp": 10.0, "Ki": 2.0, "Kd": 1.0}},
+    "reference": {"kind": "sine", "amplitude": 0.5, "omega": 2.0},
+    "disturbance": {"kind": "sine", "amplitude": 2.0, "omega": 3.0},
+    "simulation": {"t1": 0.2, "dt": 0.01, "x0": [0.3, -0.2]},
+    "tuning": {"bounds": {"Kp": [1.0, 100.0], "Ki": [0.1, 20.0], "Kd": [0.1, 10.0]}},
+    "robust": {"vary": {"mu": 0.1, "b": 0.1}},
+}
+TWO_DEVICES = """
+import contextlib, io, json, sys
+import jax, jax.numpy as jnp, numpy as np
+import smcjax as sj
+from smcjax._cli.main import main
+from smcjax._robust import grid_costs
+from smcjax._tune import tune
+
+scenario = sj.scenario_from_dict(json.loads(sys.argv[1]))
+swarm = dict(particles=8, subswarms=2, iterations=3, checkpoint_every=3, seed=5)
+one, two = (tune(scenario, devices=n, **swarm) for n in (1, 2))
+vector = jnp.asarray([scenario.controller.gains[n] for n in scenario.tuning.names])
+grids = [np.asarray(jax.jit(grid_costs(scenario, devices=n))(vector)).tolist() for n in (1, 2)]
+errors = []
+for devices in (2, 3):
+    try:
+        tune(scenario, devices=devices, particles=9, subswarms=3, iterations=1)
+    except sj.ConfigError as err:
+        errors.append(str(err))
+stderr = io.StringIO()
+with contextlib.redirect_stderr(stderr):
+    status = main(["tune", sys.argv[2], "--devices", "4", "--out", "G.json"])
+print(json.dumps({
+    "devices": jax.device_count(),
+    "gains": [one.gains, two.gains],
+    "history": [one.history, two.history],
+    "grids": grids,
+    "errors": errors,
+    "cli": [status, stderr.getvalue()],
+}))
+"""
+
+
+@pytest.fixture(scope="module")
+def two_devices(tmp_path_factory):
+    env = {
+        **os.environ,
+        "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
+        "JAX_PLATFORMS": "cpu",
+        "PYTHONPATH": str(ROOT / "src"),
+    }
+    done = subprocess.run(
+        [sys.executable, "-c", TWO_DEVICES, json.dumps(SCENARIO), str(VDP)],
+        cwd=tmp_path_factory.mktemp("sharding"),
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_two_devices_tune_to_the_single_device_gains(two_devices):
+    """Bit for bit on the machines tried; the test allows the last bits (1e-12) that a
+    different vectorisation of the per-device batch could change."""
+    assert two_devices["devices"] == 2
+    one, two = two_devices["gains"]
+    assert one.keys() == two.keys()
+    for name in one:
+        assert two[name] == pytest.approx(one[name], rel=1e-12, abs=0.0), name
+    np.testing.assert_allclose(*two_devices["history"], rtol=1e-12, atol=0.0)
+
+
+def test_a_sharded_robust_grid_equals_the_single_device_one(two_devices):
+    one, two = two_devices["grids"]
+    assert np.shape(one) == (1, 4)
+    np.testing.assert_allclose(two, one, rtol=1e-12, atol=0.0)
+
+
+def test_refusals(two_devices):
+    indivisible, too_many = two_devices["errors"]
+    assert indivisible == "9 particles do not divide over 2 devices; use a multiple of 2"
+    assert too_many.startswith("--devices 3 asks for more devices than the 2 cpu devices")
+    status, stderr = two_devices["cli"]
+    assert status == 2 and stderr.count("\n") == 1
+    assert stderr.startswith("smcjax: error: --devices 4 asks for more devices than the 2")
+
+
+def test_one_device_refuses_two(tmp_path, capsys):
+    scenario = sj.load_scenario(VDP)
+    with pytest.raises(sj.ConfigError, match="XLA_FLAGS=--xla_force_host_platform_device_count"):
+        tune(scenario, devices=2, particles=4, subswarms=2, iterations=1)
+    assert main(["tune", str(VDP), "--devices", "2", "--out", str(tmp_path / "G.json")]) == 2
+    assert capsys.readouterr().err.startswith("smcjax: error: --devices 2 asks for more devices")

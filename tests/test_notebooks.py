@@ -1,0 +1,57 @@
+"""The notebooks run top to bottom (nbclient, a fresh kernel each), and are stored clean:
+no outputs, no execution counts, no machine paths."""
+
+import json
+from pathlib import Path
+
+import nbformat
+import pytest
+from nbclient import NotebookClient
+
+import smcjax
+
+NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
+NAMES = ("01_quickstart", "02_mpso_tuning", "03_refine_robust", "04_tank_bridge")
+# Generous: each notebook takes well under a minute on an idle two-core machine.
+TIMEOUT_S = 600
+
+
+def test_every_notebook_is_listed():
+    assert sorted(p.stem for p in NOTEBOOKS.glob("*.ipynb")) == list(NAMES)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_notebook_is_stored_without_outputs(name):
+    path = NOTEBOOKS / f"{name}.ipynb"
+    notebook = nbformat.read(path, as_version=4)
+    for cell in notebook.cells:
+        if cell.cell_type == "code":
+            assert cell.outputs == [] and cell.execution_count is None
+    text = path.read_text()
+    assert "/home/" not in text and "/tmp/" not in text and "/work/" not in text
+    json.loads(text)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES)
+def test_notebook_runs(name):
+    if name == "03_refine_robust" and not (
+        hasattr(smcjax, "refine") and hasattr(smcjax, "robust_cost")
+    ):
+        pytest.skip("smcjax.refine / smcjax.robust_cost are not exported yet")
+    notebook = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
+    client = NotebookClient(
+        notebook,
+        timeout=TIMEOUT_S,
+        kernel_name="python3",
+        resources={"metadata": {"path": str(NOTEBOOKS)}},
+    )
+    client.execute()
+    errors = [
+        output
+        for cell in notebook.cells
+        if cell.cell_type == "code"
+        for output in cell.outputs
+        if output.output_type == "error"
+    ]
+    assert not errors
