@@ -27,16 +27,17 @@ from smcjax._refine import forward_mode
 
 ROOT = Path(__file__).resolve().parent
 EXAMPLES = ROOT.parent / "examples"
-REPEATS = 20
+REPEATS = 30
 SWARM = dict(particles=30, subswarms=5, iterations=30, seed=0)
 REFINE_STEPS = 100
 
 
 def interleaved_times(variants: dict, arg, repeats=REPEATS) -> dict:
-    """First call (with compilation) and median time of each variant, in seconds.
+    """First call (with compilation), median and minimum time of each variant, in seconds.
 
     The variants are timed in turn within each repeat, so that a change of machine load
-    during the run affects them alike and their ratios stay fair.
+    during the run affects them alike. On a shared machine the minimum is the better estimate
+    of the uncontended time (a longer call is more likely to be preempted).
     """
     first, times = {}, {label: [] for label in variants}
     for label, fn in variants.items():
@@ -49,7 +50,11 @@ def interleaved_times(variants: dict, arg, repeats=REPEATS) -> dict:
             jax.block_until_ready(fn(arg))
             times[label].append(time.perf_counter() - start)
     return {
-        label: {"first_call_s": first[label], "median_s": float(np.median(times[label]))}
+        label: {
+            "first_call_s": first[label],
+            "median_s": float(np.median(times[label])),
+            "min_s": float(np.min(times[label])),
+        }
         for label in variants
     }
 
@@ -63,9 +68,10 @@ def gradient_ratio(scenario):
         "gradient, reverse mode": jax.jit(jax.value_and_grad(cost)),
     }
     rows = interleaved_times(variants, vector)
-    forward = rows["forward rollout"]["median_s"]
+    forward = rows["forward rollout"]
     for row in rows.values():
-        row["vs_forward"] = row["median_s"] / forward
+        row["vs_forward"] = row["median_s"] / forward["median_s"]
+        row["vs_forward_min"] = row["min_s"] / forward["min_s"]
     grads = [np.asarray(variants[k](vector)[1]) for k in list(variants)[1:]]
     return rows, float(np.max(np.abs(grads[0] - grads[1]) / np.abs(grads[1])))
 
@@ -85,7 +91,7 @@ def tune_then_refine(path):
         "steps_per_rollout": tuned.timing["steps_per_rollout"],
         "tuned_cost": tuned.cost,
         "refined_cost": refined.final_cost,
-        "reduction_percent": 100.0 * (1.0 - refined.final_cost / tuned.cost),
+        "reduction_percent": 100.0 * (1.0 - refined.final_cost / refined.start_cost),
         "best_step": refined.best_step,
         "tune_s": tuned.timing["compile_s"] + tuned.timing["run_s"],
         "refine_compile_s": refined.timing["compile_s"],
@@ -134,12 +140,14 @@ def main():
         "",
         "Gradient of the Van der Pol ISE (1000 RK4 steps, 5 gains) vs one forward rollout:",
         "",
-        "| evaluation | median [ms] | vs forward | first call (compile) [s] |",
-        "|---|---|---|---|",
+        "| evaluation | median [ms] | vs forward | min [ms] | vs forward (min) | "
+        "first call (compile) [s] |",
+        "|---|---|---|---|---|---|",
     ]
     for label, row in ratio.items():
         lines.append(
             f"| {label} | {1e3 * row['median_s']:.2f} | {row['vs_forward']:.2f} | "
+            f"{1e3 * row['min_s']:.2f} | {row['vs_forward_min']:.2f} | "
             f"{row['first_call_s']:.2f} |"
         )
     lines += [
@@ -160,7 +168,7 @@ def main():
         )
         lines.append(
             f"| {r['scenario']} | {r['steps_per_rollout']} | {r['tuned_cost']:.6g} | "
-            f"{r['refined_cost']:.6g} | {r['reduction_percent']:.2f} % | "
+            f"{r['refined_cost']:.6g} | {r['reduction_percent']:.3f} % | "
             f"{r['refine_compile_s']:.1f} + {r['refine_run_s']:.2f} | {own_text} |"
         )
     (out / "refine.md").write_text("\n".join(lines) + "\n")

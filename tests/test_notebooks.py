@@ -8,8 +8,6 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
-import smcjax
-
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 NAMES = ("01_quickstart", "02_mpso_tuning", "03_refine_robust", "04_tank_bridge")
 # Generous: each notebook takes well under a minute on an idle two-core machine.
@@ -35,10 +33,6 @@ def test_notebook_is_stored_without_outputs(name):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_notebook_runs(name):
-    if name == "03_refine_robust" and not (
-        hasattr(smcjax, "refine") and hasattr(smcjax, "robust_cost")
-    ):
-        pytest.skip("smcjax.refine / smcjax.robust_cost are not exported yet")
     notebook = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
     client = NotebookClient(
         notebook,

@@ -29,6 +29,8 @@ _LAZY = {
     "TuneResult": "._tune",
     "refine": "._refine",
     "RefineResult": "._refine",
+    "robust_cost": "._robust",
+    "robust_report": "._robust",
     "plants": ".plants",
     "control": ".control",
     "sliding": ".sliding",
@@ -49,6 +51,8 @@ if TYPE_CHECKING:
     from ._metrics import METRIC_NAMES as METRIC_NAMES
     from ._refine import RefineResult as RefineResult
     from ._refine import refine as refine
+    from ._robust import robust_cost as robust_cost
+    from ._robust import robust_report as robust_report
     from ._scenario import Scenario as Scenario
     from ._scenario import load_scenario as load_scenario
     from ._scenario import scenario_from_dict as scenario_from_dict

@@ -24,6 +24,10 @@ class ClosedLoop(eqx.Module):
     u_limit : float
         Symmetric actuator limit |u| <= u_limit (``inf`` for none), intersected with the
         plant's own input range (the tank's [0, F_in_max]).
+    model : NamedTuple, optional
+        The parameters of the controller's internal model. By default the model follows the
+        true parameters (``plant.model_params(params)``); a scenario with ``[plant] scale``
+        fixes it at the nominal values so that the scaled plant is a real model mismatch.
     """
 
     plant: AbstractPlant
@@ -31,6 +35,11 @@ class ClosedLoop(eqx.Module):
     reference: AbstractReference
     disturbance: AbstractDisturbance
     u_limit: float = float("inf")
+    model: object = None
+
+    def model_params(self, params):
+        """The parameters the controller's model uses."""
+        return self.plant.model_params(params) if self.model is None else self.model
 
     def input_bounds(self, params):
         lo, hi = self.plant.input_bounds(params)
@@ -39,7 +48,7 @@ class ClosedLoop(eqx.Module):
     def control(self, t, z, gains, params):
         """``(u_raw, u, s, e, integral_rate)`` at (t, z) using the controller's model."""
         x, integral = z[:-1], z[-1]
-        model = self.plant.model_params(params)
+        model = self.model_params(params)
         u_raw, s = self.controller.control(
             t, x, integral, gains, self.plant, model, self.reference
         )
@@ -67,14 +76,14 @@ class ClosedLoop(eqx.Module):
 
     def surface(self, t, z, gains, params):
         x, integral = z[:-1], z[-1]
-        model = self.plant.model_params(params)
+        model = self.model_params(params)
         sig = error_signals(t, x, self.plant, model, self.reference)
         return self.controller.surface(sig, integral, gains)
 
     def record(self, t, z, u, integral_rate, gains, params) -> StepRecord:
         """The grid-point record: y, e, u, s, s' and |G| at (t, z) under input u."""
         x = z[:-1]
-        model = self.plant.model_params(params)
+        model = self.model_params(params)
         sig = error_signals(t, x, self.plant, model, self.reference)
         rate = jnp.concatenate([self.plant_rate(t, z, u, params), integral_rate[None]])
         s, ds = jax.jvp(

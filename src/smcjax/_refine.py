@@ -14,9 +14,10 @@ Gradient
     ``gradient="forward"`` (default) computes the D partial derivatives in forward mode: one
     ``jax.vmap`` of D ``jax.jvp`` lanes, wrapped in a ``jax.custom_vjp`` so that
     ``jax.value_and_grad`` returns them (:func:`forward_mode`). With D <= 7 gains and a
-    1000-step scan this costs a few forward rollouts, whereas reverse mode must store and
-    replay every step (``benchmarks/results/refine.md`` measures both); ``"reverse"`` is plain
-    reverse mode. Both are the exact derivative of the same program.
+    1000-step scan this costs about 2.7 forward rollouts on CPU, whereas reverse mode
+    (``"reverse"``, plain ``jax.value_and_grad``) stores and replays every step and costs
+    about 13 (``benchmarks/results/refine.md``). Both are the exact derivative of the same
+    program.
 Sign switching
     With ``switching = "sign"`` the loop chatters and the cost is rough in the gains at the
     scale of the chattering: its gradient carries no information. Refinement then follows the
@@ -371,7 +372,7 @@ def refine(
         (*_, best), (history, grad_norms) = jax.lax.scan(step, carry, jnp.arange(steps + 1))
         # Start and returned gains are both judged by one plain evaluation of the real cost.
         best_vector = to_gains(best["z"])
-        costs = jax.vmap(real_cost)(jnp.stack([start_vector, best_vector]))
+        costs = jax.lax.map(real_cost, jnp.stack([start_vector, best_vector]))
         return best_vector, best["index"], costs, history, grad_norms
 
     begin = time.perf_counter()

@@ -188,6 +188,7 @@ class Scenario:
             reference=_build_reference(self.reference),
             disturbance=_build_disturbance(self.disturbance),
             u_limit=float("inf") if self.controller.u_limit is None else self.controller.u_limit,
+            model=self._nominal_model(scale),
         )
         config = SimulationConfig(
             t1=sim.t1,
@@ -199,6 +200,14 @@ class Scenario:
             hf_tau=sim.hf_tau,
         )
         return system, self.plant.parameters(scale), tuple(sim.x0), config
+
+    def _nominal_model(self, scale):
+        """With scale factors, the controller's model keeps the unscaled parameters."""
+        if not (self.plant.scale or scale):
+            return None
+        plant = self.plant.plant()
+        nominal = plant.default_params()._replace(**self.plant.params)
+        return plant.model_params(nominal)
 
     def replace(self, *, gains: dict | None = None, **simulation) -> "Scenario":
         """A copy with other gains and/or simulation settings (``t1``, ``dt``, ``mode`` ...)."""

@@ -166,7 +166,7 @@ def _metric_context(system, params, z0, config):
         band=config.band,
         hf_tau=config.hf_tau,
         boundary=system.controller.boundary,
-        g_threshold=system.plant.singularity_threshold(system.plant.model_params(params)),
+        g_threshold=system.plant.singularity_threshold(system.model_params(params)),
     )
 
 

@@ -276,7 +276,7 @@ def tune(
     gains = dict(scenario.controller.gains)
     gains.update({name: float(best[i]) for i, name in enumerate(names)})
     cost = float(jax.jit(cost_fn)(jnp.asarray(best)))
-    system, _, _, config = scenario.build()
+    config = scenario.build()[3]
     return TuneResult(
         scenario=scenario,
         names=names,

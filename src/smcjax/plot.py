@@ -290,6 +290,7 @@ def plot_metric_table(columns, rows, path=None, *, title=None):
     table = ax.table(cellText=cells, colLabels=list(columns), loc="center", cellLoc="center")
     table.auto_set_font_size(False)
     table.set_fontsize(8)
+    table.auto_set_column_width(list(range(len(columns))))
     table.scale(1.0, 1.3)
     for (row, _), cell in table.get_celld().items():
         if row == 0:

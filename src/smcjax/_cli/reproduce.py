@@ -12,7 +12,12 @@ def register(sub) -> None:
         "PSO, chattering, the Lyapunov check) and write DIR/report.md, DIR/results.json and "
         "DIR/figures/*.png, the thesis's values beside smcjax's.",
     )
-    p.add_argument("--out", default="reproduction", help="output folder (default reproduction/)")
+    p.add_argument(
+        "--out",
+        default="reproduction",
+        metavar="DIR",
+        help="output folder (default reproduction/)",
+    )
     p.add_argument(
         "--quick",
         action="store_true",
@@ -20,6 +25,7 @@ def register(sub) -> None:
     )
     p.add_argument(
         "--scenarios",
+        metavar="DIR",
         help="folder with the reproduction scenarios (default: the repository's examples/)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
