@@ -174,7 +174,7 @@ def test_cli_ctrl_c_leaves_a_checkpoint_to_resume(tmp_path):
     """SIGINT mid-run exits 130 with the resume command; resuming equals an uninterrupted run."""
     scenario = short_scenario_file(tmp_path)
     # A checkpoint every iteration keeps the run going for seconds after the first one.
-    common = ["--particles", 10, "--subswarms", 2, "--iterations", 1000, "--checkpoint-every", 1]
+    common = ["--particles", 10, "--subswarms", 2, "--iterations", 3000, "--checkpoint-every", 1]
     ckpt = tmp_path / "ck.npz"
     proc = subprocess.Popen(
         [
