@@ -1,0 +1,20 @@
+"""Run every benchmark script in turn (``make bench``)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+SCRIPTS = (
+    "bench_stepper.py",
+    "bench_swarm.py",
+    "bench_tune.py",
+    "bench_refine.py",
+    "bench_sharding.py",
+    "bench_bridge.py",
+)
+
+if __name__ == "__main__":
+    for script in SCRIPTS:
+        print(f"== {script}", flush=True)
+        subprocess.run([sys.executable, str(HERE / script)], check=True)
