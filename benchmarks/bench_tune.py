@@ -17,10 +17,10 @@ import platform
 import time
 from pathlib import Path
 
-import evosax
 import jax
 import jax.numpy as jnp
 import numpy as np
+from evosax.algorithms import PSO as EvosaxPSO
 
 import smcjax as sj
 from smcjax._cost import make_cost
@@ -59,7 +59,7 @@ def evosax_histories(scenario):
     names, bounds = search_bounds(scenario)
     batch_cost = jax.vmap(make_cost(scenario, names))
     lo, hi = bounds.search_lower, bounds.search_upper
-    strategy = evosax.algorithms.PSO(population_size=PARTICLES, solution=jnp.zeros(len(names)))
+    strategy = EvosaxPSO(population_size=PARTICLES, solution=jnp.zeros(len(names)))
     params = strategy.default_params
 
     def evaluate(z):
