@@ -26,7 +26,9 @@ def test_notebook_is_stored_without_outputs(name):
         if cell.cell_type == "code":
             assert cell.outputs == [] and cell.execution_count is None
     text = path.read_text()
-    assert "/home/" not in text and "/tmp/" not in text and "/work/" not in text
+    # No absolute paths: neither this checkout's location nor a home or temporary folder.
+    for absolute in (str(NOTEBOOKS.parent.resolve()), "/home/", "/tmp/"):
+        assert absolute not in text
     json.loads(text)
 
 
