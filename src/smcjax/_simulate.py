@@ -245,11 +245,7 @@ def _continuous_scan(system, gains, params, z0, config, ctx, save_trace):
     carry = _Carry(z0, init_metrics(), jnp.asarray(True), jnp.asarray(jnp.nan), solver_state)
     carry, trace = jax.lax.scan(body, carry, jnp.arange(config.num_steps))
 
-    def final_record(z):
-        _, u, _, _, rate = system.control(config.t1, z, gains, params)
-        return system.record(config.t1, z, u, rate, gains, params)
-
-    return carry, trace, final_record
+    return carry, trace
 
 
 def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
@@ -297,11 +293,7 @@ def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
     if save_trace:
         trace = jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), trace)
 
-    def final_record(z):
-        _, u, _, _, rate = system.control(config.t1, z, gains, params)
-        return system.record(config.t1, z, u, rate, gains, params)
-
-    return carry, trace, final_record
+    return carry, trace
 
 
 def _adaptive(system, gains, params, z0, config, ctx, save_trace):
@@ -331,11 +323,7 @@ def _adaptive(system, gains, params, z0, config, ctx, save_trace):
     carry = _Carry(z0, init_metrics(), jnp.asarray(True), jnp.asarray(jnp.nan), None)
     carry, trace = jax.lax.scan(body, carry, (jnp.arange(config.num_steps), sol.ys[1:]))
 
-    def final_record(z):
-        _, u, _, _, rate = system.control(config.t1, z, gains, params)
-        return system.record(config.t1, z, u, rate, gains, params)
-
-    return carry, trace, final_record
+    return carry, trace
 
 
 def rollout(
@@ -375,10 +363,11 @@ def rollout(
         scan = _continuous_scan
     else:
         scan = _sampled_scan
-    carry, trace, final_record = scan(system, gains, params, z0, config, ctx, save_trace)
+    carry, trace = scan(system, gains, params, z0, config, ctx, save_trace)
 
     # The last grid point t1 closes the trapezoid.
-    record = final_record(carry.z)
+    _, u, _, _, rate = system.control(config.t1, carry.z, gains, params)
+    record = system.record(config.t1, carry.z, u, rate, gains, params)
     metrics = _select(
         carry.alive, update_metrics(carry.metrics, record, 0.5 * config.dt, ctx), carry.metrics
     )
