@@ -3,14 +3,18 @@
 The public surface is re-exported here. It is loaded lazily (PEP 562) so that the NumPy-only
 real-time runtime, ``smcjax.bridge``, can be imported on a lab PC without importing JAX.
 Importing any of the names below enables float64 in JAX (the default for simulation
-accuracy; see docs/precision.md).
+accuracy; see docs/precision.md). ``import smcjax`` itself, before JAX starts, lets XLA:CPU
+compile each rollout loop as one function (``_xla_flags``; docs/scaling.md).
 """
 
 import importlib
 from typing import TYPE_CHECKING
 
+from . import _xla_flags
 from ._errors import ConfigError as ConfigError
 from ._version import __version__ as __version__
+
+_xla_flags.compile_small_loops_whole()
 
 _LAZY = {
     "ClosedLoop": "._closed_loop",
