@@ -1,0 +1,89 @@
+"""Whole-loop compilation on XLA:CPU (``smcjax._xla_flags``): the ``XLA_FLAGS`` edit, its
+opt-outs, the warning when JAX started first, and that the hot loops really are compiled as
+one function (an op XLA cannot put inside one, such as a scatter, would silently undo it)."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+import smcjax as sj
+from smcjax._xla_flags import SMALL_LOOP_BYTES, SMALL_LOOP_KEY, with_small_loop_threshold
+
+ROOT = Path(__file__).resolve().parents[2]
+OPTION = f"{SMALL_LOOP_KEY}={SMALL_LOOP_BYTES}"
+
+
+@pytest.mark.parametrize(
+    ("flags", "expected"),
+    [
+        ("", f"--xla_backend_extra_options={OPTION}"),
+        (
+            "--xla_force_host_platform_device_count=2",
+            f"--xla_force_host_platform_device_count=2 --xla_backend_extra_options={OPTION}",
+        ),
+        (
+            "--xla_backend_extra_options=foo=1,bar --x=2",
+            f"--xla_backend_extra_options=foo=1,bar,{OPTION} --x=2",
+        ),
+        ("--xla_backend_extra_options= --y", f"--xla_backend_extra_options={OPTION} --y"),
+        (
+            f"--xla_backend_extra_options={SMALL_LOOP_KEY}=5",
+            f"--xla_backend_extra_options={SMALL_LOOP_KEY}=5",
+        ),
+    ],
+)
+def test_threshold_is_added_once_and_merged(flags, expected):
+    assert with_small_loop_threshold(flags) == expected
+
+
+def _python(code: str, **env) -> subprocess.CompletedProcess:
+    full = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "SMCJAX_XLA_LOOPS")}
+    full.update(env)
+    full["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), full.get("PYTHONPATH", "")])
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=full, timeout=120
+    )
+
+
+PRINT_FLAGS = "import os, smcjax; print(os.environ.get('XLA_FLAGS', ''))"
+
+
+def test_import_sets_the_threshold():
+    proc = _python(PRINT_FLAGS)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == f"--xla_backend_extra_options={OPTION}"
+
+
+def test_opt_out_and_user_threshold_are_respected():
+    assert _python(PRINT_FLAGS, SMCJAX_XLA_LOOPS="0").stdout.strip() == ""
+    mine = f"--xla_backend_extra_options={SMALL_LOOP_KEY}=4096"
+    assert _python(PRINT_FLAGS, XLA_FLAGS=mine).stdout.strip() == mine
+
+
+def test_warns_when_jax_started_first():
+    proc = _python("import jax.numpy as jnp; jnp.ones(2).sum(); " + PRINT_FLAGS)
+    assert proc.returncode == 0, proc.stderr
+    assert "RuntimeWarning: JAX had started before smcjax was imported" in proc.stderr
+    assert SMALL_LOOP_KEY in proc.stderr  # the message says what to set
+    assert proc.stdout.strip() == ""  # too late to change: left alone
+
+
+def _hoisted_loops(lowered) -> int:
+    return lowered.compile().as_text().count('xla_cpu_small_call="true"')
+
+
+@pytest.mark.skipif(jax.default_backend() != "cpu", reason="an XLA:CPU compilation pass")
+@pytest.mark.parametrize("example", ["van_der_pol_tracking", "conical_tank_leak"])
+def test_rollout_loops_are_compiled_whole(example):
+    assert SMALL_LOOP_KEY in os.environ.get("XLA_FLAGS", "")
+    scenario = sj.load_scenario(ROOT / "examples" / f"{example}.toml")
+    cost = sj.make_cost(scenario)
+    vectors = jnp.ones((50, len(scenario.tuning.names)))
+    # The swarm's vmapped rollout, and its gradient (forward and reverse scans).
+    assert _hoisted_loops(jax.jit(jax.vmap(cost)).lower(vectors)) == 1
+    assert _hoisted_loops(jax.jit(jax.grad(cost)).lower(vectors[0])) == 2
