@@ -127,6 +127,7 @@ def main():
             "cpu_count": os.cpu_count(),
             "load_average_1min": os.getloadavg()[0],
             "python": platform.python_version(),
+            "xla_flags": os.environ.get("XLA_FLAGS", ""),
         },
         "runs": rows,
     }

@@ -13,6 +13,7 @@ Writes benchmarks/results/stepper.json and stepper.md. Ratios are measured in on
 """
 
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -116,6 +117,7 @@ def main():
         "machine": {
             "processor": platform.processor(),
             "python": platform.python_version(),
+            "xla_flags": os.environ.get("XLA_FLAGS", ""),
             "jax": jax.__version__,
             "diffrax": diffrax.__version__,
         },

@@ -7,8 +7,9 @@ over particles, (c1) the per-particle pure-Python loop driven by pyswarms' ``Glo
 and (c2) per-particle ``scipy.integrate.solve_ivp`` (RK45). (c1) and (c2) are timed on a few
 particles and extrapolated to the swarm (their cost is linear in the particle count). The
 implementations are timed round-robin, so that the load of a shared machine hits them alike.
-A profile section times what the JAX formulation costs: the core's own pieces in an ISE-only
-scan, and a hand-written JAX scan, each with several ``unroll`` factors.
+A profile section times what the JAX formulation costs (the core's own pieces in an ISE-only
+scan, and a hand-written JAX scan) with each loop compiled as one function (smcjax's default)
+and, in a subprocess, with XLA's default of one kernel per fused operation.
 
 Benchmark 3: throughput from 10 to 10,000 particles and for horizons of 1 s to 100 s
 (dt fixed) for JAX and Numba, a log-log plot, and the peak-RSS increase of one cost evaluation
@@ -47,6 +48,9 @@ SCALING_HORIZONS = (1.0, 3.0, 10.0, 30.0, 100.0)
 HORIZON_PARTICLES = (50, 1000)
 MEMORY_PARTICLES = 10000
 PYTHON_PARTICLES = 5  # (c1) particles actually timed
+# XLA's own small-loop threshold (1 KiB): the profile's subprocess runs the thunk runtime's
+# one-kernel-per-fusion loops, as JAX does without smcjax's setting (smcjax._xla_flags).
+XLA_DEFAULT_LOOPS = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1024"
 SCIPY_PARTICLES = 3  # (c2) particles actually timed
 
 
@@ -200,7 +204,7 @@ def _jax_cost(sj, horizon: float | None = None):
 # ---------------------------------------------------------------------------------------------
 
 
-def _lean_core_scan(sj, unroll: int):
+def _lean_core_scan(sj):
     """The core's own closed loop (``ClosedLoop.vector_field``, ``rk4_step``) in a scan that
     carries only (z, ISE, alive): what the core costs without its metrics and records."""
     import jax
@@ -229,13 +233,13 @@ def _lean_core_scan(sj, unroll: int):
 
         z0 = jnp.array([x0[0], x0[1], 0.0])
         init = (z0, jnp.asarray(0.0), jnp.asarray(True))
-        (_, acc, alive), _ = jax.lax.scan(body, init, jnp.arange(n_steps), unroll=unroll)
+        (_, acc, alive), _ = jax.lax.scan(body, init, jnp.arange(n_steps))
         return jnp.where(alive, dt * acc, jnp.inf)
 
     return jax.jit(jax.vmap(one))
 
 
-def _handwritten_scan(setup, layout: str, unroll: int):
+def _handwritten_scan(setup, layout: str):
     """A minimal JAX scan with the baselines' arithmetic and the time-only signals precomputed
     as the scan's xs; ``layout`` "aos": a vmapped per-particle (3,) state (the core's layout),
     "soa": three (P,) arrays (the Numba kernel's layout)."""
@@ -284,7 +288,7 @@ def _handwritten_scan(setup, layout: str, unroll: int):
 
     def run(init, gains):
         (_, _, _, acc, alive), _ = jax.lax.scan(
-            lambda carry, row: advance(carry, row, gains), init, table, unroll=unroll
+            lambda carry, row: advance(carry, row, gains), init, table
         )
         return jnp.where(alive, dt * acc, jnp.inf)
 
@@ -476,7 +480,9 @@ def bench_swarm_throughput(sj, quick: bool) -> dict:
 
 
 def bench_profile(sj, quick: bool) -> dict:
-    """What the JAX formulation costs at 50 particles (round-robin with the core and Numba)."""
+    """What the JAX formulation costs at 50 particles (round-robin with Numba), under the XLA
+    settings of this process: the main run compiles each loop whole (smcjax's default), the
+    ``--probe-profile`` subprocess runs XLA's default, one kernel per fused operation."""
     import _baselines as bl
     import jax
 
@@ -485,15 +491,12 @@ def bench_profile(sj, quick: bool) -> dict:
     gains_device = _device_array(gains)
     reference = bl.numpy_swarm_cost(gains)
     well = bl.rounding_sensitivity(gains) < 1e-11
-    variants = {"core swarm_cost": _jax_cost(sj)}
-    unrolls = (1, 8) if quick else (1, 4, 8)
-    for u in unrolls:
-        variants[f"core pieces, ISE-only scan, unroll={u}"] = _lean_core_scan(sj, u)
-    for layout in ("aos", "soa"):
-        for u in unrolls:
-            variants[f"hand-written {layout}, table xs, unroll={u}"] = _handwritten_scan(
-                setup, layout, u
-            )
+    variants = {
+        "core swarm_cost": _jax_cost(sj),
+        "core pieces, ISE-only scan": _lean_core_scan(sj),
+        "hand-written aos, table xs": _handwritten_scan(setup, "aos"),
+        "hand-written soa, table xs": _handwritten_scan(setup, "soa"),
+    }
     functions, compile_s, max_rel = {}, {}, {}
     for name, fn in variants.items():
         t0 = time.perf_counter()
@@ -515,11 +518,10 @@ def bench_profile(sj, quick: bool) -> dict:
             row["compile_s"] = compile_s[name]
             row["max_rel_vs_numpy_well_conditioned"] = max_rel[name]
         rows[name] = row
-    # Per-particle-step work that XLA's cost model sees in one loop iteration.
+    # Per-particle-step work that XLA's cost model sees in one loop iteration, and whether
+    # the loop was compiled as one function (XLA's "small call").
     analysis = {}
     for name, fn in variants.items():
-        if "unroll=1" not in name and name != "core swarm_cost":
-            continue
         try:
             compiled = jax.jit(fn).lower(gains_device).compile()
             ca = compiled.cost_analysis()
@@ -533,6 +535,7 @@ def bench_profile(sj, quick: bool) -> dict:
                 "hlo_selects": text.count(" select("),
                 "hlo_concatenates": text.count(" concatenate("),
                 "hlo_fusions": text.count(" fusion("),
+                "loop_compiled_whole": 'xla_cpu_small_call="true"' in text,
             }
         except Exception as exc:  # cost analysis is best effort across jax versions
             analysis[name] = {"error": repr(exc)}
@@ -543,6 +546,7 @@ def bench_profile(sj, quick: bool) -> dict:
     single = _round_robin({"core": lambda: core(one).block_until_ready()}, {"core": many})
     return {
         "particles": SWARM_SIZE,
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "rows": rows,
         "xla_cost_analysis": analysis,
         "core_us_per_step_at_1_particle": 1e6 * min(single["core"]["wall"]) / setup.n_steps,
@@ -764,11 +768,14 @@ def probe_all_cores(quick: bool) -> dict:
     return out
 
 
-def _subprocess_json(args: list[str], pin: bool, timeout: float) -> dict:
+def _subprocess_json(args: list[str], pin: bool, timeout: float, env: dict | None = None) -> dict:
     cmd = [sys.executable, str(Path(__file__).resolve()), *args]
     if not pin:
         cmd.append("--no-pin")
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+    full_env = {**os.environ, **(env or {})}
+    proc = subprocess.run(
+        cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=full_env
+    )
     if proc.returncode != 0:
         return {"error": proc.stderr[-2000:]}
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -910,37 +917,65 @@ def write_markdown(results: dict, path: Path) -> None:
     ]
     prof = results.get("profile")
     if prof:
+        whole, per_op = prof["whole_loop"], prof["per_operation"]
         lines += [
             "",
-            f"## Profile: JAX formulations at {prof['particles']} particles",
+            f"## Profile: where the time goes ({whole['particles']} particles)",
             "",
-            "| variant | best [particle-steps/s] | median | / Numba (best) "
-            "| / Numba (CPU time) | compile [s] |",
-            "|---|---|---|---|---|---|",
+            "XLA:CPU's thunk runtime launches one kernel per fused operation (about 50 ns "
+            "each), and one RK4 step of the closed loop is dozens of small fusions. smcjax "
+            "lets XLA compile each rollout loop as one function instead (`smcjax._xla_flags`, "
+            "docs/scaling.md). The same JAX formulations were timed in this process (loops "
+            "compiled whole) and in a subprocess with XLA's default small-loop threshold "
+            f"(`XLA_FLAGS={XLA_DEFAULT_LOOPS}`: one kernel per operation), each round-robin "
+            "with the Numba kernel in its own process.",
+            "",
+            "| variant | loop compiled whole: best [particle-steps/s] | / Numba (best) "
+            "| / Numba (CPU time) | compile [s] | one kernel per operation: best "
+            "| / Numba (best) | / Numba (CPU time) | compile [s] |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
-        for name, row in prof["rows"].items():
-            lines.append(
-                f"| {name} | {_fmt_rate(row['throughput_best'])} | "
-                f"{_fmt_rate(row['throughput_median'])} | {row['ratio_to_numba_best']:.3f} | "
-                f"{row['ratio_to_numba_cpu_median']:.3f} | "
-                f"{row.get('compile_s', float('nan')):.1f} |"
-            )
+        for name, row in whole["rows"].items():
+            other = per_op.get("rows", {}).get(name)
+            cells = [
+                name,
+                _fmt_rate(row["throughput_best"]),
+                f"{row['ratio_to_numba_best']:.3f}",
+                f"{row['ratio_to_numba_cpu_median']:.3f}",
+                f"{row.get('compile_s', float('nan')):.2f}",
+            ]
+            if other:
+                cells += [
+                    _fmt_rate(other["throughput_best"]),
+                    f"{other['ratio_to_numba_best']:.3f}",
+                    f"{other['ratio_to_numba_cpu_median']:.3f}",
+                    f"{other.get('compile_s', float('nan')):.2f}",
+                ]
+            else:
+                cells += ["error" if "error" in per_op else "-", "", "", ""]
+            lines.append("| " + " | ".join(cells) + " |")
+        per_op_step = per_op.get("core_us_per_step_at_1_particle", float("nan"))
         lines += [
             "",
-            f"Core scan at 1 particle: {prof['core_us_per_step_at_1_particle']:.2f} us per step "
-            "(the fixed per-iteration cost of the XLA while loop and its fused kernels).",
+            "Core scan at 1 particle (the fixed cost of one loop iteration): "
+            f"{whole['core_us_per_step_at_1_particle']:.2f} us per step compiled whole, "
+            f"{per_op_step:.2f} us with one kernel per operation.",
             "",
-            "| variant (unroll 1) | XLA cost model: flops / particle-step | bytes / particle-step "
-            "| HLO divides | selects | concatenates | fusions (whole module) |",
-            "|---|---|---|---|---|---|---|",
+            "| variant | XLA cost model: flops / particle-step | bytes / particle-step "
+            "| HLO divides | selects | concatenates | fusions (whole module) "
+            "| loop compiled whole (this process / subprocess) |",
+            "|---|---|---|---|---|---|---|---|",
         ]
-        for name, a in prof["xla_cost_analysis"].items():
+        per_op_analysis = per_op.get("xla_cost_analysis", {})
+        for name, a in whole["xla_cost_analysis"].items():
             if "error" in a:
                 continue
+            sub = per_op_analysis.get(name, {}).get("loop_compiled_whole", "-")
             lines.append(
                 f"| {name} | {a['flops_per_particle_step']:.0f} | "
                 f"{a['bytes_per_particle_step']:.0f} | {a['hlo_divides']} | {a['hlo_selects']} "
-                f"| {a['hlo_concatenates']} | {a['hlo_fusions']} |"
+                f"| {a['hlo_concatenates']} | {a['hlo_fusions']} "
+                f"| {a['loop_compiled_whole']} / {sub} |"
             )
     sc = results["benchmark_3"]
     lines += [
@@ -1015,6 +1050,7 @@ def main(argv=None) -> int:
     parser.add_argument("--skip-profile", action="store_true")
     parser.add_argument("--probe-memory", choices=("jax", "numba"), help=argparse.SUPPRESS)
     parser.add_argument("--probe-all-cores", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--probe-profile", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
 
     pinned = _set_affinity(pin=not args.no_pin)
@@ -1023,6 +1059,9 @@ def main(argv=None) -> int:
         return 0
     if args.probe_all_cores:
         print(json.dumps(probe_all_cores(args.quick)))
+        return 0
+    if args.probe_profile:
+        print(json.dumps(bench_profile(_import_smcjax(), args.quick)))
         return 0
 
     start = time.perf_counter()
@@ -1037,10 +1076,17 @@ def main(argv=None) -> int:
         print(f"  {name:16s} best {row['throughput_best']:.3e} particle-steps/s", flush=True)
     print("  ratios:", json.dumps(results["benchmark_1"]["ratios"]), flush=True)
     if not args.skip_profile:
-        print("profile: JAX formulations", flush=True)
-        results["profile"] = bench_profile(sj, args.quick)
-        for name, row in results["profile"]["rows"].items():
-            print(f"  {name:45s} {row['ratio_to_numba_best']:.3f} of Numba", flush=True)
+        print("profile: JAX formulations, loops compiled whole / per operation", flush=True)
+        per_op_args = ["--probe-profile", *(["--quick"] if args.quick else [])]
+        results["profile"] = {
+            "whole_loop": bench_profile(sj, args.quick),
+            "per_operation": _subprocess_json(
+                per_op_args, pin=True, timeout=600, env={"XLA_FLAGS": XLA_DEFAULT_LOOPS}
+            ),
+        }
+        for mode, prof in results["profile"].items():
+            for name, row in prof.get("rows", {}).items():
+                print(f"  {mode:13s} {name:28s} {row['ratio_to_numba_best']:.3f} of Numba")
     print("benchmark 3: scaling", flush=True)
     results["benchmark_3"] = bench_scaling(sj, args.quick)
     print("memory and all-core subprocesses", flush=True)

@@ -13,6 +13,7 @@ Writes benchmarks/results/tune.json, tune.md and tune_convergence.png.
 """
 
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -20,7 +21,6 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-from evosax.algorithms import PSO as EvosaxPSO
 
 import smcjax as sj
 from smcjax._cost import make_cost
@@ -59,6 +59,10 @@ def evosax_histories(scenario):
     names, bounds = search_bounds(scenario)
     batch_cost = jax.vmap(make_cost(scenario, names))
     lo, hi = bounds.search_lower, bounds.search_upper
+    # Imported here: evosax.algorithms makes JAX arrays at import, which would start JAX's
+    # backend before smcjax could set its XLA flags (smcjax._xla_flags).
+    from evosax.algorithms import PSO as EvosaxPSO
+
     strategy = EvosaxPSO(population_size=PARTICLES, solution=jnp.zeros(len(names)))
     params = strategy.default_params
 
@@ -132,6 +136,7 @@ def main():
         "machine": {
             "processor": platform.processor(),
             "python": platform.python_version(),
+            "xla_flags": os.environ.get("XLA_FLAGS", ""),
             "jax": jax.__version__,
             "cpu_devices": jax.device_count(),
         },
