@@ -1,9 +1,10 @@
 """What does gradient refinement cost, and what does it buy after an MPSO tune?
 
-1. The cost of one gradient of the Van der Pol tuning objective (examples/
-   van_der_pol_tracking.toml: T = 10 s, dt = 0.01, 1000 RK4 steps, 5 gains) over one forward
-   rollout of the same objective, for the refiner's forward mode (smcjax.refine's default)
-   and for plain reverse mode (``jax.value_and_grad``). Target: at most 4x.
+1. The cost of one gradient of the tuning objective over one forward rollout of the same
+   objective, for plain reverse mode (``jax.value_and_grad``, smcjax.refine's default) and
+   the refiner's forward mode, on the Van der Pol scenario (examples/van_der_pol_tracking.toml:
+   T = 10 s, dt = 0.01, 1000 RK4 steps, 5 gains; target: at most 4x), the tank (10,000 steps)
+   and the cart-pole (3000 steps).
 2. For every thesis scenario in examples/ with a [tuning] table: ``smcjax.tune`` (MPSO,
    moderate swarm), then ``smcjax.refine`` from its gains; the cost before and after.
 
@@ -30,6 +31,11 @@ EXAMPLES = ROOT.parent / "examples"
 REPEATS = 30
 SWARM = dict(particles=30, subswarms=5, iterations=30, seed=0)
 REFINE_STEPS = 100
+GRADIENT_SCENARIOS = (
+    "van_der_pol_tracking.toml",
+    "conical_tank_leak.toml",
+    "cart_pole_swing_up.toml",
+)
 
 
 def interleaved_times(variants: dict, arg, repeats=REPEATS) -> dict:
@@ -105,8 +111,19 @@ def tune_then_refine(path):
 def main():
     device = jax.devices()[0]
     print(f"device: {device.device_kind} ({device.platform}), {jax.device_count()} device(s)")
-    vdp = sj.load_scenario(EXAMPLES / "van_der_pol_tracking.toml")
-    ratio, mode_difference = gradient_ratio(vdp)
+    gradients = []
+    for name in GRADIENT_SCENARIOS:
+        scenario = sj.load_scenario(EXAMPLES / name)
+        ratio, mode_difference = gradient_ratio(scenario)
+        gradients.append(
+            {
+                "scenario": f"examples/{name}",
+                "steps": scenario.build()[3].num_steps,
+                "gains": len(scenario.tuning.names),
+                "variants": ratio,
+                "max_relative_difference_forward_vs_reverse": mode_difference,
+            }
+        )
     examples = sorted(p for p in EXAMPLES.glob("*.toml") if sj.load_scenario(p).tuning.bounds)
     refinements = [tune_then_refine(path) for path in examples]
     result = {
@@ -119,16 +136,10 @@ def main():
             "xla_flags": os.environ.get("XLA_FLAGS", ""),
             "jax": jax.__version__,
         },
-        "gradient_vs_forward": {
-            "scenario": "examples/van_der_pol_tracking.toml",
-            "steps": vdp.build()[3].num_steps,
-            "gains": len(vdp.tuning.names),
-            "variants": ratio,
-            "max_relative_difference_forward_vs_reverse": mode_difference,
-        },
+        "gradient_vs_forward": gradients,
         "mpso_then_refine": {
             "swarm": SWARM,
-            "refine": {"steps": REFINE_STEPS, "optimizer": "adam", "gradient": "forward"},
+            "refine": {"steps": REFINE_STEPS, "optimizer": "adam", "gradient": "reverse"},
             "scenarios": refinements,
         },
     }
@@ -139,18 +150,21 @@ def main():
         f"Device: {result['machine']['device']}; 1-minute load average "
         f"{result['machine']['load_average_1min']:.1f} on {os.cpu_count()} cores.",
         "",
-        "Gradient of the Van der Pol ISE (1000 RK4 steps, 5 gains) vs one forward rollout:",
+        "Gradient of the objective (value and gradient) vs one forward rollout "
+        f"(interleaved, {REPEATS} repeats):",
         "",
-        "| evaluation | median [ms] | vs forward | min [ms] | vs forward (min) | "
-        "first call (compile) [s] |",
-        "|---|---|---|---|---|---|",
+        "| scenario | steps | gains | evaluation | median [ms] | vs forward | min [ms] "
+        "| vs forward (min) | first call (compile) [s] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for label, row in ratio.items():
-        lines.append(
-            f"| {label} | {1e3 * row['median_s']:.2f} | {row['vs_forward']:.2f} | "
-            f"{1e3 * row['min_s']:.2f} | {row['vs_forward_min']:.2f} | "
-            f"{row['first_call_s']:.2f} |"
-        )
+    for g in gradients:
+        for label, row in g["variants"].items():
+            lines.append(
+                f"| {g['scenario']} | {g['steps']} | {g['gains']} | {label} | "
+                f"{1e3 * row['median_s']:.2f} | {row['vs_forward']:.2f} | "
+                f"{1e3 * row['min_s']:.2f} | {row['vs_forward_min']:.2f} | "
+                f"{row['first_call_s']:.2f} |"
+            )
     lines += [
         "",
         f"MPSO ({SWARM['particles']} particles x {SWARM['iterations']} iterations, seed "

@@ -1,4 +1,4 @@
-"""Run every benchmark script in turn (``make bench``)."""
+"""Run every benchmark script in turn and collect their tables (``make bench``)."""
 
 import subprocess
 import sys
@@ -18,3 +18,4 @@ if __name__ == "__main__":
     for script in SCRIPTS:
         print(f"== {script}", flush=True)
         subprocess.run([sys.executable, str(HERE / script)], check=True)
+    subprocess.run([sys.executable, str(HERE / "collect.py")], check=True)

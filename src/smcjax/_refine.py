@@ -11,13 +11,14 @@ Bounds
     :class:`smcjax.optim.Bounds`), and the optimiser moves the unconstrained z. A start gain
     on a bound is moved 1e-6 of the box inside it.
 Gradient
-    ``gradient="forward"`` (default) computes the D partial derivatives in forward mode: one
-    ``jax.vmap`` of D ``jax.jvp`` lanes, wrapped in a ``jax.custom_vjp`` so that
-    ``jax.value_and_grad`` returns them (:func:`forward_mode`). With D <= 7 gains and a
-    1000-step scan this costs about 2.7 forward rollouts on CPU, whereas reverse mode
-    (``"reverse"``, plain ``jax.value_and_grad``) stores and replays every step and costs
-    about 13 (``benchmarks/results/refine.md``). Both are the exact derivative of the same
-    program.
+    ``gradient="reverse"`` (default) is plain ``jax.value_and_grad``: it stores every step's
+    residuals (about 4 MiB for a 10,000-step rollout) and replays the scan backwards, and
+    costs about 3 forward rollouts on CPU (``benchmarks/results/refine.md``).
+    ``gradient="forward"`` computes the D partial derivatives in forward mode instead, one
+    ``jax.vmap`` of D ``jax.jvp`` lanes wrapped in a ``jax.custom_vjp`` so that
+    ``jax.value_and_grad`` returns them (:func:`forward_mode`): O(D) memory, no stored
+    trajectory, for large robust grids, at 4 to 25 forward rollouts. Both are the exact
+    derivative of the same program.
 Sign switching
     With ``switching = "sign"`` the loop chatters and the cost is rough in the gains at the
     scale of the chattering: its gradient carries no information. Refinement then follows the
@@ -155,9 +156,9 @@ def forward_mode(fn):
     """``fn`` (vector -> scalar) with its reverse-mode derivative computed in forward mode.
 
     ``jax.value_and_grad(forward_mode(fn))(x)`` evaluates ``fn`` and its derivatives along
-    the D unit vectors in one ``jax.vmap`` of ``jax.jvp``. Each vmap lane also recomputes the
-    primal: the lanes are then uniform vectors, which XLA runs faster than one scalar primal
-    beside D tangents.
+    the D unit vectors in one ``jax.vmap`` of ``jax.jvp``, in O(D) memory. Each vmap lane also
+    recomputes the primal: the lanes are then uniform vectors, which XLA runs faster than one
+    scalar primal beside D tangents.
     """
 
     @jax.custom_vjp
@@ -243,7 +244,7 @@ def refine(
     optimizer: str = "adam",
     lr: float | None = None,
     clip_norm: float = 1.0,
-    gradient: str = "forward",
+    gradient: str = "reverse",
     cost_fn=None,
     surrogate_fn=None,
 ) -> RefineResult:
@@ -265,7 +266,7 @@ def refine(
         (:data:`DEFAULT_LEARNING_RATES`; L-BFGS: none, the line search decides).
     clip_norm : float
         ``optax.clip_by_global_norm`` threshold on the gradient of cost / start cost.
-    gradient : {"forward", "reverse"}
+    gradient : {"reverse", "forward"}
         How the derivative is computed (see the module docstring); same value either way.
     cost_fn : callable, optional
         ``f(vector) -> cost`` of the tuned gains (in ``[tuning]`` order) replacing the

@@ -24,8 +24,9 @@ def register(sub) -> None:
     )
     p.add_argument(
         "--gradient",
-        default="forward",
-        help="forward (default) or reverse mode; the same derivative either way",
+        default="reverse",
+        help="reverse (default) or forward mode (O(gains) memory, for large robust grids); "
+        "the same derivative either way",
     )
     p.add_argument(
         "--robust", action="store_true", help="refine the [robust] aggregate of the scenario"

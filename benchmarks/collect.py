@@ -1,0 +1,56 @@
+"""Collect the result tables of ``results/*.md`` into ``benchmarks/README.md``.
+
+Run by ``run_all.py`` after the benchmarks, or alone after rerunning one script.
+"""
+
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+INTRO = """# Benchmarks
+
+Speed and memory targets are measured here, never as timed tests. Each script writes JSON
+(with the machine it ran on, its load average and the `XLA_FLAGS` in effect) and a markdown
+table to `results/`; the tables are collected below by `collect.py`. They were measured on a
+2-core CPU machine shared with other work, so compare the ratios within one table, which
+were measured in one run, rather than absolute times. No GPU was available for these runs.
+
+Run them with `make bench` or one script at a time, e.g.
+`.venv/bin/python benchmarks/bench_swarm.py` (then `.venv/bin/python benchmarks/collect.py`).
+"""
+
+SECTIONS = (
+    (
+        "Swarm rollouts against a hand-written Numba kernel",
+        "`bench_swarm.py`, benchmarks 1 and 3",
+        "swarm.md",
+    ),
+    ("Design of the hot path", "`bench_stepper.py`", "stepper.md"),
+    (
+        "Whole MPSO tune and optimiser convergence",
+        "`bench_tune.py`, benchmarks 2 and 4",
+        "tune.md",
+    ),
+    ("Gradient refinement", "`bench_refine.py`", "refine.md"),
+    ("Sharding over devices", "`bench_sharding.py`", "sharding.md"),
+    ("The NumPy bridge and the real-time loop", "`bench_bridge.py`", "bridge.md"),
+)
+
+
+def _demoted(markdown: str) -> str:
+    """One heading level down, so each results file nests under its section."""
+    return "\n".join(
+        "#" + line if line.startswith("#") else line for line in markdown.strip().splitlines()
+    )
+
+
+def collect(results: Path = HERE / "results") -> str:
+    parts = [INTRO]
+    for title, script, name in SECTIONS:
+        parts.append(f"## {title} ({script})\n\n{_demoted((results / name).read_text())}\n")
+    return "\n".join(parts)
+
+
+if __name__ == "__main__":
+    (HERE / "README.md").write_text(collect())
+    print(f"wrote {HERE / 'README.md'}")
