@@ -41,14 +41,20 @@ class ClosedLoop(eqx.Module):
         """The parameters the controller's model uses."""
         return self.plant.model_params(params) if self.model is None else self.model
 
+    def observed(self, x, params):
+        """``(x_seen, model)``: the state as the controller knows it (measured, then expressed
+        in its model), and the model's parameters."""
+        model = self.model_params(params)
+        return self.plant.observed_state(x, params, model), model
+
     def input_bounds(self, params):
         lo, hi = self.plant.input_bounds(params)
         return jnp.maximum(lo, -self.u_limit), jnp.minimum(hi, self.u_limit)
 
     def control(self, t, z, gains, params):
         """``(u_raw, u, s, e, integral_rate)`` at (t, z) using the controller's model."""
-        x, integral = z[:-1], z[-1]
-        model = self.model_params(params)
+        integral = z[-1]
+        x, model = self.observed(z[:-1], params)
         u_raw, s = self.controller.control(
             t, x, integral, gains, self.plant, model, self.reference
         )
@@ -75,26 +81,25 @@ class ClosedLoop(eqx.Module):
         return jnp.concatenate([self.plant_rate(t, z, u, params), jnp.zeros((1,))])
 
     def surface(self, t, z, gains, params):
-        x, integral = z[:-1], z[-1]
-        model = self.model_params(params)
+        integral = z[-1]
+        x, model = self.observed(z[:-1], params)
         sig = error_signals(t, x, self.plant, model, self.reference)
         return self.controller.surface(sig, integral, gains)
 
     def record(self, t, z, u, integral_rate, gains, params) -> StepRecord:
         """The grid-point record: y, e, u, s, s' and |G| at (t, z) under input u."""
-        x = z[:-1]
-        model = self.model_params(params)
-        sig = error_signals(t, x, self.plant, model, self.reference)
+        x_seen, model = self.observed(z[:-1], params)
+        sig = error_signals(t, x_seen, self.plant, model, self.reference)
         rate = jnp.concatenate([self.plant_rate(t, z, u, params), integral_rate[None]])
         s, ds = jax.jvp(
             lambda tt, zz: self.surface(tt, zz, gains, params),
             (jnp.asarray(t, dtype=float), z),
             (jnp.ones_like(jnp.asarray(t, dtype=float)), rate),
         )
-        _, G = self.plant.affine_terms(x, model)
+        _, G = self.plant.affine_terms(x_seen, model)
         return StepRecord(
             t=jnp.asarray(t, dtype=float),
-            y=self.plant.output(x, params),
+            y=self.plant.output(z[:-1], params),
             e=sig.e,
             u=u,
             s=s,

@@ -192,6 +192,9 @@ class MismatchedPlant(AbstractPlant):
     def model_params(self, params):
         return self.model
 
+    def observed_state(self, x, params, model):
+        return self.plant.observed_state(x, params, model)
+
     def default_params(self):
         return self.plant.default_params()
 

@@ -231,6 +231,50 @@ def test_tank_volume_level_round_trip(h, R, H):
     assert float(_tank.to_display(V, p)[0]) == pytest.approx(h, rel=1e-12, abs=1e-12)
 
 
+@PROPERTY
+@given(
+    V=st.floats(0.0, 2e4, allow_subnormal=False),  # XLA flushes subnormals to zero
+    R=st.floats(0.5, 2.0),
+    H=st.floats(0.5, 2.0),
+)
+def test_tank_controller_reads_the_true_level_through_its_own_cone(V, R, H):
+    """``observed_state``: the model's volume holds the true level under the model's
+    geometry, and is the true volume, bit for bit, when the geometry is the true one."""
+    true = _tank.default_params()
+    model = true._replace(R=R * true.R, H=H * true.H)
+    x = jnp.array([V])
+    seen = _tank.observed_state(x, true, model)
+    level = float(_tank.output(x, true))
+    assert float(_tank.output(seen, model)) == pytest.approx(level, rel=1e-12, abs=1e-12)
+    assert float(_tank.observed_state(x, true, true)[0]) == V
+
+
+def test_tank_with_a_mismatched_cone_settles_at_the_true_set_point(run_scenario):
+    """With the true cone 10 % wider (or 10 % shorter) than the controller's model, the PI
+    law's integral still drives the *true* level to the set-point, and every recorded error
+    is the set-point minus the true level."""
+    for scale in ({"R": 1.1}, {"H": 0.9}):
+        data = {
+            "plant": {"name": "conical_tank", "params": {"F_in_max": 416.667}, "scale": scale},
+            "controller": {
+                "name": "pi_smc",
+                "gains": {"Kp": 105.0, "Ki": 4.2, "k": 35.0, "ksc": 1.5},
+            },
+            "reference": {"kind": "constant", "value": 30.0},
+            "simulation": {
+                "t1": 150.0,
+                "dt": 0.02,
+                "x0": [10.0],
+                "mode": "sampled",
+                "sample_time": 0.02,
+            },
+        }
+        _, _, sol = run_scenario(data)
+        level = np.asarray(sol.states[:, 0])
+        np.testing.assert_allclose(np.asarray(sol.e), 30.0 - level, rtol=0, atol=1e-9)
+        assert abs(level[-1] - 30.0) < 1e-6, scale
+
+
 def _tank_rate(V, u, p):
     return _tank.dynamics(0.0, jnp.stack([V]), u, p, 0.0)[0]
 

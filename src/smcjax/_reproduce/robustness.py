@@ -86,11 +86,9 @@ def run(ctx: Context) -> Section:
             else "the all-low and the all-high corner (--quick; the full run takes all 2^n)"
         )
         + ". The controller's model keeps the nominal parameters, so each corner is a model "
-        "mismatch the law has to reject. The tank's R and H are not varied: smcjax "
-        "integrates the volume and the law reads the level through its model's geometry, so "
-        "varying them would corrupt the measured level rather than the model; its pump "
-        "capacity F_in_max is varied instead. 'Worst' is the largest value over the corners; a "
-        "settling time that is not reached by t1 counts as worst (and is counted under "
+        "mismatch the law has to reject; the tank's controller measures the true level and "
+        "reads it through its nominal cone (R, H). 'Worst' is the largest value over the "
+        "corners; a settling time that is not reached by t1 counts as worst (and is counted under "
         "'corners not settled'). For case 1 the settling time of the core metric includes the "
         "recovery from the pulse.",
     )

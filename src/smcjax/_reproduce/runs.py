@@ -36,14 +36,14 @@ from .._tune import make_optimizer, search_bounds
 # The repository's examples/ folder, where the reproduction scenarios live.
 DEFAULT_SCENARIO_FOLDER = Path(__file__).resolve().parents[3] / "examples"
 
-# The physical parameters varied by +-10 % in the robustness study, per plant. The tank's
-# R and H are left out: smcjax integrates the volume and the law reads the level through its
-# model's geometry, so varying them would corrupt the measurement, not just the model.
+# The physical parameters varied by +-10 % in the robustness study, per plant. For the tank
+# the controller measures the true level and reads it through its nominal geometry
+# (ConicalTank.observed_state), so R and H are a model mismatch like the others.
 VARIED_PARAMETERS = {
     "inverted_pendulum": ("M", "m", "I", "l"),
     "cart_pole": ("M", "m", "I", "l"),
     "van_der_pol": ("a", "mu", "b"),
-    "conical_tank": ("discharge", "F_in_max"),
+    "conical_tank": ("R", "H", "discharge", "F_in_max"),
 }
 
 METRICS_REPORTED = (

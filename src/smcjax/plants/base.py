@@ -91,6 +91,16 @@ class AbstractPlant(eqx.Module):
         """The parameters the controller's internal model uses (default: the true ones)."""
         return params
 
+    def observed_state(self, x, params, model):
+        """The state as a controller with model parameters ``model`` knows it, when the true
+        state is ``x`` under ``params``.
+
+        The controller measures the display coordinates (the tank's level, the angles) and
+        expresses them in its own model; by default the integrated state is what is measured,
+        whatever the parameters.
+        """
+        return x
+
     def to_state(self, x_display, params) -> Float[Array, " n"]:
         """Display coordinates (the scenario's x0, the CSV) to integrated state."""
         return jnp.asarray(x_display, dtype=float)

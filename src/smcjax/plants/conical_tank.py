@@ -105,6 +105,12 @@ class ConicalTank(AbstractPlant):
         # The leak is a disturbance the controller does not know about.
         return params._replace(leak=0.0)
 
+    def observed_state(self, x, params, model):
+        # The sensor measures the true level h(V; R, H); the controller's model holds the
+        # volume pi R_m^2 h^3 / (3 H_m^2) = V (R_m / R)^2 (H / H_m)^2 for it (exactly V, bit
+        # for bit, when the geometry is the true one).
+        return x * ((model.R / params.R) ** 2 * (params.H / model.H) ** 2)
+
     def to_state(self, x_display, params):
         h = jnp.asarray(x_display, dtype=float)[0]
         return jnp.stack([jnp.pi * params.R**2 * h**3 / (3.0 * params.H**2)])
