@@ -2,7 +2,6 @@
 
 from collections.abc import Callable, Sequence
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -73,11 +72,14 @@ def swarm_cost(
 
     ``jax.vmap`` over particles of the fixed-step rollout, no trajectories stored.
     """
-    cost = make_cost(scenario, names, objective)
-    batched = eqx.filter_jit(jax.vmap(lambda vector: cost(vector)))
+    # Plain jax.jit: the closed loop is closed over, the vectors are the only argument, and
+    # its dispatch is a tenth of a 50-particle swarm call cheaper than equinox's filter_jit.
+    batched = jax.jit(jax.vmap(make_cost(scenario, names, objective)))
 
     def evaluate(vectors):
         # An array made before smcjax enabled float64 would silently run in float32.
-        return batched(jnp.asarray(vectors, dtype=jnp.float64))
+        if not (isinstance(vectors, jax.Array) and vectors.dtype == jnp.float64):
+            vectors = jnp.asarray(vectors, dtype=jnp.float64)
+        return batched(vectors)
 
     return evaluate
