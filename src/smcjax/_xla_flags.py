@@ -40,10 +40,11 @@ def with_small_loop_threshold(flags: str, nbytes: int = SMALL_LOOP_BYTES) -> str
 def _jax_backend_started() -> bool:
     if "jax" not in sys.modules:
         return False
-    from jax._src import xla_bridge
-
-    started = getattr(xla_bridge, "backends_are_initialized", None)
-    return bool(started()) if started is not None else False
+    try:  # a private JAX function: without it, assume not started (the flag is then set)
+        from jax._src.xla_bridge import backends_are_initialized
+    except ImportError:
+        return False
+    return bool(backends_are_initialized())
 
 
 def compile_small_loops_whole() -> None:
