@@ -31,6 +31,7 @@ SECTIONS = (
         "`bench_tune.py`, benchmarks 2 and 4",
         "tune.md",
     ),
+    ("Optimisers on analytic functions", "`bench_optimisers.py`", "optimisers.md"),
     ("Gradient refinement", "`bench_refine.py`", "refine.md"),
     ("Sharding over devices", "`bench_sharding.py`", "sharding.md"),
     ("The NumPy bridge and the real-time loop", "`bench_bridge.py`", "bridge.md"),

@@ -9,6 +9,7 @@ SCRIPTS = (
     "bench_stepper.py",
     "bench_swarm.py",
     "bench_tune.py",
+    "bench_optimisers.py",
     "bench_refine.py",
     "bench_sharding.py",
     "bench_bridge.py",
