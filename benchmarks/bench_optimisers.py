@@ -23,6 +23,14 @@ from smcjax.optim import MPSO, PSO, Bounds
 
 ROOT = Path(__file__).resolve().parent
 PARTICLES, ITERATIONS, SEEDS = 50, 90, 50
+# The Rosenbrock table keeps the velocity-limit row with r1, r2 only.
+ROSENBROCK_ROWS = (
+    "PSO, 5 subswarms",
+    "PSO, 1 swarm (gbest)",
+    "MPSO as printed (no r1, r2)",
+    "MPSO with r1, r2",
+    "MPSO with r1, r2, `velocity_limit=0.05`",
+)
 
 
 def sphere(x):
@@ -77,8 +85,8 @@ def main():
     for problem, (fitness, bounds) in problems.items():
         rows = {}
         for label, optimiser in optimisers(bounds).items():
-            if problem == "rosenbrock" and "`" in label and "r1, r2" not in label:
-                continue  # the Rosenbrock table keeps the clip / velocity rows with r1, r2 only
+            if problem == "rosenbrock" and label not in ROSENBROCK_ROWS:
+                continue
             row = run(optimiser, fitness)
             best = row.pop("best_position")
             if problem == "rosenbrock":

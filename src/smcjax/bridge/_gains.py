@@ -344,25 +344,23 @@ def _parse_gains_object(gains: Any, source: str) -> PiSmcGains:
 _PLANT_KEYS = ("R", "H", "discharge", "F_in_max", "leak", "leak_start")
 
 
-def _parse_plant(section: dict, source: str) -> TankParams:
-    params = section.get("params", {}) or {}
-    if not isinstance(params, dict):
-        raise ConfigError(f"{source}: scenario.plant.params must be an object")
-    unknown = sorted(set(params) - set(_PLANT_KEYS))
+def _plant_table(section: dict, key: str, where: str, source: str) -> dict:
+    """``scenario.plant.<key>`` checked: an object naming only tank parameters."""
+    table = section.get(key, {}) or {}
+    if not isinstance(table, dict):
+        raise ConfigError(f"{source}: scenario.plant.{key} must be an object")
+    unknown = sorted(set(table) - set(_PLANT_KEYS))
     if unknown:
         raise ConfigError(
-            f"{source}: unknown conical_tank parameters {', '.join(unknown)}; "
+            f"{source}: unknown conical_tank parameters {', '.join(unknown)}{where}; "
             f"valid: {', '.join(_PLANT_KEYS)}"
         )
-    scale = section.get("scale", {}) or {}
-    if not isinstance(scale, dict):
-        raise ConfigError(f"{source}: scenario.plant.scale must be an object")
-    unknown = sorted(set(scale) - set(_PLANT_KEYS))
-    if unknown:
-        raise ConfigError(
-            f"{source}: unknown conical_tank parameters {', '.join(unknown)} in "
-            f"scenario.plant.scale; valid: {', '.join(_PLANT_KEYS)}"
-        )
+    return table
+
+
+def _parse_plant(section: dict, source: str) -> TankParams:
+    params = _plant_table(section, "params", "", source)
+    scale = _plant_table(section, "scale", " in scenario.plant.scale", source)
     values = {}
     for key in _PLANT_KEYS:
         if key in params:
