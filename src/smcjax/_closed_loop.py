@@ -14,8 +14,9 @@ from .signals.base import AbstractDisturbance, AbstractReference
 class ClosedLoop(eqx.Module):
     """A plant under a controller, tracking a reference against a disturbance.
 
-    The closed-loop state is ``z = (x, I)``: the plant's integrated state and the integral of
-    the error I = int_0^t e used by the PID, PI and PID surfaces.
+    The closed-loop state is ``z = (x, I)``: the plant's integrated state and the controller's
+    integral state, whose rate is ``controller.integrand`` (the error, I = int_0^t e, for the
+    PID, PI and PID surfaces; the super-twisting law's v, v' = -k2 sw(s)).
 
     Parameters
     ----------
@@ -60,12 +61,13 @@ class ClosedLoop(eqx.Module):
         )
         lo, hi = self.input_bounds(params)
         u = jnp.clip(u_raw, lo, hi)
-        e = error_signals(t, x, self.plant, model, self.reference).e
-        # Conditional integration: freeze I while integrating would push u further into
-        # saturation (du/dI has the sign returned by integral_direction).
+        sig = error_signals(t, x, self.plant, model, self.reference)
+        rate = self.controller.integrand(sig, s, gains)
+        # Conditional integration: freeze the integral state while integrating would push u
+        # further into saturation (du/dI has the sign returned by integral_direction).
         direction = self.controller.integral_direction(x, self.plant, model)
-        winding = direction * e * (u_raw - u) > 0.0
-        return u_raw, u, s, e, jnp.where(winding, 0.0, e)
+        winding = direction * rate * (u_raw - u) > 0.0
+        return u_raw, u, s, sig.e, jnp.where(winding, 0.0, rate)
 
     def plant_rate(self, t, z, u, params):
         x = z[:-1]

@@ -22,6 +22,8 @@ CONTROLLER_NAMES = (
     "pi_smc",
     "pi_2smc",
     "pi_2smc_pd",
+    "super_twisting",
+    "terminal",
 )
 REFERENCE_FIELDS = {
     "constant": {"value": 0.0},
@@ -383,6 +385,9 @@ def check_gains(controller: str, gains: dict) -> None:
             raise ConfigError(f"gain {g} of {controller} must be positive, got {value}")
         if value < 0:
             raise ConfigError(f"gain {g} of {controller} must be non-negative, got {value}")
+        lo, hi = cls.gain_intervals.get(g, (-math.inf, math.inf))
+        if not lo < value < hi:
+            raise ConfigError(f"gain {g} of {controller} must be in ({lo:g}, {hi:g}), got {value}")
 
 
 def _parse_simulation(table: dict, plant: PlantSpec) -> SimulationSpec:
@@ -452,6 +457,8 @@ def _parse_tuning(table: dict, controller: ControllerSpec) -> TuningSpec:
             raise ConfigError(f"tuning.bounds.{name}: gain {name} must stay positive, lo = {lo}")
         if lo < 0:
             raise ConfigError(f"tuning.bounds.{name}: gains are non-negative, lo = {lo}")
+        check_gains(controller.name, {name: lo})
+        check_gains(controller.name, {name: hi})
         parsed[name] = (lo, hi)
     objective = _choice(table.get("objective", "ise"), OBJECTIVES, "objective")
     log_scale = table.get("log_scale", [])

@@ -16,6 +16,8 @@ from smcjax import sliding
 
 DT = 1e-3
 
+# The relative-degree-2 plants every law is checked on: a plant added here (a user's plant
+# included: any registered name with an x0 and a reference) is checked by every test below.
 PLANTS = {
     "inverted_pendulum": {"x0": [0.3, -0.5], "ref": {"kind": "constant", "value": 0.0}},
     "cart_pole": {"x0": [0.0, 0.2, 0.3, -0.5], "ref": {"kind": "constant", "value": 0.0}},
@@ -207,3 +209,42 @@ def test_pi_2smc_pd_blends_the_two_demands(blend):
     mask = np.ones(e.size - 4, dtype=bool)
     mask[:3] = False
     assert_matches(second(e), predicted[2:-2], mask)
+
+
+# --- Beyond the thesis: super-twisting and nonsingular terminal SMC (docs/derivations.md) ---
+SUPER_TWISTING = {"lam": 5.0, "k1": 1.5, "k2": 2.0}
+
+
+@pytest.mark.parametrize("plant", list(PLANTS))
+def test_super_twisting_follows_its_law(plant):
+    """s' = -k1 |s|^(1/2) sw(s) + v and v' = -k2 sw(s), v being the closed loop's integral."""
+    _, sol = run(scenario(plant, "super_twisting", SUPER_TWISTING, "sat"))
+    s = np.asarray(sol.s)
+    v = np.asarray(sol.integral)
+    g = SUPER_TWISTING
+    sat = np.clip(s / 0.05, -1.0, 1.0)
+    mask = np.abs(s[2:-2]) > 0.06
+    assert mask.sum() > 50
+    law_s = -g["k1"] * np.sqrt(np.abs(s)) * sat + v
+    assert_matches(central(s), law_s[2:-2], mask)
+    assert_matches(central(v), -g["k2"] * sat[2:-2], mask)
+
+
+TERMINAL = {"beta": 5.0, "gamma": 1.5, "k": 3.0, "eps": 0.05}
+
+
+@pytest.mark.parametrize("plant", list(PLANTS))
+def test_terminal_follows_its_law(plant):
+    """s = e + Phi(e')/beta obeys s' = -(k/beta) Phi'(e') sw(s) (Feng's nonsingular law),
+    Phi'(x) = (x^2 + eps^2)^((gamma - 3)/2) (gamma x^2 + eps^2)."""
+    _, sol = run(scenario(plant, "terminal", TERMINAL, "sat"))
+    s = np.asarray(sol.s)
+    g = TERMINAL
+    de = central(np.asarray(sol.e))
+    slope = (de**2 + g["eps"] ** 2) ** ((g["gamma"] - 3) / 2) * (
+        g["gamma"] * de**2 + g["eps"] ** 2
+    )
+    predicted = -(g["k"] / g["beta"]) * slope * np.clip(s[2:-2] / 0.05, -1.0, 1.0)
+    mask = np.abs(s[2:-2]) > 0.06
+    assert mask.sum() > 50
+    assert_matches(central(s), predicted, mask)

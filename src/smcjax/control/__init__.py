@@ -1,4 +1,5 @@
-"""Controllers: the PID baseline and the thesis's sliding-mode laws."""
+"""Controllers: the PID baseline, the thesis's sliding-mode laws, and two beyond it
+(super-twisting and nonsingular terminal SMC)."""
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
 from .base import AbstractController as AbstractController
@@ -12,8 +13,21 @@ from .pid import PID as PID
 from .pid_smc import PIDSMC as PIDSMC
 from .pid_smc_eq import PIDSMCEquivalent as PIDSMCEquivalent
 from .smc import SMC as SMC
+from .super_twisting import SuperTwisting as SuperTwisting
+from .terminal import Terminal as Terminal
 
 CONTROLLERS = {
     cls.name: cls
-    for cls in (NoControl, PID, SMC, PIDSMCEquivalent, PIDSMC, PISMC, PI2SMC, PI2SMCWithPD)
+    for cls in (
+        NoControl,
+        PID,
+        SMC,
+        PIDSMCEquivalent,
+        PIDSMC,
+        PISMC,
+        PI2SMC,
+        PI2SMCWithPD,
+        SuperTwisting,
+        Terminal,
+    )
 }

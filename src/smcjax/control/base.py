@@ -3,7 +3,8 @@
 A controller is an :class:`equinox.Module` holding its static settings (reaching-law exponent,
 switching function, boundary layer); its gains are a separate dict of scalars so the tuner can
 vmap over them. Every integral state lives in the closed-loop state vector: a controller only
-sees the current value of I = int_0^t e (3.6), never keeps Python-side state.
+sees the current value of its integral state, I = int_0^t e (3.6) unless its ``integrand``
+says otherwise, never keeps Python-side state.
 
 Convention (one for the whole toolkit, docs/derivations.md): e = y_d - y (3.5). Every
 sliding-mode law below computes the output derivative y^(r)* that makes the surface obey its
@@ -52,6 +53,9 @@ class AbstractController(eqx.Module):
         Plant relative degrees the law is defined for.
     default_gains : dict
         The thesis's values where it gives them.
+    gain_intervals : dict of str to (lo, hi)
+        Gains that must lie in the open interval lo < gain < hi (e.g. the terminal surface's
+        exponent 1 < gamma < 2), checked at load like ``positive_gains``.
     """
 
     name: ClassVar[str]
@@ -59,6 +63,7 @@ class AbstractController(eqx.Module):
     positive_gains: ClassVar[tuple[str, ...]] = ()
     relative_degrees: ClassVar[tuple[int, ...]] = (2,)
     default_gains: ClassVar[dict[str, float]] = {}
+    gain_intervals: ClassVar[dict[str, tuple[float, float]]] = {}
 
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sat")
@@ -74,6 +79,11 @@ class AbstractController(eqx.Module):
     @abc.abstractmethod
     def control(self, t, x, integral, gains, plant, params, reference):
         """Return ``(u_raw, s)``: the unsaturated input and the sliding variable."""
+
+    def integrand(self, sig: ErrorSignals, s, gains):
+        """What the closed loop's integral state integrates: I' = e (3.6) unless a law says
+        otherwise (the super-twisting law integrates v' = -k2 sw(s))."""
+        return sig.e
 
     def integral_direction(self, x, plant, params):
         """Sign of du/dI, for the conditional-integration anti-windup.

@@ -11,10 +11,14 @@ from .reaching import general as general
 from .reaching import power_rate as power_rate
 from .reaching import power_rate_exponential as power_rate_exponential
 from .reaching import second_order as second_order
+from .reaching import super_twisting as super_twisting
 from .surfaces import linear_surface as linear_surface
+from .surfaces import nonsingular_terminal_surface as nonsingular_terminal_surface
 from .surfaces import pd_surface as pd_surface
 from .surfaces import pi_surface as pi_surface
 from .surfaces import pid_surface as pid_surface
+from .surfaces import terminal_equivalent as terminal_equivalent
+from .surfaces import terminal_power as terminal_power
 from .switching import SWITCHING_FUNCTIONS as SWITCHING_FUNCTIONS
 from .switching import sat as sat
 from .switching import sign as sign

@@ -67,3 +67,9 @@ def second_order(s, ds, sw_s, sw_ds, k1, k2, eps1, eps2, alpha):
 def first_order_pd(s, sw, k1, eps1, alpha):
     """s' = -k1 s - eps1 |s|^alpha sw(s), the PD-surface law (4.13)."""
     return -k1 * s - eps1 * _abs_pow(s, alpha) * sw
+
+
+def super_twisting(s, sw, v, k1):
+    """s' = -k1 |s|^(1/2) sw(s) + v with v' = -k2 sw(s), the super-twisting algorithm
+    (docs/derivations.md, "Beyond the thesis"); ``v`` is the law's integral state."""
+    return -k1 * _abs_pow(s, 0.5) * sw + v

@@ -1,5 +1,7 @@
 """Sliding surfaces in the error e = y_d - y (3.5), e' its rate and I = int_0^t e."""
 
+import jax.numpy as jnp
+
 
 def linear_surface(e, de, lam):
     """s = e' + lambda e, the n = 2 case of (2.6)-(2.7)."""
@@ -19,3 +21,34 @@ def pi_surface(e, integral, Kp, Ki):
 def pd_surface(e, de, Kp, Kd=1.0):
     """s = Kp e + Kd e' (4.7 with Kd = 1 in the thesis)."""
     return Kp * e + Kd * de
+
+
+def _smooth_power(r2, exponent):
+    """r2^exponent for r2 >= 0, 0 at r2 = 0, with a finite (zero) gradient there."""
+    positive = r2 > 0.0
+    return jnp.where(positive, jnp.where(positive, r2, 1.0) ** exponent, 0.0)
+
+
+def terminal_power(de, gamma, eps):
+    """Phi(e') = e' (e'^2 + eps^2)^((gamma - 1)/2): |e'|^gamma sign(e') for eps = 0, smooth
+    for eps > 0 (docs/derivations.md, "Nonsingular terminal SMC")."""
+    return de * _smooth_power(de * de + eps * eps, 0.5 * (gamma - 1.0))
+
+
+def nonsingular_terminal_surface(e, de, beta, gamma, eps):
+    """s = e + Phi(e') / beta, the nonsingular terminal surface (eps = 0: s = e + |e'|^gamma
+    sign(e') / beta) with 1 < gamma < 2."""
+    return e + terminal_power(de, gamma, eps) / beta
+
+
+def terminal_equivalent(de, gamma, eps):
+    """e' / Phi'(e') = e' (e'^2 + eps^2)^((3 - gamma)/2) / (gamma e'^2 + eps^2).
+
+    For eps = 0 this is |e'|^(2 - gamma) sign(e') / gamma: finite (2 - gamma > 0), where the
+    plain terminal surface needs |e|^(q/p - 1) e', unbounded at e = 0. For eps > 0 it is
+    smooth, with slope 1/eps^(gamma - 1) at e' = 0.
+    """
+    denominator = gamma * de * de + eps * eps
+    positive = denominator > 0.0
+    numerator = de * _smooth_power(de * de + eps * eps, 0.5 * (3.0 - gamma))
+    return jnp.where(positive, numerator / jnp.where(positive, denominator, 1.0), 0.0)

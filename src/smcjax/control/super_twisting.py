@@ -1,0 +1,41 @@
+"""The super-twisting algorithm on the linear surface: a continuous second-order sliding mode
+(beyond the thesis; docs/derivations.md, "Super-twisting")."""
+
+import jax.numpy as jnp
+
+from ..sliding import linear_surface, super_twisting
+from .base import AbstractController, error_signals
+
+
+class SuperTwisting(AbstractController):
+    """s = e' + lam e (2.7), s' = -k1 |s|^(1/2) sw(s) + v, v' = -k2 sw(s).
+
+    From s' = y_d'' - y'' + lam e' the law demands y''* = y_d'' + lam e' + k1 |s|^(1/2) sw(s)
+    - v. The discontinuity acts on v', so u is continuous; with ``switching = "sign"`` this is
+    the exact algorithm, which holds s = s' = 0 against any disturbance d with |d'| <= L
+    when k2 > L and k1 is large enough (docs/derivations.md gives the conditions). ``v`` is
+    the closed loop's integral state (``integrand``): on s = 0 it equals the disturbance the
+    model lacks. ``alpha`` is not used: the exponent is the algorithm's 1/2.
+    """
+
+    name = "super_twisting"
+    gain_names = ("lam", "k1", "k2")
+    positive_gains = ("lam",)
+
+    def surface(self, sig, integral, gains):
+        return linear_surface(sig.e, sig.de, gains["lam"])
+
+    def integrand(self, sig, s, gains):
+        return -gains["k2"] * self.sw(s)
+
+    def control(self, t, x, integral, gains, plant, params, reference):
+        sig = error_signals(t, x, plant, params, reference)
+        s = self.surface(sig, integral, gains)
+        law = super_twisting(s, self.sw(s), integral, gains["k1"])
+        target = sig.ref[2] + gains["lam"] * sig.de - law
+        return plant.invert(x, target, params), s
+
+    def integral_direction(self, x, plant, params):
+        """du/dv = -1/G: a larger v lowers the demanded y'' (the sign of -G)."""
+        _, G = plant.affine_terms(x, params)
+        return jnp.where(G >= 0, -1.0, 1.0)

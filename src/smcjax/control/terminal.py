@@ -1,0 +1,37 @@
+"""Nonsingular terminal sliding mode: finite-time convergence of e (beyond the thesis;
+docs/derivations.md, "Nonsingular terminal SMC")."""
+
+from ..sliding import nonsingular_terminal_surface, terminal_equivalent
+from .base import AbstractController, error_signals
+
+
+class Terminal(AbstractController):
+    """s = e + Phi(e') / beta with Phi(e') = e' (e'^2 + eps^2)^((gamma - 1)/2), 1 < gamma < 2.
+
+    s' = e' + Phi'(e') e'' / beta. The law demands e''* = -beta e' / Phi'(e') - k sw(s),
+    i.e. y''* = y_d'' + beta e' / Phi'(e') + k sw(s), so that
+
+        s' = -(k / beta) Phi'(e') sw(s),
+
+    the nonsingular terminal law (with eps = 0, Phi'(e') = gamma |e'|^(gamma - 1)). On s = 0
+    and eps = 0, e' = -(beta |e|)^(1/gamma) sign(e), which reaches e = 0 at
+    T = gamma / (gamma - 1) |e0|^(1 - 1/gamma) / beta^(1/gamma). ``eps`` is the width in e'
+    of the smoothing that keeps the law differentiable. ``alpha`` is not used.
+    """
+
+    name = "terminal"
+    gain_names = ("beta", "gamma", "k", "eps")
+    positive_gains = ("beta",)
+    gain_intervals = {"gamma": (1.0, 2.0)}
+
+    def surface(self, sig, integral, gains):
+        return nonsingular_terminal_surface(
+            sig.e, sig.de, gains["beta"], gains["gamma"], gains["eps"]
+        )
+
+    def control(self, t, x, integral, gains, plant, params, reference):
+        sig = error_signals(t, x, plant, params, reference)
+        s = self.surface(sig, integral, gains)
+        equivalent = gains["beta"] * terminal_equivalent(sig.de, gains["gamma"], gains["eps"])
+        target = sig.ref[2] + equivalent + gains["k"] * self.sw(s)
+        return plant.invert(x, target, params), s
