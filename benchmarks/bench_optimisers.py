@@ -46,11 +46,13 @@ def optimisers(bounds):
     return {
         "PSO, 5 subswarms": PSO(num_subswarms=5, **common),
         "PSO, 1 swarm (gbest)": PSO(num_subswarms=1, **common),
-        "MPSO as printed (no r1, r2)": MPSO(num_subswarms=5, **common),
+        "MPSO as printed (no r1, r2)": MPSO(num_subswarms=5, random_factors=False, **common),
         "MPSO with r1, r2": MPSO(num_subswarms=5, random_factors=True, **common),
-        'MPSO as printed, `boundary="clip"`': MPSO(num_subswarms=5, boundary="clip", **common),
+        'MPSO as printed, `boundary="clip"`': MPSO(
+            num_subswarms=5, random_factors=False, boundary="clip", **common
+        ),
         "MPSO as printed, `velocity_limit=0.05`": MPSO(
-            num_subswarms=5, velocity_limit=0.05, **common
+            num_subswarms=5, random_factors=False, velocity_limit=0.05, **common
         ),
         "MPSO with r1, r2, `velocity_limit=0.05`": MPSO(
             num_subswarms=5, random_factors=True, velocity_limit=0.05, **common

@@ -20,7 +20,7 @@ from smcjax.optim import (  # noqa: E402
 
 BOUNDS = Bounds(-5 * np.ones(5), 5 * np.ones(5))
 THESIS = dict(num_particles=50, num_subswarms=5, num_iterations=90, bounds=BOUNDS)
-PUBLISHED = MPSO(**THESIS)  # no random factors, as printed
+PUBLISHED = MPSO(**THESIS, random_factors=False)  # no random factors, as printed
 RANDOMISED = MPSO(**THESIS, random_factors=True)
 SEEDS = tuple(range(8))
 

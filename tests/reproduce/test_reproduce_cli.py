@@ -180,5 +180,12 @@ def test_robustness_and_lyapunov_cover_every_compared_loop(results):
 
 def test_chattering_compares_the_switching_functions(results):
     measures = results["cases"]["chattering"]["data"]["measures"]
-    assert len(measures) == 7
+    assert len(measures) == 9
     assert all(math.isfinite(m["chattering"]) and m["chattering"] >= 0 for m in measures.values())
+    # The two laws beyond the thesis are there and marked; super-twisting's u is continuous
+    # (small steps) where the sign-switching PID-SMC's jumps.
+    beyond = [k for k in measures if "beyond the thesis" in k]
+    assert len(beyond) == 2
+    sta = next(measures[k] for k in beyond if k.startswith("super-twisting"))
+    switching = next(m for k, m in measures.items() if k.startswith("PID-SMC, sign, alpha = 0"))
+    assert sta["largest_step"] < 0.1 * switching["largest_step"]

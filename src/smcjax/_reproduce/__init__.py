@@ -127,7 +127,10 @@ def _header(settings: Settings, timing: dict) -> list:
         "smcjax's stated choice where it does not (each gains table gives the origin); *MPSO* "
         f"gains are tuned by MPSO ({settings.particles} particles, {settings.subswarms} "
         f"subswarms, {settings.iterations} iterations, seed 0) under the case's objective, "
-        "the same for every law of a case. A dash is a value the thesis does not give, or a "
+        "the same for every law of a case; the MPSO is `smcjax.tune`'s and `MPSO()`'s "
+        "default variant, the schedules (2.33)-(2.35) with the random factors r1, r2 of "
+        "(2.31) (`random_factors=True`), not the printed (2.33) without them (both are "
+        "compared in docs/optimisers.md). A dash is a value the thesis does not give, or a "
         "time that is never reached within the run. Times are in seconds, angles in rad, "
         "forces in N.",
     ]

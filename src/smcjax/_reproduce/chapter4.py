@@ -9,7 +9,7 @@ from ..plot import plot_metric_table, plot_signals
 from .context import STATED, TUNED, Context
 from .laws import PI_2SMC, PI_2SMC_PD, SMC, compare_laws, gains_text, objective_text, solver_text
 from .report import Section, Table
-from .runs import max_abs_error, singular_crossing, with_settings
+from .runs import max_abs_error, singular_crossing, window_settling_time, with_settings
 
 KEY = "chapter4"
 SWING_UP, TRACKING = "chapter4_swing_up.toml", "chapter4_tracking.toml"
@@ -24,6 +24,11 @@ THESIS_TABLE_4_1 = {
 BLENDS = (0.0, 0.25, 0.5, 0.75, 1.0)
 # The tracking error is measured after the swing-up, from this time on [s].
 TRACKING_FROM = 1.5
+# Settling bands (fractions of the manoeuvre pi) beside the scenario's 2 %: the 2 % band is
+# 0.063 rad wide, loose enough to hide the slow tail of the PI surface.
+TIGHT_BANDS = (0.005, 0.001)
+# |e| is also reported at these times [s].
+ERROR_TIMES = (1.0, 2.0)
 
 TABLE_COLUMNS = [
     "law",
@@ -132,14 +137,73 @@ def run(ctx: Context) -> Section:
             loop.gains[STATED], system=with_settings(loop.system, u_limit=math.inf)
         )
         m = swing_up_measures(unlimited, loop.system, math.inf)
+        m.update(_tail(unlimited, sim))
         results["swing_up"][law.name]["unlimited"] = m
         _table_row(table, law.label, f"smcjax, {STATED}, |u| unlimited", m)
+    section.table(_tail_table(results["swing_up"], sim))
+    section.text(_slow_root_text(swing_loops["pi_2smc"].gains[STATED]))
     section.table(_tracking_table(track_loops, results))
     section.table(_blend_table(swing_loops["pi_2smc_pd"], u_limit, section))
     section.data["measures"] = results
     section.text(*_findings(results, section.data["blend_sweep"]))
     _figures(ctx, section, swing_loops, track_loops, results)
     return section
+
+
+def _tail(run, sim) -> dict:
+    """Settling in tighter bands and |e| at ERROR_TIMES: how the swing-up ends."""
+    out = {
+        f"settling_time_{band:g}": window_settling_time(run, 0.0, sim.t1 + sim.dt, band, math.pi)
+        for band in TIGHT_BANDS
+    }
+    for t in ERROR_TIMES:
+        out[f"abs_e_at_{t:g}"] = float(np.abs(run.e[np.searchsorted(run.ts, t - 1e-12)]))
+    return out
+
+
+def slow_roots(gains) -> tuple:
+    """The roots of the linear part of (4.12), r^2 + k1 r + k2 = 0, slow one first [1/s]."""
+    roots = np.roots([1.0, gains["k1"], gains["k2"]])
+    return tuple(sorted(roots, key=lambda r: abs(r.real)))
+
+
+def _slow_root_text(gains) -> str:
+    slow, fast = slow_roots(gains)
+    return (
+        f"**The slow tail.** The linear part of (4.12), s'' + k1 s' + k2 s, has the roots "
+        f"{slow.real:.3g} and {fast.real:.4g} 1/s for k1 = {gains['k1']:g}, k2 = "
+        f"{gains['k2']:g}: once PI-2SMC's switching terms are small, s, and with it e, decays "
+        f"as e^({slow.real:.2f} t), a time constant of {-1.0 / slow.real:.2g} s (the blend "
+        "keeps this tail through its PI-2SMC half; 1-SMC's tail is the residue of d). The "
+        "table above "
+        f"gives the settling times in tighter bands than the scenario's and |e| at "
+        f"{' and '.join(f'{t:g} s' for t in ERROR_TIMES)}, without the force limit."
+    )
+
+
+def _tail_table(swing, sim) -> Table:
+    columns = ["law", f"settling, {sim.band:.0%} band [s]"]
+    columns += [f"settling, {band:.1%} band [s]" for band in TIGHT_BANDS]
+    columns += [f"|e| at {t:g} s [rad]" for t in ERROR_TIMES]
+    table = Table(
+        "How the swing-up ends (stated gains, |u| unlimited): settling in tighter bands",
+        columns,
+        [],
+        notes=[
+            f"Bands are fractions of pi: {sim.band:.0%} = {sim.band * math.pi:.3f} rad, "
+            + ", ".join(f"{band:.1%} = {band * math.pi:.4f} rad" for band in TIGHT_BANDS)
+            + f". A dash: not settled by t1 = {sim.t1:g} s."
+        ],
+    )
+    for law in LAWS:
+        m = swing[law.name]["unlimited"]
+        table.add(
+            law.label,
+            m["settling_time"],
+            *[m[f"settling_time_{band:g}"] for band in TIGHT_BANDS],
+            *[m[f"abs_e_at_{t:g}"] for t in ERROR_TIMES],
+        )
+    return table
 
 
 def _tracking_table(loops, results) -> Table:
@@ -233,7 +297,13 @@ def _findings(results, sweep) -> list:
         f"(PI-2SMC) and {free['pi_2smc_pd']['rise_time']:.3f} / "
         f"{free['pi_2smc_pd']['settling_time']:.3f} s (PI-2SMC + PD-SMC), close to the "
         f"printed 0.05 / 0.07 s, at peak forces of {free['pi_2smc']['max_abs_u']:.3g} N and "
-        f"{free['pi_2smc_pd']['max_abs_u']:.3g} N. A physical limit of the order of 20 N "
+        f"{free['pi_2smc_pd']['max_abs_u']:.3g} N. Those settling times are in the 2 % band "
+        f"of pi, 0.063 rad: the error is then still {free['pi_2smc']['abs_e_at_1']:.2g} rad "
+        f"(PI-2SMC) and {free['pi_2smc_pd']['abs_e_at_1']:.2g} rad (PI-2SMC + PD-SMC) at "
+        f"1 s and {free['pi_2smc']['abs_e_at_2']:.2g} / "
+        f"{free['pi_2smc_pd']['abs_e_at_2']:.2g} rad at 2 s, decaying with the slow root "
+        "above, so 'settled at 0.07 s' holds only for the loose band (the tighter bands are "
+        "in the table above). A physical limit of the order of 20 N "
         f"makes every swing-up take about {limited['pi_2smc']['rise_time']:.2f} s. The "
         "printed times therefore point to a simulation without a force limit.",
         f"- *Overshoot.* Without the limit PI-2SMC overshoots by "

@@ -1,5 +1,6 @@
 """Case 8: chattering of the switching functions sign, sat and tanh against the second-order
-law, on the pendulum held upright against d = 10 sin t."""
+law, on the pendulum held upright against d = 10 sin t; beside them, marked as beyond the
+thesis, super-twisting and nonsingular terminal SMC (docs/derivations.md)."""
 
 import math
 
@@ -7,7 +8,7 @@ import numpy as np
 
 from ..plot import plot_signals
 from .context import Context
-from .laws import PI_2SMC, PID_SMC, solver_text
+from .laws import PI_2SMC, PID_SMC, SUPER_TWISTING, TERMINAL, gains_text, solver_text
 from .report import Section, Table
 from .runs import Batch, closed_loop, variant, with_settings
 
@@ -15,7 +16,10 @@ KEY = "chattering"
 SCENARIO = "pendulum_swing_up.toml"
 SECOND_ORDER_SCENARIO = "chapter4_swing_up.toml"
 SWITCHING = ("sign", "sat", "tanh")
-STEPS = len(SWITCHING) + 1
+# The laws beyond the thesis, each with the switching function it is meant with: the exact
+# super-twisting algorithm (sign acts on v', u stays continuous) and the terminal law with sat.
+BEYOND_THESIS = ((SUPER_TWISTING, "sign"), (TERMINAL, "sat"))
+STEPS = len(SWITCHING) + 1 + len(BEYOND_THESIS)
 # Three degrees from upright: the stabilisation start of case 1.
 X0 = (math.pi / 60, 0.0)
 ZOOM = (2.0, 2.1)
@@ -30,6 +34,13 @@ def sliding_chattering(run) -> float:
     """Total variation of u in the sliding phase, t >= SLIDING_FROM."""
     u = run.u[run.ts >= SLIDING_FROM - 1e-12]
     return float(np.sum(np.abs(np.diff(u))))
+
+
+def largest_step(run) -> float:
+    """max |u_n - u_(n-1)| in the sliding phase: a continuous control moves by O(T) per
+    sample, a switching one by up to the width of its discontinuity."""
+    u = run.u[run.ts >= SLIDING_FROM - 1e-12]
+    return float(np.max(np.abs(np.diff(u))))
 
 
 def run(ctx: Context) -> Section:
@@ -55,6 +66,14 @@ def run(ctx: Context) -> Section:
     system = with_settings(batch.system, disturbance_amplitude=amplitude)
     runs[f"{PI_2SMC.label} (second order), sat"] = batch.run(PI_2SMC.gains, system, x0=X0)
     ctx.progress.advance("chattering: second-order law")
+    beyond = []
+    for law, switching in BEYOND_THESIS:
+        scenario = variant(base, law.controller(switching=switching), law.bounds)
+        batch = Batch(scenario, *closed_loop(scenario), ctx.settings.particles)
+        label = f"{law.label}, {switching}"
+        runs[label] = batch.run(law.gains, x0=X0)
+        beyond.append(label)
+        ctx.progress.advance(f"chattering: {law.name}")
 
     section = Section(KEY, "Case 8: chattering, sign vs sat vs tanh vs the second-order law")
     section.text(
@@ -65,8 +84,13 @@ def run(ctx: Context) -> Section:
         f"and the switching function sign, sat or tanh (phi = {base.controller.boundary:g}); "
         f"the same law with a constant-rate switching term, alpha = 0 and ksc = "
         f"{SWITCHING_GAIN:g}; and PI-2SMC (chapter-4 gains), whose discontinuity acts on s'' "
-        "so that u is continuous. Chattering index: the total variation of u, sum |u_n - "
-        f"u_(n-1)|, over the whole run and over the sliding phase t >= {SLIDING_FROM:g} s; "
+        "so that u is continuous. Beyond the thesis (docs/derivations.md), on the same set-up: "
+        f"super-twisting with sign ({gains_text(SUPER_TWISTING.gains)}; "
+        f"{SUPER_TWISTING.origin.removeprefix('beyond the thesis; ')}) and nonsingular "
+        f"terminal SMC with sat ({gains_text(TERMINAL.gains)}; "
+        f"{TERMINAL.origin.removeprefix('beyond the thesis; ')}). Chattering index: the "
+        "total variation of u, sum |u_n - u_(n-1)|, over the whole run and over the sliding "
+        f"phase t >= {SLIDING_FROM:g} s; the largest step max |u_n - u_(n-1)| in that phase; "
         f"and the high-frequency power, the mean square of u minus its "
         f"{base.simulation.hf_tau:g} s low-pass.",
         "Why two settings. With the thesis's power-rate term ksc |s|^alpha, alpha = "
@@ -84,6 +108,7 @@ def run(ctx: Context) -> Section:
                 "law",
                 "chattering TV(u) [N]",
                 f"TV(u), t >= {SLIDING_FROM:g} s [N]",
+                f"max step of u, t >= {SLIDING_FROM:g} s [N]",
                 "HF power [N^2]",
                 "max |u| [N]",
                 "effort int u^2 [N^2 s]",
@@ -99,6 +124,7 @@ def run(ctx: Context) -> Section:
         results[label] = {
             "chattering": m["chattering"],
             "sliding_chattering": sliding_chattering(r),
+            "largest_step": largest_step(r),
             **{
                 k: m[k]
                 for k in (
@@ -112,12 +138,13 @@ def run(ctx: Context) -> Section:
         }
         table.add(label, *results[label].values())
     section.data["measures"] = results
-    smooth = min(r["sliding_chattering"] for r in results.values())
-    chattering = [k for k, r in results.items() if r["sliding_chattering"] > 2.0 * smooth]
-    calm = [k for k in results if k not in chattering]
+    thesis = {k: r for k, r in results.items() if k not in beyond}
+    smooth = min(r["sliding_chattering"] for r in thesis.values())
+    chattering = [k for k, r in thesis.items() if r["sliding_chattering"] > 2.0 * smooth]
+    calm = [k for k in thesis if k not in chattering]
     section.text(
-        "**Findings.** The smallest variation of u in the sliding phase, TV(u) = "
-        f"{smooth:.3g} N, is about what rejecting d = {amplitude:g} sin t takes. "
+        "**Findings.** The smallest variation of u in the sliding phase among the thesis's "
+        f"laws, TV(u) = {smooth:.3g} N, is about what rejecting d = {amplitude:g} sin t takes. "
         + (
             f"{'; '.join(chattering)} chatter"
             + " ("
@@ -130,6 +157,23 @@ def run(ctx: Context) -> Section:
         "first-order laws and credits the second-order law with removing chattering: both "
         "hold here, and so does tanh; with the thesis's own power-rate gains even sign does "
         "not chatter, because the switching term vanishes near s = 0.",
+    )
+    sta, nts = (results[label] for label in beyond)
+    jumps = max(thesis, key=lambda k: thesis[k]["largest_step"])
+    section.text(
+        f"**Beyond the thesis.** {beyond[0]}: steady-state |e| = "
+        f"{sta['steady_state_error']:.2g} rad, largest step of u {sta['largest_step']:.3g} N "
+        f"(the thesis's largest: {thesis[jumps]['largest_step']:.3g} N, {jumps}), HF power "
+        f"{sta['chattering_hf_power']:.3g} N^2 (the thesis's smallest: "
+        f"{min(r['chattering_hf_power'] for r in thesis.values()):.3g} N^2). Its sign acts on "
+        "v', so v moves by k2 T per sample and u by steps that shrink with the sample time T: "
+        "a continuous control. Their sum, TV(u) = "
+        f"{sta['sliding_chattering']:.3g} N, does not shrink with T, because v' still "
+        f"alternates at the sample rate. {beyond[1]}: steady-state |e| = "
+        f"{nts['steady_state_error']:.2g} rad, TV(u) = {nts['sliding_chattering']:.3g} N, "
+        f"largest step {nts['largest_step']:.3g} N: its switching term k sw(s) acts on u "
+        "directly, so it needs the boundary layer as the first-order laws do, and inside the "
+        "layer its convergence is no longer finite-time.",
     )
     plot_signals(
         list(runs.values()),

@@ -9,6 +9,10 @@ from .runs import Batch, Request, closed_loop, tune_seeds, variant
 CHAPTER3_GAINS = {"Kp": 105.0, "Ki": 4.0, "Kd": 0.8, "k": 35.0, "ksc": 1.5}
 CHAPTER4_GAINS = {"Kp": 2.0, "Ki": 125.0, "k1": 125.0, "k2": 95.0, "eps1": 5.0, "eps2": 5.0}
 TANK_GAINS = {"Kp": 105.0, "Ki": 4.2, "k": 35.0, "ksc": 1.5}
+# Table 3.1: rise and settling time [s]. The thesis prints it after the swing-up figures
+# (3.5-3.7), its columns are the swing-up's laws and its 1-SMC rise time 0.35 s is Table 4.1's
+# (a swing-up) too, so the report compares it with both the stabilisation and the swing-up.
+THESIS_TABLE_3_1 = {"smc": (0.35, 0.55), "pid_smc_eq": (0.1, 0.125), "pid_smc": (0.02, 0.02)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,6 +117,23 @@ PI_SMC = Law(
     dict(TANK_GAINS),
     "the thesis's chapter-5 gains (its Kd = 0.8 has no role on the PI surface)",
     {"Kp": [1.0, 1000.0], "Ki": [0.01, 100.0], "k": [0.1, 500.0], "ksc": [0.01, 100.0]},
+)
+
+# Beyond the thesis (docs/derivations.md): shown beside the thesis's laws in the chattering
+# case, with smcjax's gains for d = 10 sin t (|d'| <= L = 10).
+SUPER_TWISTING = Law(
+    "super_twisting",
+    "super-twisting (beyond the thesis)",
+    {"lam": 10.0, "k1": 12.0, "k2": 20.0},
+    "beyond the thesis; smcjax's choice: k2 = 20 > L = 10 and k1^2 = 144 >= 4 L (k2 + L)/(k2 - L)",
+    {"lam": [1.0, 200.0], "k1": [0.5, 100.0], "k2": [1.0, 500.0]},
+)
+TERMINAL = Law(
+    "terminal",
+    "nonsingular terminal SMC (beyond the thesis)",
+    {"beta": 5.0, "gamma": 1.5, "k": 20.0, "eps": 0.01},
+    "beyond the thesis; smcjax's choice: k = 20 > |d| = 10, gamma = 1.5, eps = 0.01 rad/s",
+    {"beta": [0.5, 100.0], "gamma": [1.1, 1.9], "k": [1.0, 500.0], "eps": [1e-3, 1.0]},
 )
 
 

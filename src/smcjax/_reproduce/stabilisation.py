@@ -10,6 +10,7 @@ from .laws import (
     PID_SMC,
     PID_SMC_EQ,
     SMC,
+    THESIS_TABLE_3_1,
     compare_laws,
     gains_text,
     objective_text,
@@ -26,8 +27,6 @@ from .runs import (
 KEY = "stabilisation"
 SCENARIO = "pendulum_stabilisation.toml"
 LAWS = (PID, SMC, PID_SMC_EQ, PID_SMC)
-# Table 3.1: rise and settling time [s].
-THESIS_TABLE_3_1 = {"smc": (0.35, 0.55), "pid_smc_eq": (0.1, 0.125), "pid_smc": (0.02, 0.02)}
 PULSE_AREAS = (1.0, 10.0, 100.0)
 STEPS = len(LAWS)
 
@@ -101,6 +100,10 @@ def run(ctx: Context) -> Section:
         "max |e| after the pulse; recovery: from the pulse until |e| stays in the band. "
         "Chattering: total variation of u. The last row of each law repeats its stated gains "
         "without the actuator limit.",
+        "Which case Table 3.1 belongs to is not certain: the thesis prints it after the "
+        "swing-up figures (3.5-3.7), its columns are the swing-up's laws, and its 1-SMC rise "
+        "time, 0.35 s, is also Table 4.1's, a swing-up. It is compared here and with the "
+        "swing-up (case 2).",
     )
     section.table(_gains_table(loops))
     table = section.table(Table("Table 3.1, thesis beside smcjax", COLUMNS, []))

@@ -8,7 +8,16 @@ import numpy as np
 
 from ..plot import plot_signals
 from .context import STATED, TUNED, Context
-from .laws import PID_SMC, PID_SMC_EQ, SMC, compare_laws, gains_text, objective_text, solver_text
+from .laws import (
+    PID_SMC,
+    PID_SMC_EQ,
+    SMC,
+    THESIS_TABLE_3_1,
+    compare_laws,
+    gains_text,
+    objective_text,
+    solver_text,
+)
 from .report import Section, Table
 from .runs import singular_crossing, with_settings
 
@@ -83,8 +92,10 @@ def run(ctx: Context) -> Section:
         f"d = {reduced.disturbance.fields['amplitude']:g} sin t, |u| <= {u_limit:g} N, "
         f"{solver_text(sim)}, t1 = {sim.t1:g} s. Objective: {objective_text(reduced.tuning)}. "
         "The MPSO gains are tuned on the reduced model and reused on the cart-pole. The "
-        "thesis prints no table for this case; its claims (Figures 3.5-3.7) are that PID-SMC "
-        "converges faster than SMC and holds the error near zero, inside the boundary layer.",
+        "thesis's claims (Figures 3.5-3.7) are that PID-SMC converges faster than SMC and "
+        "holds the error near zero, inside the boundary layer. Table 3.1 follows these "
+        "figures in the thesis, its columns are this case's laws and its 1-SMC rise time "
+        "(0.35 s) is Table 4.1's swing-up value, so it is compared here as well as in case 1.",
         "'|G| < g_min steps' counts the 1 ms grid points where the input gain G(theta) = "
         "-m l cos(theta)/D is below g_min (the law divides by a regularised G there, i.e. "
         "within about 1.5 degrees of horizontal); 'u at limit there' says whether the "
@@ -112,6 +123,8 @@ def run(ctx: Context) -> Section:
         m = measures(unlimited, loop.system, math.inf)
         results["reduced"][law.name]["unlimited"] = m
         _row(table, law.label, f"smcjax, {STATED}, |u| unlimited", m)
+
+    section.table(_table_3_1(results["reduced"], sim.band))
 
     cart_table = section.table(
         Table(
@@ -143,6 +156,30 @@ def run(ctx: Context) -> Section:
     return section
 
 
+def _table_3_1(reduced, band) -> Table:
+    """Table 3.1's rise and settling times beside this swing-up's (reduced model)."""
+    table = Table(
+        "Table 3.1, thesis beside the swing-up (reduced model)",
+        ["law", "gains", "rise time [s]", "settling time [s]"],
+        [],
+        notes=[
+            "Rise time: 10 % to 90 % of the way from hanging to upright; settling time: "
+            f"from when |e| stays within {band:.0%} of pi."
+        ],
+    )
+    for law in LAWS:
+        rise, settle = THESIS_TABLE_3_1[law.name]
+        table.add(law.label, "thesis (printed)", rise, settle, thesis=True)
+        for source, label in (
+            (STATED, f"smcjax, {STATED}"),
+            (TUNED, f"smcjax, {TUNED}"),
+            ("unlimited", f"smcjax, {STATED}, |u| unlimited"),
+        ):
+            m = reduced[law.name][source]
+            table.add(law.label, label, m["rise_time"], m["settling_time"])
+    return table
+
+
 def _findings(results, u_limit) -> list:
     red = results["reduced"]
     smc, pid_smc = red["smc"][STATED], red["pid_smc"][STATED]
@@ -167,6 +204,15 @@ def _findings(results, u_limit) -> list:
         "run; with the MPSO-tuned switching gain it "
         + ("does" if red["pid_smc_eq"][TUNED]["steady_state_error"] < 0.1 else "does not either")
         + " (table).",
+        f"- *Table 3.1 against the swing-up* (table above). With the limit the rise times "
+        f"({smc['rise_time']:.2f} s 1-SMC, {pid_smc['rise_time']:.2f} s PID-SMC) are the "
+        "actuator's, not the laws'; without it 1-SMC rises / settles in "
+        f"{free_smc['rise_time']:.3f} / {free_smc['settling_time']:.3f} s (printed 0.35 / "
+        f"0.55 s) and PID-SMC in {free_pid['rise_time']:.3f} / "
+        f"{free_pid['settling_time']:.3f} s (printed 0.02 / 0.02 s). The printed ordering, "
+        "PID-SMC faster than 1-SMC, "
+        + ("holds" if free_pid["rise_time"] < free_smc["rise_time"] else "does not hold")
+        + " without the limit.",
         f"- Every swing-up crosses G = 0 at theta = pi/2 (min |G| = "
         f"{pid_smc['singularity']['min_abs_g']:.2g}, {pid_smc['singularity']['crossings']} "
         "sign change of G for PID-SMC): the laws stay finite only because smcjax regularises "

@@ -52,7 +52,8 @@ class AbstractController(eqx.Module):
     relative_degrees : tuple of int
         Plant relative degrees the law is defined for.
     default_gains : dict
-        The thesis's values where it gives them.
+        The thesis's values where it prints them, else smcjax's choice (said in the law's
+        docstring).
     gain_intervals : dict of str to (lo, hi)
         Gains that must lie in the open interval lo < gain < hi (e.g. the terminal surface's
         exponent 1 < gamma < 2), checked at load like ``positive_gains``.

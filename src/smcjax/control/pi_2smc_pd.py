@@ -10,8 +10,8 @@ class PI2SMCWithPD(AbstractController):
 
     The thesis describes the structure only in words (THESIS-NOTES 3). smcjax's precise reading:
     the PD-SMC on s_pd = c e + e' (4.7) with the law (4.13), s_pd' = -k1 s_pd - eps1 |s_pd|^alpha
-    sw(s_pd), demands y''_pd = y_d'' + c e' + k1 s_pd + eps1 |s_pd|^alpha sw(s_pd) (4.10, sign
-    corrected); the PI-2SMC demands y''_pi (4.6). The combined law applies
+    sw(s_pd), demands y''_pd = y_d'' + c e' + k1 s_pd + eps1 |s_pd|^alpha sw(s_pd) ((4.9)-(4.10),
+    (4.10) read with one bracket); the PI-2SMC demands y''_pi (4.5). The combined law applies
 
         y''* = (1 - blend) y''_pi + blend y''_pd,
 

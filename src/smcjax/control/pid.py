@@ -11,12 +11,17 @@ class PID(AbstractController):
     is conditional integration (the closed loop freezes I while the output saturates in the
     direction the error pushes). On a plant of relative degree 1 (the tank) e' is not a state
     function, so Kd must be 0 there. The reported s is the PID sum itself.
+
+    The thesis prints no PID gains (its 105, 4, 0.8 are the PID-SMC surface's, and as a plain
+    PID on the upright pendulum they give a closed-loop pair with zeta ~ 0.06). The defaults
+    are smcjax's choice for the pendulum, those of ``smcjax reproduce``: the loop linearised
+    at upright has omega_n = 9.7 rad/s, zeta = 0.59 (without Ki).
     """
 
     name = "pid"
     gain_names = ("Kp", "Ki", "Kd")
     relative_degrees = (1, 2)
-    default_gains = {"Kp": 105.0, "Ki": 4.0, "Kd": 0.8}
+    default_gains = {"Kp": 60.0, "Ki": 10.0, "Kd": 6.0}
 
     def surface(self, sig, integral, gains):
         total = gains["Kp"] * sig.e + gains["Ki"] * integral

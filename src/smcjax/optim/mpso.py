@@ -4,7 +4,6 @@ The iteration number ``i`` (``t`` in (2.34)-(2.35)) is 0-based: the first move u
 and a run of ``k_max`` iterations uses ``i = 0 .. k_max - 1``.
 """
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jax.typing import ArrayLike
@@ -41,11 +40,12 @@ class MPSO(SwarmOptimiser):
 
     ``V <- w V + C1 (P - X) + C2 (G - X)``, ``X <- X + V``, with ``w``, ``C1``, ``C2`` from
     :func:`mpso_inertia`, :func:`mpso_cognitive`, :func:`mpso_social` at the 0-based iteration
-    and ``k_max = num_iterations``. The printed update has no random factors, hence the
-    default ``random_factors=False``; ``random_factors=True`` multiplies ``C1`` and ``C2`` by
-    uniform ``r1, r2`` per particle and dimension as in (2.31). The thesis setting is
-    ``num_particles=50, num_subswarms=5, num_iterations=90``; ``G`` is then the subswarm best
-    (see :class:`~smcjax.optim.base.SwarmOptimiser` for the regrouping rule).
+    and ``k_max = num_iterations``. The printed update has no random factors
+    (``random_factors=False``); the default, ``random_factors=True`` as for every swarm here
+    and for :func:`smcjax.tune`, multiplies ``C1`` and ``C2`` by uniform ``r1, r2`` per
+    particle and dimension as in (2.31) (docs/optimisers.md compares the two). The thesis
+    setting is ``num_particles=50, num_subswarms=5, num_iterations=90``; ``G`` is then the
+    subswarm best (see :class:`~smcjax.optim.base.SwarmOptimiser` for the regrouping rule).
 
     Stability
     ---------
@@ -58,8 +58,6 @@ class MPSO(SwarmOptimiser):
     particle ends in a limit cycle, hopping across its attractor by the velocity limit, so the
     resolution of the search is set by ``velocity_limit`` (see ``docs/optimisers.md``).
     """
-
-    random_factors: bool = eqx.field(static=True, default=False)
 
     def coefficients(self, iteration: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
         """``(w, C1, C2)`` of (2.33)-(2.35) at the 0-based ``iteration``."""
