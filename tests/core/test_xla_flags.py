@@ -78,7 +78,9 @@ def _hoisted_loops(lowered) -> int:
 
 
 @pytest.mark.skipif(jax.default_backend() != "cpu", reason="an XLA:CPU compilation pass")
-@pytest.mark.parametrize("example", ["van_der_pol_tracking", "conical_tank_leak"])
+@pytest.mark.parametrize(
+    "example", ["van_der_pol_tracking", "conical_tank_leak", "super_twisting_van_der_pol"]
+)
 def test_rollout_loops_are_compiled_whole(example):
     assert SMALL_LOOP_KEY in os.environ.get("XLA_FLAGS", "")
     scenario = sj.load_scenario(ROOT / "examples" / f"{example}.toml")
