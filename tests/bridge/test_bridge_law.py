@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from smcjax._tank_floor import MODEL_LEVEL_FLOOR
 from smcjax.bridge import PiSmcGains, PiSmcLaw, PiSmcSettings, TankParams, surface_area
 
 RIG = TankParams(F_in_max=416.6667)
@@ -82,9 +83,10 @@ def test_a_non_finite_law_output_never_leaves_the_law():
 def test_an_empty_tank_needs_the_model_floor():
     # (5.9) at h = 0 is u = A(0) a* + discharge sqrt(0) = 0 whatever s: the thesis's law can
     # never refill an emptied tank. The floor keeps the model terms finite and non-zero.
-    exact = law()
+    exact = law(model_level_floor=0.0)
     assert exact(0.0, 30.0) == 0.0
-    floored = law(model_level_floor=1.0)
+    floored = law()  # the default floor, the JAX core's (smcjax._tank_floor)
+    assert floored.model_level_floor == MODEL_LEVEL_FLOOR == 1.0
     assert floored(0.0, 30.0) > RIG.discharge
     assert floored(20.0, 30.0) == exact(20.0, 30.0)  # no change above the floor
 
@@ -96,6 +98,15 @@ def test_reset():
     assert controller.integral == 0.0 and controller.last is None
 
 
+def _first_output_matches(controller, level, setpoint, output, switching):
+    first = controller(level, setpoint)
+    if switching == "sign":
+        # sign jumps by 2 ksc |s|^alpha at s = 0: the output is matched up to that jump.
+        jump = surface_area(level, RIG) * 2.0 * GAINS.ksc / GAINS.Kp
+        return abs(first - output) <= jump + 1e-6 * RIG.F_in_max
+    return first == pytest.approx(output, abs=1e-6 * RIG.F_in_max)
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     level=st.floats(2.0, 60.0),
@@ -104,16 +115,46 @@ def test_reset():
     switching=st.sampled_from(["sat", "tanh", "sign"]),
     alpha=st.floats(0.0, 1.5),
 )
-def test_bumpless_start_reproduces_the_current_output(level, setpoint, output, switching, alpha):
+def test_bumpless_start_is_exact_inside_the_integral_range_and_bounded_outside(
+    level, setpoint, output, switching, alpha
+):
     controller = law(settings=PiSmcSettings(alpha=alpha, switching=switching, boundary=0.5))
     controller.bumpless(level, setpoint, output)
-    first = controller(level, setpoint)
-    if switching == "sign":
-        # sign jumps by 2 ksc |s|^alpha at s = 0: the output is matched up to that jump.
-        jump = surface_area(level, RIG) * 2.0 * GAINS.ksc / GAINS.Kp
-        assert abs(first - output) <= jump + 1e-6 * RIG.F_in_max
-    else:
-        assert first == pytest.approx(output, abs=1e-6 * RIG.F_in_max)
+    low, high = controller.integral_range(setpoint)
+    assert low <= controller.integral <= high
+    if low < controller.integral < high:  # not clipped: the output is taken over exactly
+        assert _first_output_matches(controller, level, setpoint, output, switching)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    setpoint=st.floats(5.0, 55.0),
+    share=st.floats(0.02, 0.98),
+    switching=st.sampled_from(["sat", "tanh", "sign"]),
+)
+def test_taking_over_a_running_loop_at_its_set_point_is_bumpless(setpoint, share, switching):
+    # A loop holding the level on the set-point with the valve between its limits (whatever
+    # leak it makes up): the exact bumpless integral is inside the range, never clipped.
+    controller = law(settings=PiSmcSettings(alpha=0.5, switching=switching, boundary=0.5))
+    output = share * RIG.F_in_max
+    controller.bumpless(setpoint, setpoint, output)
+    low, high = controller.integral_range(setpoint)
+    assert low < controller.integral < high
+    assert _first_output_matches(controller, setpoint, setpoint, output, switching)
+
+
+def test_a_bumpless_start_from_a_closed_valve_cannot_wind_the_integral_up():
+    # 20 cm below the set-point with the valve closed, the exact bumpless integral is
+    # (s - Kp e) / Ki with Kp e = 200: about -100, which would hold the valve shut for many
+    # seconds. Clipped to the range it is I_min, and the first sample opens the valve.
+    controller = law()
+    low, high = controller.integral_range(30.0)
+    assert low < 0.0 < high
+    assert controller.bumpless(10.0, 30.0, 0.0) == low
+    assert controller(10.0, 30.0) == RIG.F_in_max
+    # I_min is where the integral alone closes the valve at the set-point.
+    controller.reset(low)
+    assert controller(30.0, 30.0) == pytest.approx(0.0, abs=1e-6 * RIG.F_in_max)
 
 
 def test_bumpless_without_integral_action_starts_at_zero():

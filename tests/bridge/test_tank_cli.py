@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from tank_helpers import run_cli, start_cli
+from tank_helpers import gains_document, run_cli, start_cli
 
 
 def read_log(path) -> np.ndarray:
@@ -96,3 +96,36 @@ def test_a_signal_stops_the_run_with_the_valve_closed_and_the_log_intact(
     data = read_log(log)
     assert data["status"][-1] == "safe_stop" and data["valve_ma"][-1] == 4.0
     assert len(data) == summary["steps"] + 1
+
+
+def test_a_default_run_from_a_closed_valve_follows_simulate_sampled(gains_file, tmp_path):
+    # A user's first run: the rig's valve is closed (4 mA) and the tank at the scenario's
+    # 10 cm. The default start (auto) begins at I = 0 as `smcjax simulate` does, instead of a
+    # bumpless integral that would hold the valve shut. With the rig made ideal (the core's
+    # model has no valve lag, noise or DAQ) the level follows the core's sampled trace,
+    # read at the instants the loop sampled it: within 0.5 cm (2.5 % of the 20 cm step)
+    # during the fill, on a loaded machine too, and within 0.05 cm once settled.
+    from test_parity import scenario_toml
+
+    document = gains_document(t1=40.0)
+    gains = gains_file(document=document)
+    (tmp_path / "scenario.toml").write_text(scenario_toml(document["scenario"]))
+    core = start_cli(
+        "simulate", tmp_path / "scenario.toml", "--mode", "sampled", "--out",
+        tmp_path / "trace.csv",
+    )  # fmt: skip
+    log = tmp_path / "run.csv"
+    done = run_cli(
+        "tank", "run", "--gains", gains, "--speed", "10", "--valve-tau", "0", "--noise", "0",
+        "--daq-bits", "0", "--log", log,
+    )  # fmt: skip
+    core.communicate(timeout=120)
+    assert done.returncode == 0 and core.returncode == 0, done.stderr
+    run = read_log(log)[:-1]
+    trace = np.genfromtxt(tmp_path / "trace.csv", delimiter=",", names=True)
+    assert run["status"][0] == "ok" and run["valve_ma"][0] > 19.9  # the valve opens at once
+    expected = np.interp(run["t_actual_s"], trace["t"], trace["h"])
+    deviation = np.abs(run["level_cm"] - expected)
+    assert deviation.max() < 0.5
+    assert deviation[run["t_planned_s"] >= 20.0].max() < 0.05
+    assert abs(run["level_cm"][-1] - 30.0) < 0.05

@@ -296,11 +296,13 @@ def test_tank_dynamics_and_gradients_finite_down_to_empty(V):
         assert math.isfinite(float(_tank_grad_V(V, jnp.asarray(u), p)))
     # Inside the pump's range the inflow enters the volume balance one-to-one.
     assert float(_tank_grad_u(V, jnp.asarray(30.0), p)) == 1.0
-    # The law's inverse u = A(h) y'* + k sqrt(h) is finite everywhere, 0 at an empty tank.
+    # The law's inverse u = A(h) y'* + k sqrt(h) is finite everywhere; at an empty tank it is
+    # evaluated at the model floor (smcjax._tank_floor), so that it can fill the tank.
     u = _tank.invert(jnp.array([V]), 0.5, p)
     assert math.isfinite(float(u))
     if float(V) == 0.0:
-        assert float(_tank_rate_jit(V, 0.0, p)) == 0.0 and float(u) == 0.0
+        assert float(_tank_rate_jit(V, 0.0, p)) == 0.0
+        assert float(u) > 0.0
 
 
 class ConstantInflow(AbstractController):

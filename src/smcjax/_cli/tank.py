@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from .._errors import ConfigError
+from .._tank_floor import MODEL_LEVEL_FLOOR
 
 RUN_EPILOG = """\
 examples:
@@ -113,9 +114,13 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         help="Modbus connect/response timeout in wall seconds (0.5)",
     )
     run.add_argument(
-        "--no-bumpless",
-        action="store_true",
-        help="start the integral at 0 instead of from the valve's current command",
+        "--start",
+        choices=("auto", "bumpless", "cold"),
+        default="auto",
+        help="how the law's integral starts: auto (default) is bumpless when the valve is "
+        "open (taking over a running loop) and starts at 0 from a closed valve, as `smcjax "
+        "simulate` does; bumpless always starts from the valve's command; cold always at 0. "
+        "After a fault auto and cold resume from the integral held through it",
     )
     run.add_argument(
         "--high-high",
@@ -141,10 +146,11 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     run.add_argument(
         "--model-floor",
         type=float,
-        default=1.0,
+        default=MODEL_LEVEL_FLOOR,
         metavar="CM",
         help="the law's model uses max(h, CM) in A(h) and sqrt(h), so that it can "
-        "refill an empty tank; 0 is the thesis's law exactly (1.0)",
+        f"refill an empty tank, as `smcjax simulate` does; 0 is the printed law "
+        f"({MODEL_LEVEL_FLOOR:g})",
     )
     sim = run.add_argument_group("simulated rig (--io sim only)")
     _add_rig_arguments(sim)
@@ -378,7 +384,7 @@ def run_command(args: argparse.Namespace) -> int:
         high_high_cm=args.high_high / 100.0 * plant.H,
         high_cm=args.high / 100.0 * plant.H,
         lost_after=lost_after,
-        bumpless=not args.no_bumpless,
+        start=args.start,
         rangeability=args.rangeability,
     )
 

@@ -36,6 +36,7 @@ import math
 from dataclasses import dataclass
 
 from .._errors import ConfigError
+from .._tank_floor import MODEL_LEVEL_FLOOR, model_level
 from ._gains import PiSmcGains, PiSmcSettings, TankParams
 from ._tank import sqrt0, surface_area
 
@@ -115,10 +116,11 @@ class PiSmcLaw:
     output_limits : tuple of float, optional
         ``(lo, hi)`` [cm^3/s]; default [0, F_in_max] intersected with [-u_limit, u_limit].
     model_level_floor : float, optional
-        The model terms A(h) and sqrt(h) of (5.9) use max(h, floor) [cm]. 0 (the default) is
-        the thesis's law exactly. Its inverse gives u = 0 at an empty tank whatever s is
-        (A(0) = 0, sqrt(0) = 0), so an emptied tank is never refilled; a floor of about 1 cm
-        (``tank run``'s default) keeps the law able to fill it and changes nothing above it.
+        The model terms A(h) and sqrt(h) of (5.9) use max(h, floor) [cm]; default
+        ``smcjax._tank_floor.MODEL_LEVEL_FLOOR`` (1 cm), the JAX core's ``ConicalTank``
+        floor. The printed inverse (floor 0) gives u = 0 at an empty tank whatever s is
+        (A(0) = 0, sqrt(0) = 0), so an emptied tank would never be refilled; the floor keeps
+        the law able to fill it and changes nothing above it.
 
     Examples
     --------
@@ -136,7 +138,7 @@ class PiSmcLaw:
         *,
         sample_time: float = 0.1,
         output_limits: tuple[float, float] | None = None,
-        model_level_floor: float = 0.0,
+        model_level_floor: float = MODEL_LEVEL_FLOOR,
     ) -> None:
         self.gains = gains
         self.settings = settings if settings is not None else PiSmcSettings()
@@ -180,7 +182,7 @@ class PiSmcLaw:
 
     def inflow(self, level: float, target_rate: float) -> float:
         """The model's inverse (5.9): the inflow that gives the level rate ``target_rate``."""
-        h = level if level > self.model_level_floor else self.model_level_floor
+        h = model_level(level, self.model_level_floor)
         return surface_area(h, self.plant) * target_rate + self.plant.discharge * sqrt0(h)
 
     def __call__(
@@ -198,7 +200,7 @@ class PiSmcLaw:
         level : float
             Measured level h_k [cm]. A negative reading (sensor noise near an empty tank)
             enters e as it is; the model terms A(h) and sqrt(h) use max(h, floor), floor
-            being ``model_level_floor`` (default 0).
+            being ``model_level_floor`` (default 1 cm).
         setpoint : float
             h_d(t_k) [cm].
         setpoint_rate : float, optional
@@ -235,6 +237,33 @@ class PiSmcLaw:
         )
         return u
 
+    def integral_range(self, setpoint: float, setpoint_rate: float = 0.0) -> tuple[float, float]:
+        """The integrals whose term alone drives the output to a limit at the set-point.
+
+        At h = h_d (e = 0) the law gives u = A(h_d) (h_d' + g(Ki I) / Kp) + discharge
+        sqrt(h_d), g(s) = k s + ksc |s|^alpha sw(s), which rises with Ki I. The returned
+        ``(I_min, I_max)`` are the integrals at which that u reaches ``lo`` and ``hi``.
+        Outside this range the integral would hold the valve saturated even with the level
+        on the set-point: it is wind-up, which the conditional integration exists to prevent.
+        ``(-inf, inf)`` if there is no integral action (Ki = 0) or no model there.
+        """
+        g = self.gains
+        lo, hi = self._limits
+        h = model_level(setpoint, self.model_level_floor)
+        area = surface_area(h, self.plant)
+        values = (setpoint, setpoint_rate)
+        if g.Ki == 0.0 or not area > 0.0 or not all(math.isfinite(v) for v in values):
+            return -math.inf, math.inf
+        ends = []
+        for limit in (lo, hi):
+            if not math.isfinite(limit):
+                ends.append(math.copysign(math.inf, limit * g.Ki))
+                continue
+            rate = (limit - self.plant.discharge * sqrt0(h)) / area
+            s = _solve_monotone(self.reaching, g.Kp * (rate - setpoint_rate))
+            ends.append(s / g.Ki)
+        return min(ends), max(ends)
+
     def bumpless(
         self, level: float, setpoint: float, output: float, setpoint_rate: float = 0.0
     ) -> float:
@@ -242,8 +271,11 @@ class PiSmcLaw:
 
         The output is u = A(h) (h_d' + (Ki e + g(s)) / Kp) + discharge sqrt(h) with
         g(s) = k s + ksc |s|^alpha sw(s) nondecreasing, so the s that gives ``output`` is found
-        by bisection and I = (s - Kp e) / Ki. Where that is impossible (an empty tank, Ki = 0,
-        non-finite inputs) the integral is reset to 0.
+        by bisection and I = (s - Kp e) / Ki. That I is then clipped to
+        :meth:`integral_range`: taking over a running loop near its set-point is exact, while
+        an output held at a limit far from the set-point (a closed valve with the tank below
+        it) cannot wind the integral up. Where no I exists (Ki = 0, non-finite inputs) the
+        integral is reset to 0.
 
         Parameters
         ----------
@@ -264,7 +296,7 @@ class PiSmcLaw:
         if g.Ki == 0.0 or not all(math.isfinite(v) for v in values):
             self.reset(0.0)
             return self.integral
-        h = level if level > self.model_level_floor else self.model_level_floor
+        h = model_level(level, self.model_level_floor)
         area = surface_area(h, self.plant)
         if area <= 0.0:
             self.reset(0.0)
@@ -274,7 +306,8 @@ class PiSmcLaw:
         rate = (target - self.plant.discharge * sqrt0(h)) / area
         wanted = g.Kp * (rate - setpoint_rate) - g.Ki * e  # the g(s) that gives ``target``
         s = _solve_monotone(self.reaching, wanted)
-        self.reset((s - g.Kp * e) / g.Ki)
+        low, high = self.integral_range(setpoint, setpoint_rate)
+        self.reset(min(max((s - g.Kp * e) / g.Ki, low), high))
         return self.integral
 
 

@@ -15,15 +15,15 @@ One step
     the same step, i.e. within one period of the fault's first sample:
 
     * ``sensor_fault``: a current <= 3.6 mA or >= 21 mA (NAMUR NE 43) or not a number. The
-      law is held (its integral frozen); when the signal returns it restarts bumpless from
-      the closed valve.
+      law is held (its integral frozen); when the signal returns it restarts (as
+      ``LoopConfig.start`` says: by default from the integral it held).
     * ``high_high``: the level reached the high-high limit (default 95 % of H). The valve
       stays closed until the level falls below the high limit (default 90 %), then the law
-      restarts bumpless.
+      restarts.
     * ``nonfinite``: the law's output was NaN or inf (never sent: the valve closes).
     * ``io_lost``: a read or write failed. The loop retries every step at first, then with
       a doubling back-off (up to ``max_backoff``); on reconnecting it first commands the valve
-      closed (``reconnected``) and then restarts the law bumpless. If the process stays lost
+      closed (``reconnected``) and then restarts the law. If the process stays lost
       for longer than ``lost_after`` the run ends with exit code 3.
     * a stop request (Ctrl-C, SIGTERM, :meth:`RealTimeLoop.request_stop`) ends the run after
       the current step with exit code 0.
@@ -95,6 +95,9 @@ STATUSES = (
     "reconnected",
     "safe_stop",
 )
+
+#: How the law's integral (re)starts: see :class:`LoopConfig`.
+START_MODES = ("auto", "bumpless", "cold")
 
 #: Exit codes of a run: completed or stopped on request, and process lost.
 EXIT_OK = 0
@@ -171,8 +174,14 @@ class LoopConfig:
         End the run (exit code 3) if the process has not answered for this long [s].
     max_backoff : float
         Longest wait between reconnection attempts [s].
-    bumpless : bool
-        Start (and restart after a fault) bumpless from the valve's current command.
+    start : str
+        How the law's integral starts, and restarts after a fault (:data:`START_MODES`):
+        ``auto`` (default) is bumpless when the valve is open (taking over a running loop)
+        and otherwise keeps the law's own integral: 0 at the first sample, as ``smcjax
+        simulate`` starts, and the integral held through a fault after one (the interlock,
+        not the law, closed the valve). ``bumpless`` always starts from the valve's command,
+        ``cold`` never does. A bumpless integral is clipped to
+        :meth:`PiSmcLaw.integral_range`.
     rangeability : float
         R_v of the valve, for the inverse characteristic.
     """
@@ -183,7 +192,7 @@ class LoopConfig:
     high_cm: float = 0.90 * 70.0
     lost_after: float = 5.0
     max_backoff: float = 2.0
-    bumpless: bool = True
+    start: str = "auto"
     rangeability: float = 50.0
 
     def __post_init__(self) -> None:
@@ -198,6 +207,8 @@ class LoopConfig:
             )
         if not self.lost_after >= 0.0:
             raise ConfigError(f"lost-after must be >= 0 s, got {self.lost_after}")
+        if self.start not in START_MODES:
+            raise ConfigError(f"unknown start {self.start!r}; valid: {', '.join(START_MODES)}")
 
     @staticmethod
     def for_plant(plant: TankParams, **kwargs: Any) -> LoopConfig:
@@ -422,7 +433,7 @@ class RealTimeLoop:
         backoff = period
         next_retry = -math.inf
         last_error = ""
-        restart_pending = True  # the first good sample starts the law (bumpless if asked)
+        restart_pending = True  # the first good sample starts the law (see LoopConfig.start)
         held_inflow = 0.0  # the inflow the process was last told to pass
         sensor_failed = False
         tripped = False
@@ -477,7 +488,7 @@ class RealTimeLoop:
                             self.notify(
                                 f"reconnected to the process at {summary.io} after "
                                 f"{now - (lost_since if lost_since is not None else now):.3g} s;"
-                                " valve commanded closed, control resumes bumpless"
+                                " valve commanded closed, control resumes"
                             )
                             lost_since, backoff = None, period
                         except ProcessIOError as exc:
@@ -610,7 +621,7 @@ class RealTimeLoop:
             row.update({"level_cm": math.nan, "u_law_cm3s": math.nan})
             return "sensor_fault", 0.0, SAFE_VALVE_MA, True, tripped, True
         if sensor_failed:
-            self.notify(f"sensor signal back ({sensor_ma:.3f} mA); control resumes bumpless")
+            self.notify(f"sensor signal back ({sensor_ma:.3f} mA); control resumes")
         # Inside 3.6..21 mA a reading slightly outside 4..20 mA is a saturated transmitter:
         # the level is clipped to the span before it reaches the law.
         level = min(max(self.transmitter.level(sensor_ma), 0.0), self.plant.H)
@@ -618,7 +629,7 @@ class RealTimeLoop:
         if tripped and level < cfg.high_cm:
             tripped = False
             restart_pending = True
-            self.notify(f"level {level:.2f} cm below the high limit; control resumes bumpless")
+            self.notify(f"level {level:.2f} cm below the high limit; control resumes")
         elif not tripped and level >= cfg.high_high_cm:
             tripped = True
             self.notify(
@@ -629,7 +640,8 @@ class RealTimeLoop:
             row.update({"u_law_cm3s": math.nan})
             return "high_high", 0.0, SAFE_VALVE_MA, False, True, True
         if restart_pending:
-            if cfg.bumpless:
+            valve_open = held_inflow > law.output_limits[0]
+            if cfg.start == "bumpless" or (cfg.start == "auto" and valve_open):
                 law.bumpless(level, setpoint, held_inflow, setpoint_rate)
             restart_pending = False
             dt = law.sample_time

@@ -4,6 +4,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from .._tank_floor import MODEL_LEVEL_FLOOR, model_level
 from .base import AbstractPlant
 
 
@@ -56,13 +57,26 @@ class ConicalTank(AbstractPlant):
 
     which is regular at an empty tank, whereas (5.7), h' = (F_in - k sqrt h) / A(h), is singular
     there (THESIS-NOTES 10). The level rate is h' = V'/A(h), so y' = F + G u with
-    F = -(outflow)/A and G = 1/A; the law's inverse u = A(h) y'* + outflow is finite everywhere.
-    The inflow u is limited to [0, F_in_max] by the plant itself. Default x0 = (10,) cm.
+    F = -(outflow)/A and G = 1/A. The inflow u is limited to [0, F_in_max] by the plant
+    itself. Default x0 = (10,) cm.
+
+    The law's inverse (5.9), u = A(h) y'* + discharge sqrt(h), evaluates its model terms at
+    max(h, ``model_level_floor``) (``smcjax._tank_floor``, the same definition as the NumPy
+    bridge's): read literally it is 0 at an empty tank whatever y'* is, so the law could never
+    fill an empty tank. Above the floor (default 1 cm) the inverse is the printed one exactly;
+    ``ConicalTank(model_level_floor=0.0)`` is the printed law everywhere.
+
+    Attributes
+    ----------
+    model_level_floor : float
+        The floor of the inverse's model level [cm] (default 1.0).
     """
 
     name = "conical_tank"
     state_names = ("h",)
     relative_degree = 1
+
+    model_level_floor: float = MODEL_LEVEL_FLOOR
 
     def default_params(self):
         return ConicalTankParams()
@@ -95,7 +109,9 @@ class ConicalTank(AbstractPlant):
         return F, inv_area
 
     def invert(self, x, target, params):
-        h = _level_from_volume(x[0], params)
+        h = model_level(
+            _level_from_volume(x[0], params), self.model_level_floor, maximum=jnp.maximum
+        )
         return _area(h, params) * target + params.discharge * _sqrt0(h)
 
     def singularity_threshold(self, params):
