@@ -8,11 +8,13 @@ import time
 
 import numpy as np
 import pytest
-from tank_helpers import gains_document, run_cli, start_cli
+from tank_helpers import free_port, gains_document, log_rows, run_cli, start_cli
 
 
 def read_log(path) -> np.ndarray:
-    return np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding="utf-8")
+    return np.atleast_1d(
+        np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding="utf-8")
+    )
 
 
 @pytest.mark.parametrize("command", [["tank"], ["tank", "run"], ["tank", "serve"]])
@@ -129,3 +131,93 @@ def test_a_default_run_from_a_closed_valve_follows_simulate_sampled(gains_file, 
     assert deviation.max() < 0.5
     assert deviation[run["t_planned_s"] >= 20.0].max() < 0.05
     assert abs(run["level_cm"][-1] - 30.0) < 0.05
+
+
+def _error_lines(stderr: str) -> list[str]:
+    return [line for line in stderr.splitlines() if line.startswith("smcjax: error:")]
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["speed", "dt"],
+)
+def test_a_loop_that_cannot_keep_its_period_says_so_and_stops(case, gains_file, tmp_path):
+    # --speed 1e7, or a rig dt of 1e-7 s: the simulated rig can never integrate as fast as
+    # the clock runs, and each step has more process time to integrate than the last. The
+    # run must end by itself (exit 4, one line) with the valve commanded closed.
+    if case == "speed":
+        gains, extra = gains_file(), ["--speed", "1e7"]
+    else:
+        document = gains_document()
+        document["scenario"]["simulation"].update(dt=1e-7)
+        gains, extra = gains_file(document=document), []
+    log = tmp_path / "run.csv"
+    start = time.monotonic()
+    done = run_cli("tank", "run", "--gains", gains, "--duration", "inf", "--log", log, *extra)
+    elapsed = time.monotonic() - start
+    assert done.returncode == 4, done.stderr
+    assert elapsed < 30.0
+    assert "Traceback" not in done.stderr
+    errors = _error_lines(done.stderr)
+    assert len(errors) == 1 and "cannot keep up" in errors[0]
+    summary = json.loads((tmp_path / "run.summary.json").read_text())
+    assert summary["exit_code"] == 4 and summary["exit_reason"] == "too_slow"
+    assert summary["safe_stop_sent"]
+    data = read_log(log)
+    assert data["status"][-1] == "safe_stop" and data["valve_ma"][-1] == 4.0
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_one_signal_ends_a_long_wait_for_the_next_deadline(signum, gains_file, tmp_path):
+    # A 60 s period in real time: the loop sleeps towards its next deadline, and one signal
+    # must end the run at once (not after the sleep), with the valve closed.
+    log = tmp_path / "run.csv"
+    process = start_cli(
+        "tank", "run", "--gains", gains_file(), "--duration", "inf", "--period", "60",
+        "--log", log,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and log_rows(log) < 1:
+            assert process.poll() is None, process.stderr.read()
+            time.sleep(0.05)
+        sent = time.monotonic()
+        process.send_signal(signum)
+        _, stderr = process.communicate(timeout=30)
+        waited = time.monotonic() - sent
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 0, stderr
+    assert waited < 10.0
+    data = read_log(log)
+    assert data["status"][-1] == "safe_stop" and data["valve_ma"][-1] == 4.0
+
+
+def test_a_run_that_never_reaches_the_process_is_not_a_success(gains_file, tmp_path):
+    log = tmp_path / "run.csv"
+    url = f"modbus://127.0.0.1:{free_port()}"  # nobody listens there
+    done = run_cli(
+        "tank", "run", "--gains", gains_file(), "--io", url, "--duration", "2", "--timeout",
+        "0.1", "--log", log,
+    )  # fmt: skip
+    assert done.returncode == 3, done.stderr
+    assert "Traceback" not in done.stderr
+    errors = _error_lines(done.stderr)
+    assert len(errors) == 1 and "never reached the process" in errors[0]
+    summary = json.loads((tmp_path / "run.summary.json").read_text())
+    assert summary["exit_reason"] == "process_not_reached" and summary["exit_code"] == 3
+
+
+def test_a_run_that_ends_without_the_process_is_not_a_success(gains_file, tmp_path):
+    # The rig stops answering 1 s before the end; --lost-after (5 s) is never reached.
+    log = tmp_path / "run.csv"
+    done = run_cli(
+        "tank", "run", "--gains", gains_file(), "--duration", "4", "--speed", "20",
+        "--fault", "io@3", "--log", log,
+    )  # fmt: skip
+    assert done.returncode == 3, done.stderr
+    errors = _error_lines(done.stderr)
+    assert len(errors) == 1 and "ended without the process" in errors[0]
+    summary = json.loads((tmp_path / "run.summary.json").read_text())
+    assert summary["exit_reason"] == "process_lost" and summary["exit_code"] == 3

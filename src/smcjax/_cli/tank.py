@@ -34,7 +34,8 @@ examples:
 
 Times (--duration, --period, --leak-at, --fault, --lost-after) are process seconds: at
 --speed X they pass X times faster than the wall clock. Exit codes: 0 completed or stopped
-(Ctrl-C, SIGTERM), 2 bad input, 3 the process was lost for longer than --lost-after.
+(Ctrl-C, SIGTERM), 2 bad input, 3 the process was lost for longer than --lost-after, never
+reached, or unreachable at the end, 4 the loop or the simulated rig could not keep its period.
 """
 
 SERVE_EPILOG = """\
@@ -90,7 +91,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         "--io",
         default="sim",
         metavar="sim|modbus://HOST:PORT",
-        help="the process: the in-process simulator (default) or a Modbus TCP server",
+        help="the process: the in-process simulator (default) or a Modbus TCP server "
+        "(HOST a name, an IPv4 or an [IPv6] address; PORT 1..65535)",
     )
     run.add_argument(
         "--speed",
@@ -335,7 +337,7 @@ def _open_log(path: Path):
 
 # ------------------------------------------------------------------------------ tank run
 def run_command(args: argparse.Namespace) -> int:
-    """``smcjax tank run``: returns the exit code (0, or 3 when the process was lost)."""
+    """``smcjax tank run``: the exit code (0, 3 process lost or not reached, 4 too slow)."""
     from ..bridge import (
         LoopConfig,
         PiSmcLaw,
@@ -470,9 +472,10 @@ def run_command(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------- tank serve
 def serve_command(args: argparse.Namespace) -> int:
     """``smcjax tank serve``: serve the simulated rig until Ctrl-C / SIGTERM; returns 0."""
-    from ..bridge import SimProcess, TankParams, load_gains
+    from ..bridge import SimProcess, TankParams, check_host, load_gains
 
     speed = _positive(args.speed, "--speed")
+    host = check_host(args.host, "--host")
     if not 0 <= args.port < 65536:
         raise ConfigError(f"--port must be 0..65535, got {args.port}")
     if args.gains is not None:
@@ -489,7 +492,7 @@ def serve_command(args: argparse.Namespace) -> int:
         raise ConfigError("tank serve needs pymodbus; install smcjax[hardware]") from None
     from ..bridge import TankModbusServer
 
-    server = TankModbusServer(SimProcess(rig), host=args.host, port=args.port, speed=speed)
+    server = TankModbusServer(SimProcess(rig), host=host, port=args.port, speed=speed)
     stop = threading.Event()
 
     def ready(host: str, port: int) -> None:

@@ -35,6 +35,7 @@ from ._law import LawStep as LawStep
 from ._law import PiSmcLaw as PiSmcLaw
 from ._loop import EXIT_OK as EXIT_OK
 from ._loop import EXIT_PROCESS_LOST as EXIT_PROCESS_LOST
+from ._loop import EXIT_TOO_SLOW as EXIT_TOO_SLOW
 from ._loop import LOG_COLUMNS as LOG_COLUMNS
 from ._loop import LoopConfig as LoopConfig
 from ._loop import RealTimeLoop as RealTimeLoop
@@ -47,11 +48,13 @@ from ._loop import write_summary as write_summary
 from ._modbus import REGISTER_MAP as REGISTER_MAP
 from ._modbus import ModbusProcessIO as ModbusProcessIO
 from ._modbus import TankModbusServer as TankModbusServer
+from ._modbus import check_host as check_host
 from ._modbus import parse_modbus_url as parse_modbus_url
 from ._process import Fault as Fault
 from ._process import ProcessConfig as ProcessConfig
 from ._process import ProcessIO as ProcessIO
 from ._process import ProcessIOError as ProcessIOError
+from ._process import ProcessTooSlowError as ProcessTooSlowError
 from ._process import SimIO as SimIO
 from ._process import SimProcess as SimProcess
 from ._process import parse_fault as parse_fault

@@ -54,7 +54,7 @@ import numpy as np
 from .._errors import ConfigError
 from ._gains import Reference, TankParams
 from ._law import PiSmcLaw
-from ._process import ProcessIO, ProcessIOError
+from ._process import ProcessIO, ProcessIOError, ProcessTooSlowError
 from ._signals import (
     SAFE_VALVE_MA,
     EqualPercentageValve,
@@ -99,9 +99,14 @@ STATUSES = (
 #: How the law's integral (re)starts: see :class:`LoopConfig`.
 START_MODES = ("auto", "bumpless", "cold")
 
-#: Exit codes of a run: completed or stopped on request, and process lost.
+#: Exit codes of a run: completed or stopped on request; the process lost, never reached or
+#: not reached at the end; the loop (or the simulated rig) could not keep its period.
 EXIT_OK = 0
 EXIT_PROCESS_LOST = 3
+EXIT_TOO_SLOW = 4
+
+#: The longest a stop request waits while the loop sleeps towards its next deadline [wall s].
+_STOP_POLL_S = 0.05
 
 
 class ScaledClock:
@@ -184,6 +189,9 @@ class LoopConfig:
         :meth:`PiSmcLaw.integral_range`.
     rangeability : float
         R_v of the valve, for the inverse characteristic.
+    max_overruns : int
+        End the run (exit code 4) after this many consecutive steps whose own work (I/O and
+        law) took longer than a period: the loop cannot keep its period.
     """
 
     period: float = 0.1
@@ -194,6 +202,7 @@ class LoopConfig:
     max_backoff: float = 2.0
     start: str = "auto"
     rangeability: float = 50.0
+    max_overruns: int = 50
 
     def __post_init__(self) -> None:
         if not (self.period > 0.0 and math.isfinite(self.period)):
@@ -207,6 +216,8 @@ class LoopConfig:
             )
         if not self.lost_after >= 0.0:
             raise ConfigError(f"lost-after must be >= 0 s, got {self.lost_after}")
+        if not self.max_overruns >= 1:
+            raise ConfigError(f"max_overruns must be >= 1, got {self.max_overruns}")
         if self.start not in START_MODES:
             raise ConfigError(f"unknown start {self.start!r}; valid: {', '.join(START_MODES)}")
 
@@ -441,6 +452,9 @@ class RealTimeLoop:
         last_setpoint = math.nan
         k = 0
         k_last: int | None = None
+        reached = False  # a sample was read from the process at least once
+        slow_steps = 0  # consecutive steps whose own work took longer than a period
+        poll = _STOP_POLL_S * getattr(clock, "speed", 1.0)
 
         # Run time and clock time coincide (the simulated rig's clock is the loop's).
         clock.restart()
@@ -456,8 +470,9 @@ class RealTimeLoop:
             while not self.stop_requested and (n_steps is None or k < n_steps):
                 planned = start + k * period
                 now = clock.now()
-                if now < planned:
-                    clock.sleep(planned - now)
+                # Sleep in short slices, so that a stop request (a signal) ends a long wait.
+                while now < planned and not self.stop_requested:
+                    clock.sleep(min(planned - now, poll))
                     now = clock.now()
                 if self.stop_requested:
                     break
@@ -509,6 +524,7 @@ class RealTimeLoop:
                         self.notify(f"lost the process at {summary.io}: {exc}; retrying")
                     io_time = time.perf_counter() - io_start
                     if connected:
+                        reached = True
                         compute_start = time.perf_counter()
                         row["sensor_ma"] = sensor_ma
                         status, inflow, valve_ma, sensor_failed, tripped, restart_pending = (
@@ -561,6 +577,15 @@ class RealTimeLoop:
                 finished = clock.now()
                 if finished > planned + period:
                     summary.overruns += 1
+                slow_steps = slow_steps + 1 if finished - now > period else 0
+                if slow_steps >= cfg.max_overruns:
+                    summary.exit_reason, summary.exit_code = "too_slow", EXIT_TOO_SLOW
+                    summary.message = (
+                        f"the loop cannot keep its period: {slow_steps} steps in a row each "
+                        f"took longer than the period {period:g} s (at speed {summary.speed:g}, "
+                        f"{period / summary.speed:.3g} wall s); lower --speed or raise --period"
+                    )
+                    break
                 if lost_since is not None and finished - lost_since > cfg.lost_after:
                     summary.exit_reason, summary.exit_code = "process_lost", EXIT_PROCESS_LOST
                     summary.message = (
@@ -577,12 +602,29 @@ class RealTimeLoop:
                     summary.missed += behind - next_k
                     next_k = behind
                 k = next_k
+        except ProcessTooSlowError as exc:
+            summary.exit_reason, summary.exit_code = "too_slow", EXIT_TOO_SLOW
+            summary.message = f"{exc} (speed {summary.speed:g}); lower --speed or use a longer dt"
         except KeyboardInterrupt:
             self.request_stop("interrupted")
         finally:
             if self.stop_requested and summary.exit_code == EXIT_OK:
                 summary.exit_reason = self._stop_reason or "stopped"
             summary.safe_stop_sent = self._safe_stop(start, k, last_setpoint)
+        if summary.exit_code == EXIT_OK and not (reached and connected and summary.safe_stop_sent):
+            # Exit 0 claims the process was controlled: a run that never read a sample, or
+            # ended without the process, did not control it.
+            summary.exit_code = EXIT_PROCESS_LOST
+            if not reached:
+                summary.exit_reason = "process_not_reached"
+                summary.message = f"never reached the process at {summary.io}: {last_error}"
+            else:
+                summary.exit_reason = "process_lost"
+                away = clock.now() - (lost_since if lost_since is not None else start)
+                summary.message = (
+                    f"the run ended without the process at {summary.io} (unreachable for the "
+                    f"last {away:.3g} s): {last_error}"
+                )
 
         summary.status_counts = counts
         summary.lateness_s = _percentiles(lateness)

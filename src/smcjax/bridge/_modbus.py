@@ -50,8 +50,10 @@ eight input registers with one function-4 request: two round trips per step.
 from __future__ import annotations
 
 import asyncio
+import ipaddress
 import logging
 import math
+import re
 import threading
 import time
 from collections.abc import Callable
@@ -123,19 +125,79 @@ def quiet_pymodbus(level: int = logging.CRITICAL) -> None:
         logger.setLevel(level)
 
 
+#: One label of a host name (RFC 1123): 1 to 63 ASCII letters, digits and hyphens, neither
+#: first nor last a hyphen.
+_HOST_LABEL = re.compile(r"[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?")
+_QUOTE_LIMIT = 60
+
+
+def _quoted(text: str) -> str:
+    """``text`` for an error line: repr (escapes control characters), cut to a bounded length."""
+    return repr(text if len(text) <= _QUOTE_LIMIT else text[:_QUOTE_LIMIT] + "...")
+
+
+def check_host(host: str, what: str) -> str:
+    """``host`` if it is an IPv4 or IPv6 address or a valid host name, else a ConfigError.
+
+    ``what`` names the option in the one-line message (e.g. ``--io 'modbus://...'``).
+    """
+    valid = "valid: a host name (labels of 1-63 letters, digits, '-'), an IPv4 or an IPv6 address"
+    if not host:
+        raise ConfigError(f"{what}: no host; {valid}")
+    if ":" in host:
+        try:
+            return str(ipaddress.IPv6Address(host))
+        except ValueError:
+            raise ConfigError(f"{what}: {_quoted(host)} is not an IPv6 address") from None
+    if host.replace(".", "").isdecimal():
+        try:
+            return str(ipaddress.IPv4Address(host))
+        except ValueError:
+            raise ConfigError(f"{what}: {_quoted(host)} is not an IPv4 address") from None
+    if len(host) > 253:
+        raise ConfigError(f"{what}: the host name has {len(host)} characters (at most 253)")
+    for label in host.split("."):
+        if len(label) > 63:
+            raise ConfigError(
+                f"{what}: the host label {_quoted(label)} has {len(label)} characters; {valid}"
+            )
+        if not _HOST_LABEL.fullmatch(label):
+            raise ConfigError(f"{what}: {_quoted(label)} is not a host-name label; {valid}")
+    return host
+
+
 def parse_modbus_url(url: str) -> tuple[str, int]:
-    """``modbus://HOST:PORT`` -> (host, port)."""
-    usage = f"--io {url!r} is not valid; valid: sim, modbus://HOST:PORT"
+    """``modbus://HOST:PORT`` -> (host, port); HOST a name, an IPv4 or a bracketed IPv6 address.
+
+    Anything else is a :class:`ConfigError` with one line that names the problem (the URL
+    quoted, cut to a bounded length).
+    """
+    what = f"--io {_quoted(url)}"
+    usage = f"{what} is not valid; valid: sim, modbus://HOST:PORT (PORT 1..65535)"
     if not url.startswith("modbus://"):
         raise ConfigError(usage)
-    rest = url[len("modbus://") :].rstrip("/")
-    host, sep, port_text = rest.rpartition(":")
-    if not sep or not host or not port_text.isdigit():
-        raise ConfigError(usage)
+    rest = url[len("modbus://") :]
+    if rest.endswith("/"):
+        rest = rest[:-1]
+    if rest.startswith("["):
+        host, sep, port_text = rest[1:].partition("]:")
+        if not sep or not host:
+            raise ConfigError(usage)
+        host = check_host(host, what)
+        if ":" not in host:
+            raise ConfigError(f"{what}: {_quoted(host)} in brackets is not an IPv6 address")
+    else:
+        host, sep, port_text = rest.rpartition(":")
+        if not sep:
+            raise ConfigError(usage)
+        host = check_host(host, what)
+    # str.isdigit() accepts '²' and other digits int() refuses: ASCII digits only.
+    if not (port_text.isascii() and port_text.isdigit()) or len(port_text) > 5:
+        raise ConfigError(f"{what}: the port {_quoted(port_text)} is not a number 1..65535")
     port = int(port_text)
     if not 0 < port < 65536:
-        raise ConfigError(f"--io {url!r}: port must be 1..65535")
-    return host.strip("[]"), port
+        raise ConfigError(f"{what}: port must be 1..65535, got {port}")
+    return host, port
 
 
 class ModbusProcessIO:
@@ -180,7 +242,7 @@ class ModbusProcessIO:
     def connect(self) -> None:
         try:
             ok = self._client.connect()
-        except OSError as exc:
+        except (OSError, ValueError) as exc:  # ValueError: a name the resolver refuses
             raise ProcessIOError(f"cannot connect to {self.description}: {exc}") from exc
         if not ok:
             raise ProcessIOError(f"cannot connect to {self.description}")

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import random
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from typing import Protocol
@@ -43,6 +44,10 @@ FAULT_KINDS = ("sensor", "inflow", "io")
 
 class ProcessIOError(RuntimeError):
     """The process could not be read or written (timeout, lost connection, dead card)."""
+
+
+class ProcessTooSlowError(RuntimeError):
+    """The simulated process cannot integrate as fast as its clock runs (``--speed``, dt)."""
 
 
 class ProcessIO(Protocol):
@@ -263,12 +268,18 @@ class SimProcess:
         return self.fault_value("io", t) is None
 
     # -------------------------------------------------------------- dynamics
-    def advance_to(self, t: float) -> None:
-        """Integrate the rig from its current time up to ``t`` (no-op if ``t`` is not later)."""
+    def advance_to(self, t: float, *, wall_deadline: float = math.inf) -> bool:
+        """Integrate the rig from its current time up to ``t`` (no-op if ``t`` is not later).
+
+        Stops early, returning False, once ``time.perf_counter()`` passes ``wall_deadline``
+        (checked every step); True when the rig reached ``t``.
+        """
         plant = self.config.plant
         dt = self.config.dt
         command = current_to_position(self.valve_command_ma)
         while self.time < t:
+            if time.perf_counter() > wall_deadline:
+                return False
             h = min(dt, t - self.time)
             if h <= 1e-12:
                 self.time = t
@@ -288,6 +299,7 @@ class SimProcess:
             self.volume = max(volume, 0.0)
             self.time += h
             self.updates += 1
+        return True
 
     # ----------------------------------------------------------------- I/O
     def sensor_current(self) -> float:
@@ -311,22 +323,43 @@ class SimProcess:
 class SimIO:
     """:class:`ProcessIO` for a :class:`SimProcess` in the same Python process.
 
+    Every call first integrates the rig up to the clock's time. A rig that cannot do that
+    within ``max_wall_s`` wall seconds (its dt too small for the clock's ``--speed``: the
+    process time to integrate grows with every call, and the run would spin forever) raises
+    :class:`ProcessTooSlowError` once; from then on the rig's time stands still, so that the
+    loop can still command the valve closed.
+
     Parameters
     ----------
     process : SimProcess
         The rig.
     clock : callable
         Returns the process time [s]; the loop's clock, so ``--speed`` applies to both.
+    max_wall_s : float, optional
+        The longest one call may integrate [wall s] (1).
     """
 
-    def __init__(self, process: SimProcess, clock: Callable[[], float]) -> None:
+    def __init__(
+        self, process: SimProcess, clock: Callable[[], float], *, max_wall_s: float = 1.0
+    ) -> None:
         self.process = process
         self.clock = clock
+        self.max_wall_s = float(max_wall_s)
         self.description = "sim"
+        self.stalled = False
 
     def _now(self) -> float:
         t = self.clock()
-        self.process.advance_to(t)
+        if not self.stalled:
+            behind = t - self.process.time
+            deadline = time.perf_counter() + self.max_wall_s
+            if not self.process.advance_to(t, wall_deadline=deadline):
+                self.stalled = True
+                raise ProcessTooSlowError(
+                    f"the simulated rig cannot keep up: {behind:.3g} s of process time at "
+                    f"dt = {self.process.config.dt:g} s took over {self.max_wall_s:g} wall s "
+                    "to integrate"
+                )
         if not self.process.reachable():
             raise ProcessIOError("the simulated process does not answer (injected io fault)")
         return t

@@ -1,0 +1,139 @@
+"""``--io modbus://HOST:PORT``: families of bad URLs get one line and exit 2, never a traceback.
+
+Found by fuzzing: ``modbus://host:²`` (``'²'.isdigit()`` is true, ``int('²')`` fails) and a
+host label over 63 characters (the resolver's IDNA codec raises) gave tracebacks.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import string
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from tank_helpers import gains_document
+
+from smcjax import ConfigError
+from smcjax._cli.main import main
+from smcjax.bridge import parse_modbus_url
+
+# A host-name label that starts with a letter (an all-digit name reads as an IPv4 address).
+LABEL = st.tuples(
+    st.sampled_from(string.ascii_letters),
+    st.text(string.ascii_letters + string.digits, max_size=19),
+).map("".join)
+GOOD_HOST = st.one_of(
+    st.lists(LABEL, min_size=1, max_size=4).map(".".join),
+    st.ip_addresses(v=4).map(str),
+    st.ip_addresses(v=6).map(lambda a: f"[{a}]"),
+)
+GOOD_PORT = st.integers(1, 65535)
+
+# Non-ASCII digits: superscripts, other scripts' digits, fullwidth digits.
+ODD_DIGITS = st.text(
+    st.characters(categories=["Nd", "No"], exclude_characters="0123456789"), min_size=1, max_size=5
+)
+BAD_PORT = st.one_of(
+    ODD_DIGITS,
+    st.integers(65536, 10**30).map(str),
+    st.integers(-(10**6), 0).map(str),
+    st.just(""),
+    st.text(string.ascii_letters + " +-._", min_size=1, max_size=8),
+)
+LONG_LABEL = st.text(string.ascii_lowercase, min_size=64, max_size=300)
+BAD_HOST = st.one_of(
+    st.just(""),
+    LONG_LABEL,
+    st.tuples(LABEL, LONG_LABEL).map(".".join),
+    st.lists(
+        st.text(string.ascii_lowercase, min_size=60, max_size=63), min_size=5, max_size=8
+    ).map(".".join),  # each label fits, the name (> 253 characters) does not
+    st.text(st.characters(exclude_characters=".:[]/"), min_size=1, max_size=30).filter(
+        lambda h: not all(c in string.ascii_letters + string.digits + "-" for c in h)
+    ),
+    LABEL.map(lambda h: f"-{h}"),
+    st.just("a..b"),
+    st.just("1.2.3.999"),
+    st.just("[1.2.3.4]"),
+    st.just("[::g]"),
+)
+
+
+@settings(max_examples=100, deadline=None)
+@given(host=GOOD_HOST, port=GOOD_PORT)
+def test_valid_urls_parse(host, port):
+    parsed_host, parsed_port = parse_modbus_url(f"modbus://{host}:{port}")
+    assert parsed_port == port
+    assert parsed_host.lower() == host.strip("[]").lower() or ":" in parsed_host
+
+
+def _assert_one_line(message: str) -> None:
+    assert "\n" not in message and "\r" not in message
+    assert len(message) < 400  # the URL is quoted, cut: a 1 MB argument gives a short line
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    url=st.one_of(
+        st.tuples(GOOD_HOST, BAD_PORT).map(lambda hp: f"modbus://{hp[0]}:{hp[1]}"),
+        st.tuples(BAD_HOST, GOOD_PORT).map(lambda hp: f"modbus://{hp[0]}:{hp[1]}"),
+        st.tuples(BAD_HOST, BAD_PORT).map(lambda hp: f"modbus://{hp[0]}:{hp[1]}"),
+        GOOD_HOST.map(lambda h: f"modbus://{h}"),  # no port
+        st.text(max_size=40).filter(lambda u: not u.startswith("modbus://") and u != "sim"),
+    )
+)
+def test_bad_urls_are_one_line_config_errors(url):
+    with pytest.raises(ConfigError) as caught:
+        parse_modbus_url(url)
+    _assert_one_line(str(caught.value))
+
+
+@pytest.fixture(scope="module")
+def gains_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("io") / "GAINS.json"
+    path.write_text(json.dumps(gains_document()))
+    return path
+
+
+@settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    url=st.one_of(
+        st.tuples(GOOD_HOST, BAD_PORT).map(lambda hp: f"modbus://{hp[0]}:{hp[1]}"),
+        st.tuples(BAD_HOST, GOOD_PORT).map(lambda hp: f"modbus://{hp[0]}:{hp[1]}"),
+    )
+)
+def test_tank_run_refuses_bad_urls_with_exit_2(url, gains_path, tmp_path):
+    stderr = io.StringIO()
+    with contextlib.redirect_stderr(stderr), contextlib.redirect_stdout(io.StringIO()):
+        code = main(
+            [
+                "tank",
+                "run",
+                "--gains",
+                str(gains_path),
+                "--io",
+                url,
+                "--log",
+                str(tmp_path / "run.csv"),
+            ]
+        )
+    lines = stderr.getvalue().splitlines()
+    assert code == 2
+    assert len(lines) == 1 and lines[0].startswith("smcjax: error: --io ")
+    _assert_one_line(lines[0])
+    assert not (tmp_path / "run.csv").exists()  # refused before the log was opened
+
+
+@settings(max_examples=15, deadline=None)
+@given(host=BAD_HOST)
+def test_tank_serve_refuses_bad_hosts_with_exit_2(host):
+    stderr = io.StringIO()
+    with contextlib.redirect_stderr(stderr), contextlib.redirect_stdout(io.StringIO()):
+        code = main(["tank", "serve", f"--host={host}", "--port", "0"])
+    lines = stderr.getvalue().splitlines()
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("smcjax: error: --host")
