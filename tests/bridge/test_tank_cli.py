@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import signal
 import time
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from tank_helpers import free_port, gains_document, log_rows, run_cli, start_cli
 
 
@@ -221,3 +225,49 @@ def test_a_run_that_ends_without_the_process_is_not_a_success(gains_file, tmp_pa
     assert len(errors) == 1 and "ended without the process" in errors[0]
     summary = json.loads((tmp_path / "run.summary.json").read_text())
     assert summary["exit_reason"] == "process_lost" and summary["exit_code"] == 3
+
+
+def test_rig_param_gives_the_simulated_tank_other_parameters_than_the_law(gains_file, tmp_path):
+    # The rig's outflow coefficient is 45 while the law's model keeps the file's 55: the
+    # integral makes up the difference, and the held inflow is the rig's 45 sqrt(30).
+    log = tmp_path / "run.csv"
+    done = run_cli(
+        "tank", "run", "--gains", gains_file(), "--duration", "60", "--speed", "20",
+        "--rig-param", "discharge=45", "--log", log,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    data = read_log(log)[:-1]
+    settled = data["t_planned_s"] >= 40.0
+    assert abs(data["level_cm"][settled].mean() - 30.0) < 0.3
+    assert data["u_cmd_cm3s"][settled].mean() == pytest.approx(45.0 * 30.0**0.5, rel=0.03)
+
+
+@settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    spec=st.one_of(
+        st.tuples(
+            st.sampled_from(["R", "discharge", "F_in_max"]),
+            st.one_of(
+                st.floats(allow_nan=True).filter(lambda v: not 1e-6 <= v <= 1e6).map(repr),
+                st.text(max_size=12),
+            ),
+        ).map("=".join),
+        st.text(max_size=30).filter(
+            lambda t: t.partition("=")[0] not in ("R", "discharge", "F_in_max")
+        ),
+    )
+)
+def test_bad_rig_params_are_refused_in_one_line(spec, gains_file, tmp_path):
+    from smcjax._cli.main import main
+
+    stderr = io.StringIO()
+    with contextlib.redirect_stderr(stderr), contextlib.redirect_stdout(io.StringIO()):
+        code = main(
+            ["tank", "run", "--gains", str(gains_file()), f"--rig-param={spec}", "--log",
+             str(tmp_path / "run.csv")]
+        )  # fmt: skip
+    lines = stderr.getvalue().splitlines()
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("smcjax: error: --rig-param")
+    assert len(lines[0]) < 300

@@ -245,6 +245,14 @@ def _add_rig_arguments(group: Any) -> None:
         help="inject a fault: sensor:MA, inflow:CM3S or io, e.g. sensor:2@30:40 (repeatable)",
     )
     group.add_argument("--seed", type=int, default=0, help="noise seed (0)")
+    group.add_argument(
+        "--rig-param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="give the simulated tank another R, discharge or F_in_max than the gains "
+        "file's (the law keeps the file's), e.g. discharge=45 (repeatable)",
+    )
 
 
 # ---------------------------------------------------------------------------------- helpers
@@ -258,8 +266,37 @@ def _positive(value: float | None, option: str, *, allow_inf: bool = False) -> f
     return value
 
 
+#: The tank parameters ``--rig-param`` may change, and the range a value must lie in. H is
+#: not among them: the level transmitter spans the gains file's H on both sides.
+RIG_PARAMS = ("R", "discharge", "F_in_max")
+RIG_PARAM_RANGE = (1e-6, 1e6)
+
+
+def _parse_rig_params(specs: list[str]) -> dict[str, float]:
+    values: dict[str, float] = {}
+    low, high = RIG_PARAM_RANGE
+    for spec in specs:
+        name, sep, text = spec.partition("=")
+        shown = repr(spec if len(spec) <= 60 else spec[:60] + "...")
+        if not sep or name not in RIG_PARAMS:
+            raise ConfigError(
+                f"--rig-param {shown} is not NAME=VALUE with NAME one of {', '.join(RIG_PARAMS)}"
+            )
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not low <= value <= high:
+            raise ConfigError(
+                f"--rig-param {shown}: {name} must be a number from {low:g} to {high:g}"
+            )
+        values[name] = value
+    return values
+
+
 def _rig_plant(args: argparse.Namespace, plant: Any) -> Any:
-    """The simulated rig's tank: the scenario's, with --leak-at / --leak applied."""
+    """The simulated rig's tank: the scenario's, with --rig-param, --leak-at, --leak applied."""
+    plant = replace(plant, **_parse_rig_params(args.rig_param))
     if args.leak is not None and (not math.isfinite(args.leak) or args.leak < 0.0):
         raise ConfigError(f"--leak must be a finite number >= 0, got {args.leak}")
     if args.leak_at is not None and (not math.isfinite(args.leak_at) or args.leak_at < 0.0):
@@ -407,6 +444,7 @@ def run_command(args: argparse.Namespace) -> int:
                 ("--leak", args.leak),
                 ("--level0", args.level0),
                 ("--valve0", args.valve0 != 4.0),
+                ("--rig-param", args.rig_param),
             )
             if value
         ]
