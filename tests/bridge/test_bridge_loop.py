@@ -17,6 +17,7 @@ from tank_helpers import RIG_PARAMS, STABLE_GAINS
 
 from smcjax.bridge import (
     EXIT_PROCESS_LOST,
+    EXIT_TOO_SLOW,
     LOG_COLUMNS,
     Fault,
     LoopConfig,
@@ -298,3 +299,31 @@ def test_request_stop_ends_after_the_current_step():
     loop.io = Stopping(loop.io, loop.clock, cost=0.0)
     summary = loop.run()
     assert summary.exit_reason == "operator" and summary.steps == 16 and summary.exit_code == 0
+
+
+@pytest.mark.parametrize("cost", [0.11, 0.5])
+def test_a_loop_whose_steps_each_take_longer_than_a_period_stops(cost):
+    # Every sensor read takes longer than the 0.1 s period: the loop cannot keep its period.
+    # It ends after max_overruns such steps in a row (exit 4), with the valve closed.
+    loop, process, stream, _ = make_loop(
+        duration=None, max_overruns=20, io_wrapper=lambda i, c: SlowIO(i, c, cost=cost)
+    )
+    summary = loop.run()
+    log = read_log(stream.getvalue())
+    assert summary.exit_code == EXIT_TOO_SLOW and summary.exit_reason == "too_slow"
+    assert summary.steps == 20 and "cannot keep its period" in summary.message
+    assert log["status"][-1] == "safe_stop" and process.valve_command_ma == 4.0
+
+
+def test_occasional_slow_steps_do_not_stop_the_loop():
+    # Every other read is slow (0.15 s): never max_overruns in a row, so the run completes.
+    class EveryOther(SlowIO):
+        def read_sensor_ma(self):
+            self.cost = 0.15 if self.reads % 2 else 0.0
+            return super().read_sensor_ma()
+
+    loop, _, _, _ = make_loop(
+        duration=30.0, max_overruns=3, io_wrapper=lambda i, c: EveryOther(i, c)
+    )
+    summary = loop.run()
+    assert summary.exit_code == 0 and summary.overruns > 10

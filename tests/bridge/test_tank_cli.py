@@ -271,3 +271,15 @@ def test_bad_rig_params_are_refused_in_one_line(spec, gains_file, tmp_path):
     lines = stderr.getvalue().splitlines()
     assert code == 2 and len(lines) == 1 and lines[0].startswith("smcjax: error: --rig-param")
     assert len(lines[0]) < 300
+
+
+def test_a_served_rig_that_cannot_keep_up_says_so_and_stops(gains_file):
+    # The served rig at --speed 1e7 (its own clock): a background update can never catch up.
+    done = run_cli(
+        "tank", "serve", "--gains", gains_file(), "--host", "127.0.0.1", "--port", "0",
+        "--speed", "1e7", timeout=30.0,
+    )  # fmt: skip
+    assert done.returncode == 4, done.stderr
+    assert "Traceback" not in done.stderr
+    errors = _error_lines(done.stderr)
+    assert len(errors) == 1 and "cannot keep up" in errors[0]

@@ -44,7 +44,8 @@ example:
 
 The register map is in docs/tank-bridge.md (input register 0: transmitter current in uA;
 holding register 0: valve command in uA). --port 0 picks a free port; the line printed at
-start-up gives the address. Ctrl-C or SIGTERM stops the server (exit code 0).
+start-up gives the address. Ctrl-C or SIGTERM stops the server (exit code 0); a rig that
+cannot keep up with --speed stops it with exit code 4.
 """
 
 
@@ -509,8 +510,15 @@ def run_command(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------------- tank serve
 def serve_command(args: argparse.Namespace) -> int:
-    """``smcjax tank serve``: serve the simulated rig until Ctrl-C / SIGTERM; returns 0."""
-    from ..bridge import SimProcess, TankParams, check_host, load_gains
+    """``smcjax tank serve``: serve the rig until Ctrl-C / SIGTERM (0), or too slow (4)."""
+    from ..bridge import (
+        EXIT_TOO_SLOW,
+        ProcessTooSlowError,
+        SimProcess,
+        TankParams,
+        check_host,
+        load_gains,
+    )
 
     speed = _positive(args.speed, "--speed")
     host = check_host(args.host, "--host")
@@ -545,5 +553,8 @@ def serve_command(args: argparse.Namespace) -> int:
             server.serve_forever(stop, on_ready=ready)
         except KeyboardInterrupt:
             pass
+        except ProcessTooSlowError as exc:
+            print(f"smcjax: error: {exc}", file=sys.stderr, flush=True)
+            return EXIT_TOO_SLOW
     print("smcjax tank serve: stopped", flush=True)
     return 0

@@ -26,7 +26,15 @@ One step
       closed (``reconnected``) and then restarts the law. If the process stays lost
       for longer than ``lost_after`` the run ends with exit code 3.
     * a stop request (Ctrl-C, SIGTERM, :meth:`RealTimeLoop.request_stop`) ends the run after
-      the current step with exit code 0.
+      the current step with exit code 0; the loop sleeps in slices of at most 50 ms wall, so
+      that a long wait for the next deadline ends at once too.
+    * a run that never read a sample from the process, or ended while it was unreachable
+      (or could not command the valve closed at the end), exits with code 3 whatever ended
+      it: the valve was not under control.
+    * ``too_slow``: ``max_overruns`` steps in a row each took longer than a period, or the
+      simulated rig could not integrate up to the clock's time
+      (:class:`~smcjax.bridge.ProcessTooSlowError`): the loop cannot keep its period and the
+      run ends with exit code 4.
 
     Whatever ends the run, the last command is the safe one (4 mA: closed) and a final log
     row says so (status ``safe_stop``).

@@ -61,7 +61,7 @@ from dataclasses import replace
 from typing import Any
 
 from .._errors import ConfigError
-from ._process import Fault, ProcessIOError, SimProcess
+from ._process import Fault, ProcessIOError, ProcessTooSlowError, SimProcess
 from ._signals import SAFE_VALVE_MA
 
 # Input registers.
@@ -310,6 +310,10 @@ class TankModbusServer:
         Process time runs ``speed`` times faster than wall time.
     tick : float
         Wall seconds between background updates of the process when nobody asks.
+    max_wall_s : float
+        The longest one update may integrate [wall s]. A rig that needs longer (its dt too
+        small for ``speed``) cannot keep up: requests get a device-failure answer and
+        :meth:`serve_forever` raises :class:`~smcjax.bridge.ProcessTooSlowError`.
     """
 
     def __init__(
@@ -320,11 +324,14 @@ class TankModbusServer:
         port: int = 5020,
         speed: float = 1.0,
         tick: float = 0.02,
+        max_wall_s: float = 1.0,
     ) -> None:
         if not (speed > 0.0 and math.isfinite(speed)):
             raise ConfigError(f"speed must be a finite number > 0, got {speed}")
         self.process = process
         self.host, self.port, self.speed, self.tick = host, int(port), float(speed), tick
+        self.max_wall_s = float(max_wall_s)
+        self.too_slow: ProcessTooSlowError | None = None
         self._origin = time.monotonic()
         self._leak_forced = False
         self._sensor_fault: Fault | None = None
@@ -339,7 +346,18 @@ class TankModbusServer:
         return (time.monotonic() - self._origin) * self.speed
 
     def _advance(self) -> None:
-        self.process.advance_to(self.process_time())
+        """Integrate up to the process time; once too slow, the rig's time stands still."""
+        if self.too_slow is not None:
+            return
+        target = self.process_time()
+        behind = target - self.process.time
+        deadline = time.perf_counter() + self.max_wall_s
+        if not self.process.advance_to(target, wall_deadline=deadline):
+            self.too_slow = ProcessTooSlowError(
+                f"the simulated rig cannot keep up: {behind:.3g} s of process time at "
+                f"dt = {self.process.config.dt:g} s took over {self.max_wall_s:g} wall s to "
+                f"integrate (speed {self.speed:g}); lower --speed or use a longer dt"
+            )
 
     def _input_registers(self) -> list[int]:
         process = self.process
@@ -403,8 +421,9 @@ class TankModbusServer:
         from pymodbus.constants import ExcCodes
 
         self._advance()
-        if not self.process.reachable():
-            return ExcCodes.DEVICE_FAILURE  # an injected io fault: the device does not serve
+        if self.too_slow is not None or not self.process.reachable():
+            # A rig that cannot keep up, or an injected io fault: the device does not serve.
+            return ExcCodes.DEVICE_FAILURE
         if function_code == 4:
             values = self._input_registers()
             registers[: len(values)] = values
@@ -452,6 +471,8 @@ class TankModbusServer:
         try:
             while self._stop is None or not self._stop.is_set():
                 self._advance()
+                if self.too_slow is not None:
+                    raise self.too_slow
                 await asyncio.sleep(self.tick)
         finally:
             await server.shutdown()
