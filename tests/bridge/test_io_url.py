@@ -132,8 +132,10 @@ def test_tank_run_refuses_bad_urls_with_exit_2(url, gains_path, tmp_path):
 @settings(max_examples=15, deadline=None)
 @given(host=BAD_HOST)
 def test_tank_serve_refuses_bad_hosts_with_exit_2(host):
+    # The port is bad too but checked after the host: a host let through fails the test on
+    # the port's message instead of serving forever.
     stderr = io.StringIO()
     with contextlib.redirect_stderr(stderr), contextlib.redirect_stdout(io.StringIO()):
-        code = main(["tank", "serve", f"--host={host}", "--port", "0"])
+        code = main(["tank", "serve", f"--host={host}", "--port", "70000"])
     lines = stderr.getvalue().splitlines()
     assert code == 2 and len(lines) == 1 and lines[0].startswith("smcjax: error: --host")

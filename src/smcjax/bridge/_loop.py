@@ -28,7 +28,7 @@ One step
     * a stop request (Ctrl-C, SIGTERM, :meth:`RealTimeLoop.request_stop`) ends the run after
       the current step with exit code 0; the loop sleeps in slices of at most 50 ms wall, so
       that a long wait for the next deadline ends at once too.
-    * a run that never read a sample from the process, or ended while it was unreachable
+    * a run whose process never answered, or that ended while it was unreachable
       (or could not command the valve closed at the end), exits with code 3 whatever ended
       it: the valve was not under control.
     * ``too_slow``: ``max_overruns`` steps in a row each took longer than a period, or the
@@ -460,7 +460,7 @@ class RealTimeLoop:
         last_setpoint = math.nan
         k = 0
         k_last: int | None = None
-        reached = False  # a sample was read from the process at least once
+        reached = False  # the process answered at least once
         slow_steps = 0  # consecutive steps whose own work took longer than a period
         poll = _STOP_POLL_S * getattr(clock, "speed", 1.0)
 
@@ -472,6 +472,7 @@ class RealTimeLoop:
                 self.io.connect()
                 connected = True
                 held_inflow = self.valve.flow(current_to_position(self.io.read_valve_ma()))
+                reached = True
             except ProcessIOError as exc:
                 connected, lost_since, last_error = False, start, str(exc)
                 self.notify(f"cannot reach the process at {summary.io}: {exc}; retrying")
@@ -506,7 +507,7 @@ class RealTimeLoop:
                         try:
                             self.io.connect()
                             self.io.write_valve_ma(SAFE_VALVE_MA)
-                            connected, status = True, "reconnected"
+                            connected, status, reached = True, "reconnected", True
                             held_inflow, restart_pending = 0.0, True
                             self.notify(
                                 f"reconnected to the process at {summary.io} after "
@@ -532,7 +533,6 @@ class RealTimeLoop:
                         self.notify(f"lost the process at {summary.io}: {exc}; retrying")
                     io_time = time.perf_counter() - io_start
                     if connected:
-                        reached = True
                         compute_start = time.perf_counter()
                         row["sensor_ma"] = sensor_ma
                         status, inflow, valve_ma, sensor_failed, tripped, restart_pending = (
@@ -620,8 +620,8 @@ class RealTimeLoop:
                 summary.exit_reason = self._stop_reason or "stopped"
             summary.safe_stop_sent = self._safe_stop(start, k, last_setpoint)
         if summary.exit_code == EXIT_OK and not (reached and connected and summary.safe_stop_sent):
-            # Exit 0 claims the process was controlled: a run that never read a sample, or
-            # ended without the process, did not control it.
+            # Exit 0 claims the process was controlled: a run that never reached it, or
+            # ended without it, did not control it.
             summary.exit_code = EXIT_PROCESS_LOST
             if not reached:
                 summary.exit_reason = "process_not_reached"
