@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from .._errors import ConfigError
+from .._tank_floor import MODEL_LEVEL_FLOOR
 
 RUN_EPILOG = """\
 examples:
@@ -33,7 +34,8 @@ examples:
 
 Times (--duration, --period, --leak-at, --fault, --lost-after) are process seconds: at
 --speed X they pass X times faster than the wall clock. Exit codes: 0 completed or stopped
-(Ctrl-C, SIGTERM), 2 bad input, 3 the process was lost for longer than --lost-after.
+(Ctrl-C, SIGTERM), 2 bad input, 3 the process was lost for longer than --lost-after, never
+reached, or unreachable at the end, 4 the loop or the simulated rig could not keep its period.
 """
 
 SERVE_EPILOG = """\
@@ -42,7 +44,8 @@ example:
 
 The register map is in docs/tank-bridge.md (input register 0: transmitter current in uA;
 holding register 0: valve command in uA). --port 0 picks a free port; the line printed at
-start-up gives the address. Ctrl-C or SIGTERM stops the server (exit code 0).
+start-up gives the address. Ctrl-C or SIGTERM stops the server (exit code 0); a rig that
+cannot keep up with --speed stops it with exit code 4.
 """
 
 
@@ -89,7 +92,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         "--io",
         default="sim",
         metavar="sim|modbus://HOST:PORT",
-        help="the process: the in-process simulator (default) or a Modbus TCP server",
+        help="the process: the in-process simulator (default) or a Modbus TCP server "
+        "(HOST a name, an IPv4 or an [IPv6] address; PORT 1..65535)",
     )
     run.add_argument(
         "--speed",
@@ -113,9 +117,13 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         help="Modbus connect/response timeout in wall seconds (0.5)",
     )
     run.add_argument(
-        "--no-bumpless",
-        action="store_true",
-        help="start the integral at 0 instead of from the valve's current command",
+        "--start",
+        choices=("auto", "bumpless", "cold"),
+        default="auto",
+        help="how the law's integral starts: auto (default) is bumpless when the valve is "
+        "open (taking over a running loop) and starts at 0 from a closed valve, as `smcjax "
+        "simulate` does; bumpless always starts from the valve's command; cold always at 0. "
+        "After a fault auto and cold resume from the integral held through it",
     )
     run.add_argument(
         "--high-high",
@@ -141,10 +149,11 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     run.add_argument(
         "--model-floor",
         type=float,
-        default=1.0,
+        default=MODEL_LEVEL_FLOOR,
         metavar="CM",
         help="the law's model uses max(h, CM) in A(h) and sqrt(h), so that it can "
-        "refill an empty tank; 0 is the thesis's law exactly (1.0)",
+        f"refill an empty tank, as `smcjax simulate` does; 0 is the printed law "
+        f"({MODEL_LEVEL_FLOOR:g})",
     )
     sim = run.add_argument_group("simulated rig (--io sim only)")
     _add_rig_arguments(sim)
@@ -237,6 +246,14 @@ def _add_rig_arguments(group: Any) -> None:
         help="inject a fault: sensor:MA, inflow:CM3S or io, e.g. sensor:2@30:40 (repeatable)",
     )
     group.add_argument("--seed", type=int, default=0, help="noise seed (0)")
+    group.add_argument(
+        "--rig-param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="give the simulated tank another R, discharge or F_in_max than the gains "
+        "file's (the law keeps the file's), e.g. discharge=45 (repeatable)",
+    )
 
 
 # ---------------------------------------------------------------------------------- helpers
@@ -250,8 +267,37 @@ def _positive(value: float | None, option: str, *, allow_inf: bool = False) -> f
     return value
 
 
+#: The tank parameters ``--rig-param`` may change, and the range a value must lie in. H is
+#: not among them: the level transmitter spans the gains file's H on both sides.
+RIG_PARAMS = ("R", "discharge", "F_in_max")
+RIG_PARAM_RANGE = (1e-6, 1e6)
+
+
+def _parse_rig_params(specs: list[str]) -> dict[str, float]:
+    values: dict[str, float] = {}
+    low, high = RIG_PARAM_RANGE
+    for spec in specs:
+        name, sep, text = spec.partition("=")
+        shown = repr(spec if len(spec) <= 60 else spec[:60] + "...")
+        if not sep or name not in RIG_PARAMS:
+            raise ConfigError(
+                f"--rig-param {shown} is not NAME=VALUE with NAME one of {', '.join(RIG_PARAMS)}"
+            )
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not low <= value <= high:
+            raise ConfigError(
+                f"--rig-param {shown}: {name} must be a number from {low:g} to {high:g}"
+            )
+        values[name] = value
+    return values
+
+
 def _rig_plant(args: argparse.Namespace, plant: Any) -> Any:
-    """The simulated rig's tank: the scenario's, with --leak-at / --leak applied."""
+    """The simulated rig's tank: the scenario's, with --rig-param, --leak-at, --leak applied."""
+    plant = replace(plant, **_parse_rig_params(args.rig_param))
     if args.leak is not None and (not math.isfinite(args.leak) or args.leak < 0.0):
         raise ConfigError(f"--leak must be a finite number >= 0, got {args.leak}")
     if args.leak_at is not None and (not math.isfinite(args.leak_at) or args.leak_at < 0.0):
@@ -329,7 +375,7 @@ def _open_log(path: Path):
 
 # ------------------------------------------------------------------------------ tank run
 def run_command(args: argparse.Namespace) -> int:
-    """``smcjax tank run``: returns the exit code (0, or 3 when the process was lost)."""
+    """``smcjax tank run``: the exit code (0, 3 process lost or not reached, 4 too slow)."""
     from ..bridge import (
         LoopConfig,
         PiSmcLaw,
@@ -378,7 +424,7 @@ def run_command(args: argparse.Namespace) -> int:
         high_high_cm=args.high_high / 100.0 * plant.H,
         high_cm=args.high / 100.0 * plant.H,
         lost_after=lost_after,
-        bumpless=not args.no_bumpless,
+        start=args.start,
         rangeability=args.rangeability,
     )
 
@@ -399,6 +445,7 @@ def run_command(args: argparse.Namespace) -> int:
                 ("--leak", args.leak),
                 ("--level0", args.level0),
                 ("--valve0", args.valve0 != 4.0),
+                ("--rig-param", args.rig_param),
             )
             if value
         ]
@@ -463,10 +510,18 @@ def run_command(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------------- tank serve
 def serve_command(args: argparse.Namespace) -> int:
-    """``smcjax tank serve``: serve the simulated rig until Ctrl-C / SIGTERM; returns 0."""
-    from ..bridge import SimProcess, TankParams, load_gains
+    """``smcjax tank serve``: serve the rig until Ctrl-C / SIGTERM (0), or too slow (4)."""
+    from ..bridge import (
+        EXIT_TOO_SLOW,
+        ProcessTooSlowError,
+        SimProcess,
+        TankParams,
+        check_host,
+        load_gains,
+    )
 
     speed = _positive(args.speed, "--speed")
+    host = check_host(args.host, "--host")
     if not 0 <= args.port < 65536:
         raise ConfigError(f"--port must be 0..65535, got {args.port}")
     if args.gains is not None:
@@ -483,7 +538,7 @@ def serve_command(args: argparse.Namespace) -> int:
         raise ConfigError("tank serve needs pymodbus; install smcjax[hardware]") from None
     from ..bridge import TankModbusServer
 
-    server = TankModbusServer(SimProcess(rig), host=args.host, port=args.port, speed=speed)
+    server = TankModbusServer(SimProcess(rig), host=host, port=args.port, speed=speed)
     stop = threading.Event()
 
     def ready(host: str, port: int) -> None:
@@ -498,5 +553,8 @@ def serve_command(args: argparse.Namespace) -> int:
             server.serve_forever(stop, on_ready=ready)
         except KeyboardInterrupt:
             pass
+        except ProcessTooSlowError as exc:
+            print(f"smcjax: error: {exc}", file=sys.stderr, flush=True)
+            return EXIT_TOO_SLOW
     print("smcjax tank serve: stopped", flush=True)
     return 0

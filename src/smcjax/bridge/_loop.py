@@ -15,18 +15,26 @@ One step
     the same step, i.e. within one period of the fault's first sample:
 
     * ``sensor_fault``: a current <= 3.6 mA or >= 21 mA (NAMUR NE 43) or not a number. The
-      law is held (its integral frozen); when the signal returns it restarts bumpless from
-      the closed valve.
+      law is held (its integral frozen); when the signal returns it restarts (as
+      ``LoopConfig.start`` says: by default from the integral it held).
     * ``high_high``: the level reached the high-high limit (default 95 % of H). The valve
       stays closed until the level falls below the high limit (default 90 %), then the law
-      restarts bumpless.
+      restarts.
     * ``nonfinite``: the law's output was NaN or inf (never sent: the valve closes).
     * ``io_lost``: a read or write failed. The loop retries every step at first, then with
       a doubling back-off (up to ``max_backoff``); on reconnecting it first commands the valve
-      closed (``reconnected``) and then restarts the law bumpless. If the process stays lost
+      closed (``reconnected``) and then restarts the law. If the process stays lost
       for longer than ``lost_after`` the run ends with exit code 3.
     * a stop request (Ctrl-C, SIGTERM, :meth:`RealTimeLoop.request_stop`) ends the run after
-      the current step with exit code 0.
+      the current step with exit code 0; the loop sleeps in slices of at most 50 ms wall, so
+      that a long wait for the next deadline ends at once too.
+    * a run whose process never answered, or that ended while it was unreachable
+      (or could not command the valve closed at the end), exits with code 3 whatever ended
+      it: the valve was not under control.
+    * ``too_slow``: ``max_overruns`` steps in a row each took longer than a period, or the
+      simulated rig could not integrate up to the clock's time
+      (:class:`~smcjax.bridge.ProcessTooSlowError`): the loop cannot keep its period and the
+      run ends with exit code 4.
 
     Whatever ends the run, the last command is the safe one (4 mA: closed) and a final log
     row says so (status ``safe_stop``).
@@ -54,7 +62,7 @@ import numpy as np
 from .._errors import ConfigError
 from ._gains import Reference, TankParams
 from ._law import PiSmcLaw
-from ._process import ProcessIO, ProcessIOError
+from ._process import ProcessIO, ProcessIOError, ProcessTooSlowError
 from ._signals import (
     SAFE_VALVE_MA,
     EqualPercentageValve,
@@ -96,9 +104,17 @@ STATUSES = (
     "safe_stop",
 )
 
-#: Exit codes of a run: completed or stopped on request, and process lost.
+#: How the law's integral (re)starts: see :class:`LoopConfig`.
+START_MODES = ("auto", "bumpless", "cold")
+
+#: Exit codes of a run: completed or stopped on request; the process lost, never reached or
+#: not reached at the end; the loop (or the simulated rig) could not keep its period.
 EXIT_OK = 0
 EXIT_PROCESS_LOST = 3
+EXIT_TOO_SLOW = 4
+
+#: The longest a stop request waits while the loop sleeps towards its next deadline [wall s].
+_STOP_POLL_S = 0.05
 
 
 class ScaledClock:
@@ -171,10 +187,19 @@ class LoopConfig:
         End the run (exit code 3) if the process has not answered for this long [s].
     max_backoff : float
         Longest wait between reconnection attempts [s].
-    bumpless : bool
-        Start (and restart after a fault) bumpless from the valve's current command.
+    start : str
+        How the law's integral starts, and restarts after a fault (:data:`START_MODES`):
+        ``auto`` (default) is bumpless when the valve is open (taking over a running loop)
+        and otherwise keeps the law's own integral: 0 at the first sample, as ``smcjax
+        simulate`` starts, and the integral held through a fault after one (the interlock,
+        not the law, closed the valve). ``bumpless`` always starts from the valve's command,
+        ``cold`` never does. A bumpless integral is clipped to
+        :meth:`PiSmcLaw.integral_range`.
     rangeability : float
         R_v of the valve, for the inverse characteristic.
+    max_overruns : int
+        End the run (exit code 4) after this many consecutive steps whose own work (I/O and
+        law) took longer than a period: the loop cannot keep its period.
     """
 
     period: float = 0.1
@@ -183,8 +208,9 @@ class LoopConfig:
     high_cm: float = 0.90 * 70.0
     lost_after: float = 5.0
     max_backoff: float = 2.0
-    bumpless: bool = True
+    start: str = "auto"
     rangeability: float = 50.0
+    max_overruns: int = 50
 
     def __post_init__(self) -> None:
         if not (self.period > 0.0 and math.isfinite(self.period)):
@@ -198,6 +224,10 @@ class LoopConfig:
             )
         if not self.lost_after >= 0.0:
             raise ConfigError(f"lost-after must be >= 0 s, got {self.lost_after}")
+        if not self.max_overruns >= 1:
+            raise ConfigError(f"max_overruns must be >= 1, got {self.max_overruns}")
+        if self.start not in START_MODES:
+            raise ConfigError(f"unknown start {self.start!r}; valid: {', '.join(START_MODES)}")
 
     @staticmethod
     def for_plant(plant: TankParams, **kwargs: Any) -> LoopConfig:
@@ -422,7 +452,7 @@ class RealTimeLoop:
         backoff = period
         next_retry = -math.inf
         last_error = ""
-        restart_pending = True  # the first good sample starts the law (bumpless if asked)
+        restart_pending = True  # the first good sample starts the law (see LoopConfig.start)
         held_inflow = 0.0  # the inflow the process was last told to pass
         sensor_failed = False
         tripped = False
@@ -430,6 +460,9 @@ class RealTimeLoop:
         last_setpoint = math.nan
         k = 0
         k_last: int | None = None
+        reached = False  # the process answered at least once
+        slow_steps = 0  # consecutive steps whose own work took longer than a period
+        poll = _STOP_POLL_S * getattr(clock, "speed", 1.0)
 
         # Run time and clock time coincide (the simulated rig's clock is the loop's).
         clock.restart()
@@ -439,14 +472,16 @@ class RealTimeLoop:
                 self.io.connect()
                 connected = True
                 held_inflow = self.valve.flow(current_to_position(self.io.read_valve_ma()))
+                reached = True
             except ProcessIOError as exc:
                 connected, lost_since, last_error = False, start, str(exc)
                 self.notify(f"cannot reach the process at {summary.io}: {exc}; retrying")
             while not self.stop_requested and (n_steps is None or k < n_steps):
                 planned = start + k * period
                 now = clock.now()
-                if now < planned:
-                    clock.sleep(planned - now)
+                # Sleep in short slices, so that a stop request (a signal) ends a long wait.
+                while now < planned and not self.stop_requested:
+                    clock.sleep(min(planned - now, poll))
                     now = clock.now()
                 if self.stop_requested:
                     break
@@ -472,12 +507,12 @@ class RealTimeLoop:
                         try:
                             self.io.connect()
                             self.io.write_valve_ma(SAFE_VALVE_MA)
-                            connected, status = True, "reconnected"
+                            connected, status, reached = True, "reconnected", True
                             held_inflow, restart_pending = 0.0, True
                             self.notify(
                                 f"reconnected to the process at {summary.io} after "
                                 f"{now - (lost_since if lost_since is not None else now):.3g} s;"
-                                " valve commanded closed, control resumes bumpless"
+                                " valve commanded closed, control resumes"
                             )
                             lost_since, backoff = None, period
                         except ProcessIOError as exc:
@@ -550,6 +585,15 @@ class RealTimeLoop:
                 finished = clock.now()
                 if finished > planned + period:
                     summary.overruns += 1
+                slow_steps = slow_steps + 1 if finished - now > period else 0
+                if slow_steps >= cfg.max_overruns:
+                    summary.exit_reason, summary.exit_code = "too_slow", EXIT_TOO_SLOW
+                    summary.message = (
+                        f"the loop cannot keep its period: {slow_steps} steps in a row each "
+                        f"took longer than the period {period:g} s (at speed {summary.speed:g}, "
+                        f"{period / summary.speed:.3g} wall s); lower --speed or raise --period"
+                    )
+                    break
                 if lost_since is not None and finished - lost_since > cfg.lost_after:
                     summary.exit_reason, summary.exit_code = "process_lost", EXIT_PROCESS_LOST
                     summary.message = (
@@ -566,12 +610,29 @@ class RealTimeLoop:
                     summary.missed += behind - next_k
                     next_k = behind
                 k = next_k
+        except ProcessTooSlowError as exc:
+            summary.exit_reason, summary.exit_code = "too_slow", EXIT_TOO_SLOW
+            summary.message = f"{exc} (speed {summary.speed:g}); lower --speed or use a longer dt"
         except KeyboardInterrupt:
             self.request_stop("interrupted")
         finally:
             if self.stop_requested and summary.exit_code == EXIT_OK:
                 summary.exit_reason = self._stop_reason or "stopped"
             summary.safe_stop_sent = self._safe_stop(start, k, last_setpoint)
+        if summary.exit_code == EXIT_OK and not (reached and connected and summary.safe_stop_sent):
+            # Exit 0 claims the process was controlled: a run that never reached it, or
+            # ended without it, did not control it.
+            summary.exit_code = EXIT_PROCESS_LOST
+            if not reached:
+                summary.exit_reason = "process_not_reached"
+                summary.message = f"never reached the process at {summary.io}: {last_error}"
+            else:
+                summary.exit_reason = "process_lost"
+                away = clock.now() - (lost_since if lost_since is not None else start)
+                summary.message = (
+                    f"the run ended without the process at {summary.io} (unreachable for the "
+                    f"last {away:.3g} s): {last_error}"
+                )
 
         summary.status_counts = counts
         summary.lateness_s = _percentiles(lateness)
@@ -610,7 +671,7 @@ class RealTimeLoop:
             row.update({"level_cm": math.nan, "u_law_cm3s": math.nan})
             return "sensor_fault", 0.0, SAFE_VALVE_MA, True, tripped, True
         if sensor_failed:
-            self.notify(f"sensor signal back ({sensor_ma:.3f} mA); control resumes bumpless")
+            self.notify(f"sensor signal back ({sensor_ma:.3f} mA); control resumes")
         # Inside 3.6..21 mA a reading slightly outside 4..20 mA is a saturated transmitter:
         # the level is clipped to the span before it reaches the law.
         level = min(max(self.transmitter.level(sensor_ma), 0.0), self.plant.H)
@@ -618,7 +679,7 @@ class RealTimeLoop:
         if tripped and level < cfg.high_cm:
             tripped = False
             restart_pending = True
-            self.notify(f"level {level:.2f} cm below the high limit; control resumes bumpless")
+            self.notify(f"level {level:.2f} cm below the high limit; control resumes")
         elif not tripped and level >= cfg.high_high_cm:
             tripped = True
             self.notify(
@@ -629,7 +690,8 @@ class RealTimeLoop:
             row.update({"u_law_cm3s": math.nan})
             return "high_high", 0.0, SAFE_VALVE_MA, False, True, True
         if restart_pending:
-            if cfg.bumpless:
+            valve_open = held_inflow > law.output_limits[0]
+            if cfg.start == "bumpless" or (cfg.start == "auto" and valve_open):
                 law.bumpless(level, setpoint, held_inflow, setpoint_rate)
             restart_pending = False
             dt = law.sample_time

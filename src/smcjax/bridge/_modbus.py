@@ -50,8 +50,10 @@ eight input registers with one function-4 request: two round trips per step.
 from __future__ import annotations
 
 import asyncio
+import ipaddress
 import logging
 import math
+import re
 import threading
 import time
 from collections.abc import Callable
@@ -59,7 +61,7 @@ from dataclasses import replace
 from typing import Any
 
 from .._errors import ConfigError
-from ._process import Fault, ProcessIOError, SimProcess
+from ._process import Fault, ProcessIOError, ProcessTooSlowError, SimProcess
 from ._signals import SAFE_VALVE_MA
 
 # Input registers.
@@ -123,19 +125,79 @@ def quiet_pymodbus(level: int = logging.CRITICAL) -> None:
         logger.setLevel(level)
 
 
+#: One label of a host name (RFC 1123): 1 to 63 ASCII letters, digits and hyphens, neither
+#: first nor last a hyphen.
+_HOST_LABEL = re.compile(r"[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?")
+_QUOTE_LIMIT = 60
+
+
+def _quoted(text: str) -> str:
+    """``text`` for an error line: repr (escapes control characters), cut to a bounded length."""
+    return repr(text if len(text) <= _QUOTE_LIMIT else text[:_QUOTE_LIMIT] + "...")
+
+
+def check_host(host: str, what: str) -> str:
+    """``host`` if it is an IPv4 or IPv6 address or a valid host name, else a ConfigError.
+
+    ``what`` names the option in the one-line message (e.g. ``--io 'modbus://...'``).
+    """
+    valid = "valid: a host name (labels of 1-63 letters, digits, '-'), an IPv4 or an IPv6 address"
+    if not host:
+        raise ConfigError(f"{what}: no host; {valid}")
+    if ":" in host:
+        try:
+            return str(ipaddress.IPv6Address(host))
+        except ValueError:
+            raise ConfigError(f"{what}: {_quoted(host)} is not an IPv6 address") from None
+    if host.replace(".", "").isdecimal():
+        try:
+            return str(ipaddress.IPv4Address(host))
+        except ValueError:
+            raise ConfigError(f"{what}: {_quoted(host)} is not an IPv4 address") from None
+    if len(host) > 253:
+        raise ConfigError(f"{what}: the host name has {len(host)} characters (at most 253)")
+    for label in host.split("."):
+        if len(label) > 63:
+            raise ConfigError(
+                f"{what}: the host label {_quoted(label)} has {len(label)} characters; {valid}"
+            )
+        if not _HOST_LABEL.fullmatch(label):
+            raise ConfigError(f"{what}: {_quoted(label)} is not a host-name label; {valid}")
+    return host
+
+
 def parse_modbus_url(url: str) -> tuple[str, int]:
-    """``modbus://HOST:PORT`` -> (host, port)."""
-    usage = f"--io {url!r} is not valid; valid: sim, modbus://HOST:PORT"
+    """``modbus://HOST:PORT`` -> (host, port); HOST a name, an IPv4 or a bracketed IPv6 address.
+
+    Anything else is a :class:`ConfigError` with one line that names the problem (the URL
+    quoted, cut to a bounded length).
+    """
+    what = f"--io {_quoted(url)}"
+    usage = f"{what} is not valid; valid: sim, modbus://HOST:PORT (PORT 1..65535)"
     if not url.startswith("modbus://"):
         raise ConfigError(usage)
-    rest = url[len("modbus://") :].rstrip("/")
-    host, sep, port_text = rest.rpartition(":")
-    if not sep or not host or not port_text.isdigit():
-        raise ConfigError(usage)
+    rest = url[len("modbus://") :]
+    if rest.endswith("/"):
+        rest = rest[:-1]
+    if rest.startswith("["):
+        host, sep, port_text = rest[1:].partition("]:")
+        if not sep or not host:
+            raise ConfigError(usage)
+        host = check_host(host, what)
+        if ":" not in host:
+            raise ConfigError(f"{what}: {_quoted(host)} in brackets is not an IPv6 address")
+    else:
+        host, sep, port_text = rest.rpartition(":")
+        if not sep:
+            raise ConfigError(usage)
+        host = check_host(host, what)
+    # str.isdigit() accepts '²' and other digits int() refuses: ASCII digits only.
+    if not (port_text.isascii() and port_text.isdigit()) or len(port_text) > 5:
+        raise ConfigError(f"{what}: the port {_quoted(port_text)} is not a number 1..65535")
     port = int(port_text)
     if not 0 < port < 65536:
-        raise ConfigError(f"--io {url!r}: port must be 1..65535")
-    return host.strip("[]"), port
+        raise ConfigError(f"{what}: port must be 1..65535, got {port}")
+    return host, port
 
 
 class ModbusProcessIO:
@@ -180,7 +242,7 @@ class ModbusProcessIO:
     def connect(self) -> None:
         try:
             ok = self._client.connect()
-        except OSError as exc:
+        except (OSError, ValueError) as exc:  # ValueError: a name the resolver refuses
             raise ProcessIOError(f"cannot connect to {self.description}: {exc}") from exc
         if not ok:
             raise ProcessIOError(f"cannot connect to {self.description}")
@@ -248,6 +310,10 @@ class TankModbusServer:
         Process time runs ``speed`` times faster than wall time.
     tick : float
         Wall seconds between background updates of the process when nobody asks.
+    max_wall_s : float
+        The longest one update may integrate [wall s]. A rig that needs longer (its dt too
+        small for ``speed``) cannot keep up: requests get a device-failure answer and
+        :meth:`serve_forever` raises :class:`~smcjax.bridge.ProcessTooSlowError`.
     """
 
     def __init__(
@@ -258,11 +324,14 @@ class TankModbusServer:
         port: int = 5020,
         speed: float = 1.0,
         tick: float = 0.02,
+        max_wall_s: float = 1.0,
     ) -> None:
         if not (speed > 0.0 and math.isfinite(speed)):
             raise ConfigError(f"speed must be a finite number > 0, got {speed}")
         self.process = process
         self.host, self.port, self.speed, self.tick = host, int(port), float(speed), tick
+        self.max_wall_s = float(max_wall_s)
+        self.too_slow: ProcessTooSlowError | None = None
         self._origin = time.monotonic()
         self._leak_forced = False
         self._sensor_fault: Fault | None = None
@@ -277,7 +346,18 @@ class TankModbusServer:
         return (time.monotonic() - self._origin) * self.speed
 
     def _advance(self) -> None:
-        self.process.advance_to(self.process_time())
+        """Integrate up to the process time; once too slow, the rig's time stands still."""
+        if self.too_slow is not None:
+            return
+        target = self.process_time()
+        behind = target - self.process.time
+        deadline = time.perf_counter() + self.max_wall_s
+        if not self.process.advance_to(target, wall_deadline=deadline):
+            self.too_slow = ProcessTooSlowError(
+                f"the simulated rig cannot keep up: {behind:.3g} s of process time at "
+                f"dt = {self.process.config.dt:g} s took over {self.max_wall_s:g} wall s to "
+                f"integrate (speed {self.speed:g}); lower --speed or use a longer dt"
+            )
 
     def _input_registers(self) -> list[int]:
         process = self.process
@@ -341,8 +421,9 @@ class TankModbusServer:
         from pymodbus.constants import ExcCodes
 
         self._advance()
-        if not self.process.reachable():
-            return ExcCodes.DEVICE_FAILURE  # an injected io fault: the device does not serve
+        if self.too_slow is not None or not self.process.reachable():
+            # A rig that cannot keep up, or an injected io fault: the device does not serve.
+            return ExcCodes.DEVICE_FAILURE
         if function_code == 4:
             values = self._input_registers()
             registers[: len(values)] = values
@@ -390,6 +471,8 @@ class TankModbusServer:
         try:
             while self._stop is None or not self._stop.is_set():
                 self._advance()
+                if self.too_slow is not None:
+                    raise self.too_slow
                 await asyncio.sleep(self.tick)
         finally:
             await server.shutdown()
