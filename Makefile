@@ -4,12 +4,12 @@ VENV := .venv
 PY := $(VENV)/bin/python
 OUT ?= out
 
-.PHONY: run test lint format bench reproduce clean
+.PHONY: run test lint format bench reproduce docs clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[test,hardware,benchmarks]"
+	$(PY) -m pip install --quiet -e ".[test,hardware,benchmarks,docs]"
 	touch $@
 
 run: $(VENV)/.installed  ## MPSO-tune the default scenario and compare with the thesis's gains
@@ -32,5 +32,8 @@ bench: $(VENV)/.installed
 reproduce: $(VENV)/.installed
 	$(VENV)/bin/smcjax reproduce --out $(OUT)/reproduction
 
+docs: $(VENV)/.installed  ## the documentation site, notebooks executed -> site/index.html
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict
+
 clean:
-	rm -rf $(VENV) $(OUT)
+	rm -rf $(VENV) $(OUT) site

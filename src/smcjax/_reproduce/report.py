@@ -139,5 +139,5 @@ def write_report(out: Path, header: list, sections: list, results: dict) -> None
 
 def anchor(title: str) -> str:
     """The GitHub-style anchor of a markdown heading."""
-    kept = "".join(c for c in title.lower() if c.isalnum() or c in " -")
+    kept = "".join(c for c in title.lower() if c.isalnum() or c in " -_")
     return kept.replace(" ", "-")

@@ -1,0 +1,107 @@
+"""The documentation site builds strictly, and its API pages cover every public name.
+
+One ``mkdocs build --strict`` (module fixture) into a temporary folder: a broken link or
+anchor, a page left out of the nav, a missing reference or a docstring that griffe cannot
+parse fails it. The notebooks are rendered without running them here
+(``SMCJAX_DOCS_EXECUTE=false``): tests/test_notebooks.py runs each one already, and running
+them twice would double the suite's slowest part; ``make docs`` runs them.
+"""
+
+import ast
+import importlib
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "src" / "smcjax"
+# Each public module and its API page (site path).
+API_PAGES = {
+    "smcjax": "api/smcjax.html",
+    "smcjax.plants": "api/plants.html",
+    "smcjax.control": "api/control.html",
+    "smcjax.sliding": "api/sliding.html",
+    "smcjax.signals": "api/signals.html",
+    "smcjax.optim": "api/optim.html",
+    "smcjax.bridge": "api/bridge.html",
+}
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    out = tmp_path_factory.mktemp("site")
+    completed = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, "SMCJAX_DOCS_EXECUTE": "false", "NO_MKDOCS_2_WARNING": "1"},
+        timeout=600,
+    )
+    assert completed.returncode == 0, completed.stderr[-5000:]
+    return out
+
+
+def public_names(module: str) -> list:
+    """The public names of a module by the project's convention: every redundant alias of
+    its ``__init__.py`` (``from ._x import Foo as Foo``) and every name it defines without a
+    leading underscore. Re-exported submodules (``from . import plants as plants``) are
+    left out: each has its own page."""
+    init = PACKAGE.joinpath(*module.split(".")[1:], "__init__.py")
+    tree = ast.parse(init.read_text())
+    names = []
+    for node in ast.walk(tree):  # the TYPE_CHECKING block of smcjax's lazy exports too
+        if isinstance(node, ast.ImportFrom) and node.module is not None:
+            names += [a.name for a in node.names if a.asname == a.name]
+    for node in tree.body:
+        if isinstance(node, ast.Assign):
+            names += [t.id for t in node.targets if isinstance(t, ast.Name)]
+        elif isinstance(node, ast.FunctionDef | ast.ClassDef):
+            names.append(node.name)
+    return sorted({n for n in names if not n.startswith("_")})
+
+
+@pytest.mark.parametrize("module", sorted(API_PAGES))
+def test_every_public_name_is_on_its_api_page(site, module):
+    names = public_names(module)
+    assert names
+    imported = importlib.import_module(module)
+    for name in names:
+        getattr(imported, name)  # the convention names what the module really exports
+    page = (site / API_PAGES[module]).read_text()
+    missing = [name for name in names if f'id="{module}.{name}"' not in page]
+    assert not missing, f"not on {API_PAGES[module]}: {missing}"
+
+
+def test_every_lazy_export_of_smcjax_is_public():
+    # smcjax's names load lazily (PEP 562); the docs read the TYPE_CHECKING re-exports, so
+    # a name added to _LAZY alone would be missing from the API page.
+    import smcjax
+
+    modules = {name for name in smcjax._LAZY if smcjax._LAZY[name] == f".{name}"}
+    assert set(smcjax._LAZY) - modules <= set(public_names("smcjax"))
+
+
+def test_every_notebook_has_a_page(site):
+    for notebook in (ROOT / "notebooks").glob("*.ipynb"):
+        assert (site / "notebooks" / f"{notebook.stem}.html").exists()
+
+
+def test_equations_render_to_mathml(site):
+    # $...$ in a page becomes MathML at build time (docs/_hooks.py): no JavaScript needed
+    home = (site / "index.html").read_text()
+    assert "<math" in home and "arithmatex" not in home
+
+
+def test_pages_load_nothing_from_the_network(site):
+    external = re.compile(r'<(?:script|link|img|iframe)\b[^>]*\b(?:src|href)="(?:https?:)?//')
+    offenders = [
+        str(path.relative_to(site))
+        for path in site.rglob("*.html")
+        if external.search(path.read_text(errors="replace"))
+    ]
+    assert not offenders
