@@ -64,6 +64,7 @@ plugins:
             extensions:
               - docs/_griffe.py:RedundantAliasesArePublic
               - docs/_griffe.py:EquinoxModulesAreDataclasses
+              - docs/_griffe.py:SphinxRolesToReferences
             docstring_style: numpy
             show_source: false
             show_root_heading: true

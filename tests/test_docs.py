@@ -105,3 +105,10 @@ def test_pages_load_nothing_from_the_network(site):
         if external.search(path.read_text(errors="replace"))
     ]
     assert not offenders
+
+
+def test_no_sphinx_role_is_left_as_text(site):
+    # :class:`X` in a docstring becomes a link or inline code (docs/_griffe.py)
+    role = re.compile(r":(?:func|class|data|meth|attr|mod|obj|exc):<code>|:(?:func|class|meth):`")
+    for page in API_PAGES.values():
+        assert not role.search((site / page).read_text()), page
