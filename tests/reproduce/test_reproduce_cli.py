@@ -1,4 +1,6 @@
-"""``smcjax reproduce --quick`` end to end, through a real ``python -m smcjax`` process.
+"""``smcjax reproduce --quick`` end to end, as a user runs it: the ``smcjax`` command of the
+wheel installed outside the checkout (conftest's ``installed_smcjax``), which must find its
+scenarios in the package.
 
 One quick run (module fixture) writes the report into a temporary folder; the tests then read
 ``report.md``, ``results.json`` and ``figures/``.
@@ -6,9 +8,7 @@ One quick run (module fixture) writes the report into a temporary folder; the te
 
 import json
 import math
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -38,14 +38,14 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def quick_run(tmp_path_factory):
+def quick_run(tmp_path_factory, installed_smcjax):
     out = tmp_path_factory.mktemp("reproduction")
     completed = subprocess.run(
-        [sys.executable, "-m", "smcjax", "reproduce", "--quick", "--out", str(out)],
+        [installed_smcjax.command, "reproduce", "--quick", "--out", str(out)],
         capture_output=True,
         text=True,
-        cwd=ROOT,
-        env={**os.environ, "PYTHONHASHSEED": "0"},
+        cwd=installed_smcjax.cwd,
+        env={**installed_smcjax.env, "PYTHONHASHSEED": "0"},
         timeout=1200,
     )
     assert completed.returncode == 0, completed.stderr[-3000:]
@@ -97,12 +97,13 @@ def test_every_case_and_every_figure_is_reported(quick_run, results):
         assert f"examples/{scenario}" in report
 
 
-def test_no_machine_paths_in_the_output(quick_run):
+def test_no_machine_paths_in_the_output(quick_run, installed_smcjax):
     out, _ = quick_run
     for name in ("report.md", "results.json"):
         text = (out / name).read_text()
         assert str(out) not in text
         assert str(ROOT) not in text
+        assert str(installed_smcjax.target) not in text
 
 
 def test_table_3_1_has_the_thesis_beside_smcjax(results):

@@ -38,7 +38,8 @@ def register(sub) -> None:
 
 
 def default_scenario_path() -> Path:
-    return Path(str(resources.files("smcjax") / "data" / "default.toml"))
+    # The thesis's Van der Pol example, shipped with the package (src/smcjax/examples).
+    return Path(str(resources.files("smcjax") / "examples" / "van_der_pol_tracking.toml"))
 
 
 def run(args: argparse.Namespace) -> int:

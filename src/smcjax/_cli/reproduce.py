@@ -26,7 +26,7 @@ def register(sub) -> None:
     p.add_argument(
         "--scenarios",
         metavar="DIR",
-        help="folder with the reproduction scenarios (default: the repository's examples/)",
+        help="folder with the reproduction scenarios (default: the examples shipped with smcjax)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -65,7 +65,7 @@ def reproduce(out, quick: bool = False, progress: bool = True, scenarios=None) -
     progress : bool
         Draw a progress bar on stderr.
     scenarios : path, optional
-        The folder with the reproduction scenarios (default: the repository's examples/).
+        The folder with the reproduction scenarios (default: the examples shipped with smcjax).
 
     Returns
     -------

@@ -19,6 +19,7 @@ Three choices keep ``smcjax reproduce`` honest and fast:
 import dataclasses
 import itertools
 import math
+from importlib import resources
 from pathlib import Path
 
 import equinox as eqx
@@ -33,8 +34,10 @@ from .._scenario import load_scenario, scenario_from_dict
 from .._simulate import rollout
 from .._tune import make_optimizer, search_bounds
 
-# The repository's examples/ folder, where the reproduction scenarios live.
-DEFAULT_SCENARIO_FOLDER = Path(__file__).resolve().parents[3] / "examples"
+# The reproduction scenarios: the examples shipped with the package. In a checkout
+# src/smcjax/examples is a link to the repository's examples/, which the wheel's build copies
+# in (package data), so an installed smcjax finds the same files.
+DEFAULT_SCENARIO_FOLDER = Path(str(resources.files("smcjax") / "examples"))
 
 # The physical parameters varied by +-10 % in the robustness study, per plant. For the tank
 # the controller measures the true level and reads it through its nominal geometry
@@ -102,8 +105,8 @@ def load_case_scenario(folder: Path, name: str):
     path = Path(folder) / name
     if not path.exists():
         raise ConfigError(
-            f"reproduction scenario {name!r} not found in {str(folder)!r}; pass the "
-            "repository's examples/ folder with --scenarios"
+            f"reproduction scenario {name!r} not found in {str(folder)!r}; pass the folder "
+            "that holds it with --scenarios"
         )
     scenario = load_scenario(path)
     return dataclasses.replace(scenario, source=f"examples/{name}")
