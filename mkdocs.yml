@@ -76,7 +76,8 @@ plugins:
             separate_signature: true
             show_signature_annotations: true
             signature_crossrefs: true
-            filters: public
+            # private names out; of the special ones, module hooks, validation and hashing out
+            filters: ["!^_[^_]", "!^__(getattr|dir|check_init|post_init|hash)__$"]
             heading_level: 2
 
 nav:
@@ -90,6 +91,8 @@ nav:
       - Refinement and robust tuning: refine-robust.md
       - Scaling over devices: scaling.md
       - Precision: precision.md
+      # - Extending smcjax: extending.md    (one line each, when the page lands)
+      # - Identification: identify.md
   - Derivations: derivations.md
   - Reproducing the thesis:
       - The cases: reproduction.md
@@ -101,6 +104,7 @@ nav:
       - MPSO tuning: notebooks/02_mpso_tuning.ipynb
       - Refinement and robustness: notebooks/03_refine_robust.ipynb
       - The tank bridge: notebooks/04_tank_bridge.ipynb
+      # - notebooks/05_*.ipynb and 06_*.ipynb: one line each, when they land
   - API reference:
       - smcjax: api/smcjax.md
       - smcjax.plants: api/plants.md
