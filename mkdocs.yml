@@ -5,7 +5,7 @@ site_name: smcjax
 site_description: Sliding-mode controllers for nonlinear plants, simulated and tuned with JAX and diffrax.
 docs_dir: docs
 site_dir: site
-# Links between pages end in /index.html, so that site/ can be opened from the disk.
+# Pages are page.html, not page/index.html: links work with site/ opened from the disk.
 use_directory_urls: false
 strict: true
 exclude_docs: |

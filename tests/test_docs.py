@@ -112,3 +112,11 @@ def test_no_sphinx_role_is_left_as_text(site):
     role = re.compile(r":(?:func|class|data|meth|attr|mod|obj|exc):<code>|:(?:func|class|meth):`")
     for page in API_PAGES.values():
         assert not role.search((site / page).read_text()), page
+
+
+def test_links_to_repository_files_reach_the_sites_copy(site):
+    # docs/getting-started.md links ../examples/van_der_pol_tracking.toml, as on the sources
+    page = (site / "getting-started.html").read_text()
+    assert 'href="examples/van_der_pol_tracking.toml"' in page
+    copy = site / "examples" / "van_der_pol_tracking.toml"
+    assert copy.read_text() == (ROOT / "examples" / "van_der_pol_tracking.toml").read_text()
