@@ -19,12 +19,12 @@ test: $(VENV)/.installed  ## the whole test suite
 	$(PY) -m pytest -q tests
 
 lint: $(VENV)/.installed
-	$(VENV)/bin/ruff check src tests benchmarks
-	$(VENV)/bin/ruff format --check src tests benchmarks
+	$(VENV)/bin/ruff check src tests benchmarks $(wildcard docs/*.py)
+	$(VENV)/bin/ruff format --check src tests benchmarks $(wildcard docs/*.py)
 
 format: $(VENV)/.installed
-	$(VENV)/bin/ruff format src tests benchmarks
-	$(VENV)/bin/ruff check --fix src tests benchmarks
+	$(VENV)/bin/ruff format src tests benchmarks $(wildcard docs/*.py)
+	$(VENV)/bin/ruff check --fix src tests benchmarks $(wildcard docs/*.py)
 
 bench: $(VENV)/.installed
 	$(PY) benchmarks/run_all.py
