@@ -32,6 +32,9 @@ _LAZY = {
     "tune": "._tune",
     "TuneResult": "._tune",
     "refine": "._refine",
+    "identify": "._identify",
+    "IdentifyResult": "._identify",
+    "read_log": "._identify",
     "RefineResult": "._refine",
     "robust_cost": "._robust",
     "robust_report": "._robust",
@@ -52,6 +55,9 @@ if TYPE_CHECKING:
     from ._cost import make_cost as make_cost
     from ._cost import objective_value as objective_value
     from ._cost import swarm_cost as swarm_cost
+    from ._identify import IdentifyResult as IdentifyResult
+    from ._identify import identify as identify
+    from ._identify import read_log as read_log
     from ._metrics import METRIC_NAMES as METRIC_NAMES
     from ._refine import RefineResult as RefineResult
     from ._refine import refine as refine
