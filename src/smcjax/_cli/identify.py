@@ -19,6 +19,9 @@ SCENARIO.toml with the fitted values in [plant] params, ready for `smcjax tune`.
 """
 
 
+KINDS = {"tank run": "a tank run log", "simulate": "a simulate trace", "columns": "a CSV"}
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "identify",
@@ -130,8 +133,8 @@ def run(args: argparse.Namespace) -> int:
     log = result.log
     print(
         f"identified {', '.join(result.params)} of {scenario.plant.name} from {log.source} "
-        f"({log.kind}: {len(log)} samples, {log.t[-1] - log.t[0]:g} s; columns "
-        f"{', '.join(log.columns)})"
+        f"({KINDS[log.kind]}: {len(log)} samples over {log.t[-1] - log.t[0]:g} s; time, "
+        f"input, output: {', '.join(log.columns)})"
     )
     width = max(len(n) for n in result.params)
     for name, value in result.params.items():
