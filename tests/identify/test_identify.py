@@ -103,6 +103,19 @@ def test_parameters_the_data_cannot_separate_are_undetermined():
     assert result.params["R"] / result.params["H"] == pytest.approx(18.4 / 70.0, rel=1e-3)
 
 
+def test_log_scale_and_explicit_bounds_reach_the_same_optimum():
+    t, u, y, _ = tank_log(seed=0, duration=20.0)
+    linear = sj.identify(TANK, _log(t, u, y), "R,discharge")
+    logarithmic = sj.identify(
+        TANK, _log(t, u, y), "R,discharge", log_scale=True, bounds={"R": (5.0, 40.0)}
+    )
+    assert logarithmic.bounds["R"] == (5.0, 40.0)
+    assert logarithmic.bounds["discharge"] == (5.5, 550.0)
+    for name in ("R", "discharge"):
+        assert logarithmic.params[name] == pytest.approx(linear.params[name], rel=1e-6)
+        assert logarithmic.stderr[name] == pytest.approx(linear.stderr[name], rel=1e-3)
+
+
 def test_a_fit_that_does_not_converge_is_refused():
     t, u, y, _ = tank_log(seed=0, duration=20.0)
     with pytest.raises(ConfigError, match="did not converge in 1 Levenberg-Marquardt"):
