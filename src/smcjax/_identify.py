@@ -89,13 +89,25 @@ class ExperimentLog:
 
 
 def _observed_component(plant, params, x0_display) -> int | None:
-    """The display component the output measures (None if the output is no single one)."""
+    """The display component the output measures (None if the output is no single one).
+
+    The slope of ``output(to_state(x))`` is a unit vector there. It is probed at x0 and, where
+    it is not one there (at an empty tank the level's cube root has no finite slope), one
+    unit away.
+    """
+
+    def measured(x):
+        return plant.output(plant.to_state(x, params), params)
+
     x0 = jnp.asarray(x0_display, dtype=float)
-    slope = np.asarray(jax.jacfwd(lambda x: plant.output(plant.to_state(x, params), params))(x0))
-    index = int(np.argmax(np.abs(slope)))
-    unit = np.zeros_like(slope)
-    unit[index] = 1.0
-    return index if np.allclose(slope, unit, rtol=0.0, atol=1e-9) else None
+    for point in (x0, x0 + 1.0):
+        slope = np.asarray(jax.jacfwd(measured)(point))
+        index = int(np.argmax(np.abs(np.nan_to_num(slope))))
+        unit = np.zeros_like(slope)
+        unit[index] = 1.0
+        if np.allclose(slope, unit, rtol=0.0, atol=1e-9):
+            return index
+    return None
 
 
 def read_log(path, *, time=None, input=None, output=None, output_state=None) -> ExperimentLog:

@@ -294,3 +294,21 @@ def test_no_columns_named_and_none_recognised(tmp_path):
 def test_an_unreadable_log(tmp_path):
     with pytest.raises(ConfigError, match="cannot read log"):
         sj.identify(TANK, tmp_path / "absent.csv", "R")
+
+
+@pytest.mark.parametrize(
+    ("plant", "x0", "index"),
+    [
+        ("conical_tank", [0.0], 0),  # an empty tank: the level's slope is probed elsewhere
+        ("conical_tank", [10.0], 0),
+        ("cart_pole", [0.0, 0.0, 0.1, 0.0], 2),
+        ("van_der_pol", [0.5, 0.0], 0),
+        ("inverted_pendulum", [0.05, 0.0], 0),
+    ],
+)
+def test_the_measured_state_is_found_through_the_plant_interface(plant, x0, index):
+    from smcjax._identify import _observed_component
+    from smcjax._scenario import _plant_class
+
+    model = _plant_class(plant)()
+    assert _observed_component(model, model.default_params(), x0) == index
