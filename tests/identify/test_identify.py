@@ -299,16 +299,15 @@ def test_an_unreadable_log(tmp_path):
 @pytest.mark.parametrize(
     ("plant", "x0", "index"),
     [
-        ("conical_tank", [0.0], 0),  # an empty tank: the level's slope is probed elsewhere
-        ("conical_tank", [10.0], 0),
-        ("cart_pole", [0.0, 0.0, 0.1, 0.0], 2),
-        ("van_der_pol", [0.5, 0.0], 0),
-        ("inverted_pendulum", [0.05, 0.0], 0),
+        ("ConicalTank", [0.0], 0),  # an empty tank: the level's slope is probed elsewhere
+        ("ConicalTank", [10.0], 0),
+        ("CartPole", [0.0, 0.0, 0.1, 0.0], 2),
+        ("VanDerPol", [0.5, 0.0], 0),
+        ("InvertedPendulum", [0.05, 0.0], 0),
     ],
 )
 def test_the_measured_state_is_found_through_the_plant_interface(plant, x0, index):
     from smcjax._identify import _observed_component
-    from smcjax._scenario import _plant_class
 
-    model = _plant_class(plant)()
+    model = getattr(sj.plants, plant)()
     assert _observed_component(model, model.default_params(), x0) == index
