@@ -91,8 +91,8 @@ nav:
       - Refinement and robust tuning: refine-robust.md
       - Scaling over devices: scaling.md
       - Precision: precision.md
-      # - Extending smcjax: extending.md    (one line each, when the page lands)
-      # - Identification: identify.md
+      # - Extending smcjax: extending.md
+      - Identification: identify.md
   - Derivations: derivations.md
   - Reproducing the thesis:
       - The cases: reproduction.md
@@ -104,7 +104,7 @@ nav:
       - MPSO tuning: notebooks/02_mpso_tuning.ipynb
       - Refinement and robustness: notebooks/03_refine_robust.ipynb
       - The tank bridge: notebooks/04_tank_bridge.ipynb
-      # - notebooks/05_*.ipynb and 06_*.ipynb: one line each, when they land
+      - Identification: notebooks/06_identify.ipynb
   - API reference:
       - smcjax: api/smcjax.md
       - smcjax.plants: api/plants.md
