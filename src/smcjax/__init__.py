@@ -35,6 +35,8 @@ _LAZY = {
     "RefineResult": "._refine",
     "robust_cost": "._robust",
     "robust_report": "._robust",
+    "register_plant": "._registry",
+    "register_controller": "._registry",
     "plants": ".plants",
     "control": ".control",
     "sliding": ".sliding",
@@ -55,6 +57,8 @@ if TYPE_CHECKING:
     from ._metrics import METRIC_NAMES as METRIC_NAMES
     from ._refine import RefineResult as RefineResult
     from ._refine import refine as refine
+    from ._registry import register_controller as register_controller
+    from ._registry import register_plant as register_plant
     from ._robust import robust_cost as robust_cost
     from ._robust import robust_report as robust_report
     from ._scenario import Scenario as Scenario

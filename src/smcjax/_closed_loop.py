@@ -25,9 +25,11 @@ class ClosedLoop(eqx.Module):
         Symmetric actuator limit |u| <= u_limit (``inf`` for none), intersected with the
         plant's own input range (the tank's [0, F_in_max]).
     model : NamedTuple, optional
-        The parameters of the controller's internal model. By default the model follows the
-        true parameters (``plant.model_params(params)``); a scenario with ``[plant] scale``
-        fixes it at the nominal values so that the scaled plant is a real model mismatch.
+        The parameters of the controller's internal model, the one mechanism for a model
+        that differs from the true plant. By default the model follows the true parameters
+        (``plant.model_params(params)``); a scenario with ``[plant] scale`` and the robust
+        grid fix it at the nominal values (already passed through ``plant.model_params``),
+        so that a scaled or varied plant is a real model mismatch.
     """
 
     plant: AbstractPlant

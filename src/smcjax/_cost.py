@@ -7,11 +7,9 @@ import jax.numpy as jnp
 
 from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._errors import ConfigError
+from ._schema import OBJECTIVES as OBJECTIVES
+from ._schema import WEIGHTED_TERMS as WEIGHTED_TERMS
 from ._simulate import rollout
-
-OBJECTIVES = ("ise", "iae", "itae")
-# Optional penalty terms (THESIS-NOTES 17): weight * metric is added to the objective.
-WEIGHTED_TERMS = ("reaching_time", "chattering", "chattering_hf_power", "effort", "overshoot")
 
 
 def check_objective(name: str) -> str:

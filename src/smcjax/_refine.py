@@ -48,8 +48,15 @@ import optax
 from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._cost import make_cost
 from ._errors import ConfigError
-from ._scenario import Scenario, scenario_from_dict
-from ._tune import GAINS_SCHEMA, search_bounds
+from ._registry import quoted
+from ._schema import (
+    GAINS_SCHEMA,
+    Scenario,
+    gains_document,
+    scenario_from_dict,
+    scenario_from_gains_document,
+)
+from ._tune import search_bounds
 from ._version import __version__
 
 OPTIMIZERS = ("adam", "adamw", "nadam", "rmsprop", "sgd", "lbfgs")
@@ -122,16 +129,14 @@ class RefineResult:
         doc = dict(self.document or {})
         doc.pop("robust", None)
         doc.update(
-            {
-                "schema": GAINS_SCHEMA,
-                "smcjax_version": __version__,
-                "scenario": self.scenario.replace(gains=self.gains).to_dict(),
-                "controller": self.scenario.controller.name,
-                "gains": dict(self.gains),
-                "tuned": list(self.names),
-                "cost": self.final_cost,
-                "objective": self.scenario.tuning.objective,
-                "refinement": {
+            gains_document(
+                self.scenario,
+                self.gains,
+                smcjax_version=__version__,
+                tuned=list(self.names),
+                cost=self.final_cost,
+                objective=self.scenario.tuning.objective,
+                refinement={
                     "start_cost": self.start_cost,
                     "final_cost": self.final_cost,
                     "steps": self.steps,
@@ -147,7 +152,7 @@ class RefineResult:
                     "surrogate": self.surrogate,
                     "timing": dict(self.timing),
                 },
-            }
+            )
         )
         return doc
 
@@ -202,23 +207,16 @@ def surrogate_scenario(scenario: Scenario) -> Scenario | None:
     return scenario_from_dict(data, source=scenario.source)
 
 
-def _scenario_and_document(source) -> tuple[Scenario, dict | None]:
+def _scenario_and_document(source, path=None) -> tuple[Scenario, dict | None]:
     if isinstance(source, Scenario):
         return source, None
     if not isinstance(source, dict) or source.get("schema") != GAINS_SCHEMA:
         found = source.get("schema") if isinstance(source, dict) else type(source).__name__
         raise ConfigError(
             f"refine needs a Scenario or a gains document of schema {GAINS_SCHEMA!r}, "
-            f"got {found!r}"
+            f"got {quoted(found)}"
         )
-    if not isinstance(source.get("scenario"), dict):
-        raise ConfigError("the gains document has no 'scenario'; refine needs the tuned scenario")
-    scenario = scenario_from_dict(source["scenario"])
-    if source.get("controller", scenario.controller.name) != scenario.controller.name:
-        raise ConfigError(
-            f"the gains document is for controller {source['controller']!r}, its scenario "
-            f"uses {scenario.controller.name!r}"
-        )
+    scenario, _ = scenario_from_gains_document(source, path or "the gains document")
     return scenario, source
 
 
@@ -247,6 +245,7 @@ def refine(
     gradient: str = "reverse",
     cost_fn=None,
     surrogate_fn=None,
+    source: str | None = None,
 ) -> RefineResult:
     """Refine gains by gradient steps on the tuner's objective, inside the tuning bounds.
 
@@ -276,6 +275,9 @@ def refine(
         ``f(vector) -> cost`` whose gradient is followed. Default: the tanh surrogate for a
         sign-switching scenario without ``cost_fn``, else the cost itself (pass the robust
         cost of :func:`surrogate_scenario` here with a robust ``cost_fn`` and sign switching).
+    source : str, optional
+        The file the gains document was read from: errors name it, and a
+        ``"module:attribute"`` plant or controller is looked up in its folder first.
 
     Raises
     ------
@@ -284,7 +286,7 @@ def refine(
         start whose rollout diverges.
     """
     _check_settings(steps, optimizer, lr, clip_norm, gradient)
-    scenario, document = _scenario_and_document(scenario_or_gains_doc)
+    scenario, document = _scenario_and_document(scenario_or_gains_doc, source)
     start = dict(scenario.controller.gains)
     start.update((document or {}).get("gains", {}))
     start.update(gains or {})

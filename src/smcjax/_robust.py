@@ -12,9 +12,10 @@ A scenario's ``[robust]`` table (``docs/refine-robust.md``) names
   ``"mean"``, or ``"cvar"``, the mean of the worst ``1 - cvar_level`` fraction of scenarios.
 
 Only the true plant varies: the controller's model keeps the nominal parameters
-(:class:`MismatchedPlant`), as it would on the rig; the plant's own ``model_params`` still
-applies (the tank's controller never knows the leak). The grid is every parameter variant
-under every disturbance variant.
+(``ClosedLoop.model``, as ``Scenario.build(nominal_model=True)`` sets it), as it would on the
+rig; the plant's own ``model_params`` still applies (the tank's controller never knows the
+leak). The table is validated by the schema (``smcjax._schema.parse_robust``). The grid is
+every parameter variant under every disturbance variant.
 
 :func:`grid_costs` evaluates one gain vector on the whole grid in one traced call: a
 ``jax.vmap`` over the stacked parameter variants inside a ``jax.vmap`` over the disturbance
@@ -34,202 +35,11 @@ import numpy as np
 from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._cost import gains_from_vector, objective_value
 from ._errors import ConfigError
-from ._scenario import (
-    DISTURBANCE_FIELDS,
-    _check_keys,
-    _check_pulse_width,
-    _choice,
-    _number,
-    _parse_signal,
-    scenario_from_dict,
-)
+from ._scenario import build_disturbance
+from ._schema import AGGREGATES as AGGREGATES
+from ._schema import parse_robust as parse_robust
 from ._sharding import shard_batch
 from ._simulate import rollout
-from .plants.base import AbstractPlant
-
-ROBUST_KEYS = ("vary", "method", "samples", "seed", "disturbances", "aggregate", "cvar_level")
-GRID_METHODS = ("corners", "lhs")
-AGGREGATES = ("mean", "worst", "cvar")
-MAX_CORNER_PARAMETERS = 12
-
-
-def _whole_number(value, where: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ConfigError(f"{where} must be a whole number >= {minimum}, got {value!r}")
-    return value
-
-
-def parse_robust(table: dict, plant, simulation) -> dict:
-    """Validate a ``[robust]`` table; return it fully resolved (``{}`` for no table).
-
-    Parameters
-    ----------
-    table : dict
-        The ``[robust]`` table as read from TOML (or GAINS.json's scenario).
-    plant : PlantSpec
-        Names the valid parameters and gives their nominal values.
-    simulation : SimulationSpec
-        Its ``dt`` bounds the width of pulse disturbances, as for ``[disturbance]``.
-
-    Raises
-    ------
-    ConfigError
-        One line naming the bad key, parameter, method or aggregate and the valid choices.
-    """
-    if not table:
-        return {}
-    _check_keys(table, ROBUST_KEYS, "robust")
-    nominal = plant.parameters()
-    vary = table.get("vary", {})
-    if not isinstance(vary, dict):
-        raise ConfigError("[robust] vary must be a table of relative variations, e.g. { m = 0.1 }")
-    unknown = sorted(set(vary) - set(nominal._fields))
-    if unknown:
-        raise ConfigError(
-            f"unknown {plant.name} parameter {', '.join(map(repr, unknown))} in [robust] vary; "
-            f"valid: {', '.join(nominal._fields)}"
-        )
-    resolved_vary = {}
-    for name, value in vary.items():
-        fraction = _number(value, f"robust.vary.{name}")
-        if not 0.0 < fraction < 1.0:
-            raise ConfigError(
-                f"robust.vary.{name} must be a fraction in (0, 1) (0.1 means +-10 %), got {value}"
-            )
-        if getattr(nominal, name) == 0.0:
-            raise ConfigError(
-                f"robust.vary.{name}: the nominal {name} is 0, which a relative variation "
-                "leaves at 0"
-            )
-        resolved_vary[name] = fraction
-
-    method = _choice(
-        table.get("method", "lhs" if "samples" in table else "corners"),
-        GRID_METHODS,
-        "robust method",
-    )
-    out = {"vary": resolved_vary, "method": method}
-    if method == "lhs":
-        if "samples" not in table:
-            raise ConfigError("robust method 'lhs' needs samples = N")
-        if not resolved_vary:
-            raise ConfigError(
-                "robust method 'lhs' needs parameters to vary, e.g. vary = { m = 0.1 }"
-            )
-        out["samples"] = _whole_number(table["samples"], "robust.samples", 1)
-        out["seed"] = _whole_number(table.get("seed", 0), "robust.seed", 0)
-    else:
-        for key in ("samples", "seed"):
-            if key in table:
-                raise ConfigError(f"robust.{key} is a setting of method 'lhs' only")
-        if len(resolved_vary) > MAX_CORNER_PARAMETERS:
-            raise ConfigError(
-                f"robust: {len(resolved_vary)} varied parameters make "
-                f"{2 ** len(resolved_vary)} corners; use method = 'lhs' with samples = N"
-            )
-
-    if "disturbances" in table:
-        variants = table["disturbances"]
-        if not isinstance(variants, list) or not variants:
-            raise ConfigError("[robust] disturbances must be a non-empty list of tables")
-        specs = []
-        for i, variant in enumerate(variants):
-            if not isinstance(variant, dict):
-                raise ConfigError(f"robust.disturbances[{i}] must be a table")
-            spec = _parse_signal(variant, f"robust.disturbances[{i}]", DISTURBANCE_FIELDS, "none")
-            _check_pulse_width(spec, simulation.dt)
-            specs.append(spec.to_dict())
-        out["disturbances"] = specs
-    elif not resolved_vary:
-        raise ConfigError(
-            "[robust] needs parameters to vary (vary = { m = 0.1 }) or a list of disturbances"
-        )
-
-    out["aggregate"] = _choice(table.get("aggregate", "worst"), AGGREGATES, "robust aggregate")
-    if out["aggregate"] == "cvar":
-        level = _number(table.get("cvar_level", 0.9), "robust.cvar_level")
-        if not 0.0 < level < 1.0:
-            raise ConfigError(f"robust.cvar_level must be in (0, 1), got {level}")
-        out["cvar_level"] = level
-    elif "cvar_level" in table:
-        raise ConfigError("robust.cvar_level is a setting of aggregate 'cvar' only")
-    return out
-
-
-class MismatchedPlant(AbstractPlant):
-    """The true plant under a controller whose model keeps fixed parameters.
-
-    Every method is the wrapped plant's; only :meth:`model_params` ignores the true
-    parameters and returns ``model`` (already passed through the plant's own
-    ``model_params``).
-
-    Parameters
-    ----------
-    plant : AbstractPlant
-    model : NamedTuple
-        The parameters the controller's internal model uses.
-    """
-
-    plant: AbstractPlant
-    model: NamedTuple
-
-    @property
-    def name(self):
-        return self.plant.name
-
-    @property
-    def state_names(self):
-        return self.plant.state_names
-
-    @property
-    def relative_degree(self):
-        return self.plant.relative_degree
-
-    @property
-    def input_sign(self):
-        return self.plant.input_sign
-
-    def model_params(self, params):
-        return self.model
-
-    def observed_state(self, x, params, model):
-        return self.plant.observed_state(x, params, model)
-
-    def default_params(self):
-        return self.plant.default_params()
-
-    def default_x0(self):
-        return self.plant.default_x0()
-
-    def dynamics(self, t, x, u, params, d=0.0):
-        return self.plant.dynamics(t, x, u, params, d)
-
-    def output(self, x, params):
-        return self.plant.output(x, params)
-
-    def output_rate(self, x, params):
-        return self.plant.output_rate(x, params)
-
-    def affine_terms(self, x, params):
-        return self.plant.affine_terms(x, params)
-
-    def invert(self, x, target, params):
-        return self.plant.invert(x, target, params)
-
-    def regularised_gain(self, G, params):
-        return self.plant.regularised_gain(G, params)
-
-    def singularity_threshold(self, params):
-        return self.plant.singularity_threshold(params)
-
-    def to_state(self, x_display, params):
-        return self.plant.to_state(x_display, params)
-
-    def to_display(self, x, params):
-        return self.plant.to_display(x, params)
-
-    def input_bounds(self, params):
-        return self.plant.input_bounds(params)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -343,17 +153,8 @@ def grid_costs(scenario, names=None, *, devices: int = 1):
     names = tuple(names if names is not None else tuning.names)
     objective, weights = tuning.objective, dict(tuning.weights)
     fixed = dict(scenario.controller.gains)
-    system, nominal, x0, config = scenario.build()
-    system = eqx.tree_at(
-        lambda s: s.plant,
-        system,
-        MismatchedPlant(system.plant, system.plant.model_params(nominal)),
-    )
-    data = scenario.to_dict()
-    built = [
-        scenario_from_dict({**data, "disturbance": spec}).build()[0].disturbance
-        for spec in grid.disturbances
-    ]
+    system, _, x0, config = scenario.build(nominal_model=True)
+    built = [build_disturbance(spec) for spec in grid.disturbances]
 
     def cost(vector, params, disturbance):
         gains = gains_from_vector(vector, names, fixed)

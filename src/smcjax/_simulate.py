@@ -25,16 +25,14 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._closed_loop import ClosedLoop
-from ._errors import ConfigError
 from ._metrics import MetricContext, StepRecord, finalize_metrics, init_metrics, update_metrics
-from ._solvers import DIFFRAX_SOLVERS, check_solver, rk4_step
-
-MODES = ("continuous", "sampled")
-MAX_STEPS = 10_000_000
+from ._schema import MAX_STEPS as MAX_STEPS
+from ._schema import MODES as MODES
+from ._schema import check_time_grid
+from ._solvers import DIFFRAX_SOLVERS, rk4_step
 
 
 class SimulationConfig(eqx.Module):
@@ -75,36 +73,7 @@ class SimulationConfig(eqx.Module):
     atol: float = eqx.field(static=True, default=1e-12)
 
     def __check_init__(self):
-        if not (np.isfinite(self.t1) and self.t1 > 0):
-            raise ConfigError(f"t1 must be a positive number of seconds, got {self.t1}")
-        if not (np.isfinite(self.dt) and self.dt > 0):
-            raise ConfigError(f"dt must be a positive number of seconds, got {self.dt}")
-        if self.dt > self.t1:
-            raise ConfigError(f"dt ({self.dt}) must not exceed t1 ({self.t1})")
-        if self.t1 / self.dt > MAX_STEPS:
-            raise ConfigError(
-                f"t1/dt = {self.t1 / self.dt:.4g} steps is more than {MAX_STEPS:,}; "
-                "raise dt or shorten t1"
-            )
-        if abs(self.num_steps * self.dt - self.t1) > 1e-9 * self.t1:
-            raise ConfigError(f"t1 ({self.t1}) must be a whole multiple of dt ({self.dt})")
-        check_solver(self.solver)
-        if self.mode not in MODES:
-            raise ConfigError(f"unknown mode {self.mode!r}; valid: {', '.join(MODES)}")
-        if self.mode == "sampled":
-            if self.sample_time is None or not self.sample_time > 0:
-                raise ConfigError("mode 'sampled' needs a positive sample_time")
-            ratio = self.sample_time / self.dt
-            if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
-                raise ConfigError(
-                    f"sample_time ({self.sample_time}) must be a whole multiple of dt ({self.dt})"
-                )
-            if self.num_steps % self.substeps:
-                raise ConfigError(
-                    f"t1 ({self.t1}) must be a whole multiple of sample_time ({self.sample_time})"
-                )
-            if self.solver == "adaptive":
-                raise ConfigError("solver 'adaptive' runs in mode 'continuous' only")
+        check_time_grid(self.t1, self.dt, self.mode, self.sample_time, self.solver)
 
     @property
     def num_steps(self) -> int:
@@ -347,7 +316,7 @@ def rollout(
         The controller's gains (``system.controller.gain_names``).
     params : NamedTuple
         The true plant's parameters (the controller's model is
-        ``system.plant.model_params(params)``).
+        ``system.model_params(params)``).
     x0 : array
         Initial plant state in display coordinates. The integral starts at 0.
     config : SimulationConfig

@@ -25,12 +25,13 @@ import numpy as np
 from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._cost import make_cost
 from ._errors import ConfigError
+from ._schema import GAINS_SCHEMA as GAINS_SCHEMA
+from ._schema import gains_document
 from ._sharding import shard_batch
 from ._version import __version__
 from .optim import MPSO, PSO, Bounds, state_from_dict, state_to_dict
 
 ALGORITHMS = ("mpso", "pso")
-GAINS_SCHEMA = "smcjax.gains/1"
 
 
 @dataclasses.dataclass
@@ -65,23 +66,21 @@ class TuneResult:
 
     def to_json(self) -> dict:
         """The GAINS.json document (schema ``smcjax.gains/1``)."""
-        return {
-            "schema": GAINS_SCHEMA,
-            "smcjax_version": __version__,
-            "scenario": self.scenario.replace(gains=self.gains).to_dict(),
-            "controller": self.scenario.controller.name,
-            "gains": dict(self.gains),
-            "tuned": list(self.names),
-            "cost": self.cost,
-            "objective": self.scenario.tuning.objective,
-            "history": list(self.history),
-            "algorithm": self.algorithm,
-            "seed": self.seed,
-            "particles": self.particles,
-            "subswarms": self.subswarms,
-            "iterations": self.iterations,
-            "timing": dict(self.timing),
-        }
+        return gains_document(
+            self.scenario,
+            self.gains,
+            smcjax_version=__version__,
+            tuned=list(self.names),
+            cost=self.cost,
+            objective=self.scenario.tuning.objective,
+            history=list(self.history),
+            algorithm=self.algorithm,
+            seed=self.seed,
+            particles=self.particles,
+            subswarms=self.subswarms,
+            iterations=self.iterations,
+            timing=dict(self.timing),
+        )
 
 
 def make_optimizer(algorithm, bounds, particles, subswarms, iterations, random_factors=True):

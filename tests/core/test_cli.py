@@ -155,7 +155,7 @@ RUNS = {
             "GAINS.json": {
                 "schema": GAINS_SCHEMA,
                 "controller": "pid_smc",
-                "gains": {"Kp": 20.0, "k": 5.0},
+                "gains": {"Kp": 20.0, "Ki": 8.0, "Kd": 0.8, "k": 5.0, "ksc": 1.5},
             }
         },
         ["--out", "tuned.csv", "--gains", "GAINS.json", "--json"],

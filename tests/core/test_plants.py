@@ -308,7 +308,12 @@ class ConstantInflow(AbstractController):
 
     name = "constant_inflow"
     gain_names = ("u0",)
+    positive_gains = ()
     relative_degrees = (1, 2)
+    default_gains = {}
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
 
     def surface(self, sig, integral, gains):
         return sig.e

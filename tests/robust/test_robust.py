@@ -18,14 +18,12 @@ import pytest
 import smcjax as sj
 from smcjax._cost import make_cost
 from smcjax._robust import (
-    MismatchedPlant,
     aggregate_costs,
     grid_costs,
     robust_cost,
     robust_grid,
 )
 from smcjax._tune import tune
-from smcjax.plants.base import AbstractPlant
 
 # The 1-SMC on Van der Pol: a model-based law (so a parameter mismatch shows) that compiles fast.
 VDP = {
@@ -167,15 +165,6 @@ def test_aggregates():
     diverged = costs.at[0, 0].set(jnp.inf)
     for how in ("mean", "worst", "cvar"):
         assert float(aggregate_costs(diverged, how, 0.9)) == np.inf
-
-
-def test_the_mismatched_plant_forwards_the_whole_plant_interface():
-    """A method added to AbstractPlant must be forwarded too, or the wrapper would silently
-    run the base class's default instead of the wrapped plant's own."""
-    interface = {
-        name for name in vars(AbstractPlant) if not name.startswith("_") and name != "model_params"
-    }
-    assert interface <= set(vars(MismatchedPlant))
 
 
 def test_grid_costs_are_the_scenarios_costs_under_a_nominal_model():

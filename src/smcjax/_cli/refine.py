@@ -43,13 +43,13 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from .._errors import ConfigError
     from .._refine import refine, surrogate_scenario
+    from .._registry import cut
     from .._robust import format_robust_report, robust_cost, robust_report
-    from .._scenario import scenario_from_dict
+    from .._schema import read_gains_document, scenario_from_gains_document
     from .._sharding import device_mesh
     from ._output import dump_json
-    from .simulate import load_gains_file
 
-    document = load_gains_file(args.gains)
+    document = read_gains_document(args.gains)
     if args.devices > 1 and not args.robust:
         raise ConfigError(
             "--devices shards the --robust grid; a nominal refinement has one rollout per "
@@ -58,9 +58,7 @@ def run(args: argparse.Namespace) -> int:
     device_mesh(args.devices)
     cost_fn = surrogate_fn = None
     if args.robust:
-        if not isinstance(document.get("scenario"), dict):
-            raise ConfigError(f"gains file {args.gains!r} has no 'scenario' to refine on")
-        scenario = scenario_from_dict(document["scenario"]).replace(gains=document["gains"])
+        scenario, _ = scenario_from_gains_document(document, cut(str(args.gains)))
         cost_fn = robust_cost(scenario, devices=args.devices)
         smooth = surrogate_scenario(scenario)
         if smooth is not None:
@@ -74,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         gradient=args.gradient,
         cost_fn=cost_fn,
         surrogate_fn=surrogate_fn,
+        source=args.gains,
     )
     if surrogate_fn is not None:  # the robust cost of the tanh stand-in, not a user's own
         result = dataclasses.replace(

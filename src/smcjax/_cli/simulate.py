@@ -2,10 +2,11 @@
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 from .._errors import ConfigError
+from .._registry import cut
+from .._schema import document_gains, load_scenario, read_gains_document
 
 
 def register(sub) -> None:
@@ -24,52 +25,12 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def load_gains_file(path) -> dict:
-    """The ``gains`` of a GAINS.json file (schema smcjax.gains/1), validated for finiteness."""
-    try:
-        data = json.loads(Path(path).read_text())
-    except OSError as err:
-        raise ConfigError(f"cannot read gains file {str(path)!r}: {err.strerror}") from None
-    except json.JSONDecodeError as err:
-        raise ConfigError(f"gains file {str(path)!r} is not valid JSON: {err.msg}") from None
-    if not isinstance(data, dict) or data.get("schema") != "smcjax.gains/1":
-        found = data.get("schema") if isinstance(data, dict) else None
-        raise ConfigError(
-            f"gains file {str(path)!r} has schema {found!r}; expected 'smcjax.gains/1'"
-        )
-    gains = data.get("gains")
-    if not isinstance(gains, dict) or not gains:
-        raise ConfigError(f"gains file {str(path)!r} has no 'gains' table")
-    for name, value in gains.items():
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-        ):
-            raise ConfigError(
-                f"gain {name} in {str(path)!r} must be a finite number, got {value!r}"
-            )
-    return data
-
-
 def run(args: argparse.Namespace) -> int:
-    from .._scenario import load_scenario
-
     scenario = load_scenario(args.scenario)
     if args.gains:
-        data = load_gains_file(args.gains)
-        if data.get("controller", scenario.controller.name) != scenario.controller.name:
-            raise ConfigError(
-                f"gains file is for controller {data.get('controller')!r}, the scenario uses "
-                f"{scenario.controller.name!r}"
-            )
-        unknown = sorted(set(data["gains"]) - set(scenario.controller.gains))
-        if unknown:
-            raise ConfigError(
-                f"gains file has gain {', '.join(map(repr, unknown))} that controller "
-                f"{scenario.controller.name!r} does not have"
-            )
-        scenario = scenario.replace(gains=data["gains"])
+        document = read_gains_document(args.gains)
+        gains = document_gains(document, scenario.controller.info, cut(str(args.gains)))
+        scenario = scenario.replace(gains=gains)
     if args.mode:
         scenario = scenario.replace(mode=args.mode)
     if scenario.simulation.mode == "sampled" and scenario.simulation.sample_time is None:

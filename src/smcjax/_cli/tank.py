@@ -421,7 +421,8 @@ def run_command(args: argparse.Namespace) -> int:
     law = PiSmcLaw(
         config.gains,
         config.settings,
-        plant,
+        config.model,
+        output_limits=config.output_limits,
         sample_time=period,
         model_level_floor=args.model_floor,
     )

@@ -92,7 +92,7 @@ def run(ctx: Context) -> Section:
         "-m l cos(theta)/D, which is zero at theta = +-pi/2; every swing-up from hanging "
         "passes there. Measured: 'crosses G = 0' (G changes sign along the trajectory, or a "
         "grid point has |G| < g_min), the number of 1 ms grid points with |G| < g_min = "
-        f"{float(swing_loops['smc'].system.plant.model.g_min):g}, the smallest |G| met, and "
+        f"{float(swing_loops['smc'].system.model.g_min):g}, the smallest |G| met, and "
         "whether u was at its limit at those points (the law demanding more than the actuator "
         "gives). The thesis's 'yes/no' is what its SimMechanics runs showed; a 'no' cannot "
         "mean that the trajectory avoided theta = pi/2.",

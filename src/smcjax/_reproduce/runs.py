@@ -2,10 +2,10 @@
 
 Three choices keep ``smcjax reproduce`` honest and fast:
 
-- **The controller's model stays nominal.** :func:`closed_loop` wraps the plant in a
-  :class:`smcjax._robust.MismatchedPlant` whose ``model_params`` ignore the true parameters,
-  so a +-10 % variation of the true plant is a model mismatch the law must reject (the laws
-  are model-based: a controller that knew the varied parameters would follow its reaching law
+- **The controller's model stays nominal.** :func:`closed_loop` fixes the loop's
+  ``ClosedLoop.model`` at the nominal parameters, whatever the true ones, so a +-10 %
+  variation of the true plant is a model mismatch the law must reject (the laws are
+  model-based: a controller that knew the varied parameters would follow its reaching law
   exactly whatever they are).
 - **Numbers are traced, not compiled in.** :func:`closed_loop` turns every float setting of
   the system (actuator limit, disturbance size, boundary layer, ...) into an array, so runs
@@ -28,7 +28,6 @@ import numpy as np
 
 from .._cost import objective_value
 from .._errors import ConfigError
-from .._robust import MismatchedPlant
 from .._scenario import load_scenario, scenario_from_dict
 from .._simulate import rollout
 from .._tune import make_optimizer, search_bounds
@@ -138,9 +137,7 @@ def _as_array(value):
 def closed_loop(scenario):
     """``(system, nominal_params, x0, config)``: the scenario's closed loop, model pinned to
     the nominal parameters, every float setting an array (traced, not compiled in)."""
-    system, params, x0, config = scenario.build()
-    model = system.plant.model_params(params)
-    system = eqx.tree_at(lambda s: s.plant, system, MismatchedPlant(system.plant, model))
+    system, params, x0, config = scenario.build(nominal_model=True)
     return jax.tree.map(_as_array, system), params, x0, config
 
 

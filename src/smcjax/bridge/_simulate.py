@@ -71,7 +71,15 @@ def simulate_sampled(
     dt = sim.dt
     m = sim.substeps
     rows = round(t_end / dt) + 1
-    law = PiSmcLaw(config.gains, config.settings, plant, sample_time=sim.sample_time)
+    # The law computes with its model (nominal parameters) and is limited by the true tank's
+    # inflow range, as the core's closed loop is; ``plant`` is the simulated tank.
+    law = PiSmcLaw(
+        config.gains,
+        config.settings,
+        config.model,
+        sample_time=sim.sample_time,
+        output_limits=config.output_limits,
+    )
 
     t = np.arange(rows, dtype=np.float64) * dt
     h = np.empty(rows)

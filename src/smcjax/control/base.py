@@ -13,7 +13,6 @@ closed-loop surface therefore follows the reaching law to solver accuracy.
 """
 
 import abc
-from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -52,17 +51,26 @@ class AbstractController(eqx.Module):
         Plant relative degrees the law is defined for.
     default_gains : dict
         The thesis's values where it gives them.
+
+    Fields (declared by each concrete law)
+    --------------------------------------
+    alpha : float
+        Exponent of the power-rate term of (3.16), in [0, 2] (0.5).
+    switching : str
+        ``sign``, ``sat`` or ``tanh`` (static; ``sat``).
+    boundary : float
+        Boundary-layer width phi (0.05).
     """
 
-    name: ClassVar[str]
-    gain_names: ClassVar[tuple[str, ...]]
-    positive_gains: ClassVar[tuple[str, ...]] = ()
-    relative_degrees: ClassVar[tuple[int, ...]] = (2,)
-    default_gains: ClassVar[dict[str, float]] = {}
+    name: eqx.AbstractClassVar[str]
+    gain_names: eqx.AbstractClassVar[tuple[str, ...]]
+    positive_gains: eqx.AbstractClassVar[tuple[str, ...]]
+    relative_degrees: eqx.AbstractClassVar[tuple[int, ...]]
+    default_gains: eqx.AbstractClassVar[dict[str, float]]
 
-    alpha: float = 0.5
-    switching: str = eqx.field(static=True, default="sat")
-    boundary: float = 0.05
+    alpha: eqx.AbstractVar[float]
+    switching: eqx.AbstractVar[str]
+    boundary: eqx.AbstractVar[float]
 
     def sw(self, s):
         return switching_function(self.switching)(s, self.boundary)

@@ -1,16 +1,21 @@
 """The open loop: u = 0."""
 
+import equinox as eqx
 import jax.numpy as jnp
 
+from .._registry import CONTROLLERS
 from .base import AbstractController, error_signals
 
 
 class NoControl(AbstractController):
     """u = 0. The reported s is the error e."""
 
-    name = "none"
-    gain_names = ()
-    relative_degrees = (1, 2)
+    name, gain_names, positive_gains, relative_degrees, default_gains = CONTROLLERS[
+        "none"
+    ].class_attributes()
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
 
     def surface(self, sig, integral, gains):
         return sig.e

@@ -1,5 +1,8 @@
 """Chapter 4's second-order SMC on a PI surface (4.1)-(4.6), (4.12)."""
 
+import equinox as eqx
+
+from .._registry import CONTROLLERS
 from ..sliding import pi_surface, second_order
 from .base import AbstractController, error_signals
 
@@ -35,10 +38,12 @@ class PI2SMC(AbstractController):
     K2 = 95, eta = 5 are read as k1, k2 and eps1 = eps2 = eta.
     """
 
-    name = "pi_2smc"
-    gain_names = ("Kp", "Ki", "k1", "k2", "eps1", "eps2")
-    positive_gains = ("Kp",)
-    default_gains = {"Kp": 2.0, "Ki": 125.0, "k1": 125.0, "k2": 95.0, "eps1": 5.0, "eps2": 5.0}
+    name, gain_names, positive_gains, relative_degrees, default_gains = CONTROLLERS[
+        "pi_2smc"
+    ].class_attributes()
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
 
     def surface(self, sig, integral, gains):
         return pi_surface(sig.e, integral, gains["Kp"], gains["Ki"])

@@ -1,5 +1,8 @@
 """Chapter 4's PI-2SMC with a PD-surface SMC "connected as negative feedback"."""
 
+import equinox as eqx
+
+from .._registry import CONTROLLERS
 from ..sliding import first_order_pd, pd_surface, pi_surface
 from .base import AbstractController, error_signals
 from .pi_2smc import pi_2smc_target
@@ -20,18 +23,12 @@ class PI2SMCWithPD(AbstractController):
     e'' = (1 - blend) e''_pi + blend e''_pd exactly. The reported s is the PI surface.
     """
 
-    name = "pi_2smc_pd"
-    gain_names = ("Kp", "Ki", "k1", "k2", "eps1", "eps2", "c")
-    positive_gains = ("Kp",)
-    default_gains = {
-        "Kp": 2.0,
-        "Ki": 125.0,
-        "k1": 125.0,
-        "k2": 95.0,
-        "eps1": 5.0,
-        "eps2": 5.0,
-        "c": 25.0,
-    }
+    name, gain_names, positive_gains, relative_degrees, default_gains = CONTROLLERS[
+        "pi_2smc_pd"
+    ].class_attributes()
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
     blend: float = 0.5
 
     def surface(self, sig, integral, gains):

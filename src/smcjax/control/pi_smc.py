@@ -1,5 +1,8 @@
 """The tank's law (5.8)-(5.9): a PI surface with the power-rate exponential reaching law."""
 
+import equinox as eqx
+
+from .._registry import CONTROLLERS
 from ..sliding import pi_surface, power_rate_exponential
 from .base import AbstractController, error_signals
 
@@ -16,11 +19,12 @@ class PISMC(AbstractController):
     inside s (THESIS-NOTES 4). The thesis's Kd = 0.8 for the tank therefore has no role.
     """
 
-    name = "pi_smc"
-    gain_names = ("Kp", "Ki", "k", "ksc")
-    positive_gains = ("Kp",)
-    relative_degrees = (1,)
-    default_gains = {"Kp": 105.0, "Ki": 4.2, "k": 35.0, "ksc": 1.5}
+    name, gain_names, positive_gains, relative_degrees, default_gains = CONTROLLERS[
+        "pi_smc"
+    ].class_attributes()
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
 
     def surface(self, sig, integral, gains):
         return pi_surface(sig.e, integral, gains["Kp"], gains["Ki"])

@@ -1,5 +1,8 @@
 """The PID baseline of Figures 3.2-3.4."""
 
+import equinox as eqx
+
+from .._registry import CONTROLLERS
 from .base import AbstractController, error_signals
 
 
@@ -13,10 +16,12 @@ class PID(AbstractController):
     function, so Kd must be 0 there. The reported s is the PID sum itself.
     """
 
-    name = "pid"
-    gain_names = ("Kp", "Ki", "Kd")
-    relative_degrees = (1, 2)
-    default_gains = {"Kp": 105.0, "Ki": 4.0, "Kd": 0.8}
+    name, gain_names, positive_gains, relative_degrees, default_gains = CONTROLLERS[
+        "pid"
+    ].class_attributes()
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
 
     def surface(self, sig, integral, gains):
         total = gains["Kp"] * sig.e + gains["Ki"] * integral

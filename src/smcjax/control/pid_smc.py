@@ -1,5 +1,8 @@
 """The thesis's proposed PID-SMC with the power-rate exponential reaching law (3.19)."""
 
+import equinox as eqx
+
+from .._registry import CONTROLLERS
 from ..sliding import pid_surface, power_rate_exponential
 from .base import AbstractController, error_signals
 
@@ -14,10 +17,12 @@ class PIDSMC(AbstractController):
     without the leading minus printed in (3.19), (3.32), (3.33) (THESIS-NOTES 1).
     """
 
-    name = "pid_smc"
-    gain_names = ("Kp", "Ki", "Kd", "k", "ksc")
-    positive_gains = ("Kd",)
-    default_gains = {"Kp": 105.0, "Ki": 4.0, "Kd": 0.8, "k": 35.0, "ksc": 1.5}
+    name, gain_names, positive_gains, relative_degrees, default_gains = CONTROLLERS[
+        "pid_smc"
+    ].class_attributes()
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
 
     def surface(self, sig, integral, gains):
         return pid_surface(sig.e, sig.de, integral, gains["Kp"], gains["Ki"], gains["Kd"])

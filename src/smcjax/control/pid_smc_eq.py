@@ -1,5 +1,8 @@
 """PID-surface SMC by equivalent control plus a switching term (3.14, 3.31)."""
 
+import equinox as eqx
+
+from .._registry import CONTROLLERS
 from ..sliding import constant_rate, pid_surface
 from .base import AbstractController, error_signals
 
@@ -13,10 +16,12 @@ class PIDSMCEquivalent(AbstractController):
     that contradicts its own (3.13) (THESIS-NOTES 1); (3.31) uses eps = 1.
     """
 
-    name = "pid_smc_eq"
-    gain_names = ("Kp", "Ki", "Kd", "eps")
-    positive_gains = ("Kd",)
-    default_gains = {"Kp": 105.0, "Ki": 4.0, "Kd": 0.8, "eps": 1.0}
+    name, gain_names, positive_gains, relative_degrees, default_gains = CONTROLLERS[
+        "pid_smc_eq"
+    ].class_attributes()
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
 
     def surface(self, sig, integral, gains):
         return pid_surface(sig.e, sig.de, integral, gains["Kp"], gains["Ki"], gains["Kd"])

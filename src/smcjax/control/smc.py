@@ -1,5 +1,8 @@
 """The classical first-order SMC ("1-SMC"): linear surface, exponential reaching law."""
 
+import equinox as eqx
+
+from .._registry import CONTROLLERS
 from ..sliding import exponential, linear_surface
 from .base import AbstractController, error_signals
 
@@ -11,10 +14,12 @@ class SMC(AbstractController):
     y''* = y_d'' + lam e' + k s + eps sw(s).
     """
 
-    name = "smc"
-    gain_names = ("lam", "k", "eps")
-    positive_gains = ("lam",)
-    default_gains = {"lam": 10.0, "k": 35.0, "eps": 1.5}
+    name, gain_names, positive_gains, relative_degrees, default_gains = CONTROLLERS[
+        "smc"
+    ].class_attributes()
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
 
     def surface(self, sig, integral, gains):
         return linear_surface(sig.e, sig.de, gains["lam"])

@@ -1,4 +1,8 @@
-"""Plants: pure-JAX, control-affine models x' = f(x, p) + g(x, p) u + disturbance."""
+"""Plants: pure-JAX, control-affine models x' = f(x, p) + g(x, p) u + disturbance.
+
+:class:`AbstractPlant` is the stable contract of a plant; :class:`ControlAffine` builds one
+from its ``(F, G)`` (docs/extending.md).
+"""
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
 from .base import AbstractPlant as AbstractPlant
@@ -6,6 +10,7 @@ from .cart_pole import CartPole as CartPole
 from .cart_pole import CartPoleParams as CartPoleParams
 from .conical_tank import ConicalTank as ConicalTank
 from .conical_tank import ConicalTankParams as ConicalTankParams
+from .control_affine import ControlAffine as ControlAffine
 from .inverted_pendulum import InvertedPendulum as InvertedPendulum
 from .inverted_pendulum import PendulumParams as PendulumParams
 from .van_der_pol import VanDerPol as VanDerPol

@@ -15,7 +15,7 @@ G vanishes.
 """
 
 import abc
-from typing import ClassVar, NamedTuple
+from typing import NamedTuple
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -23,10 +23,14 @@ from jaxtyping import Array, Float
 
 
 class AbstractPlant(eqx.Module):
-    """Abstract control-affine plant.
+    """Abstract control-affine plant: the stable contract of a user's own plant.
 
-    Class attributes
-    ----------------
+    A subclass declares the four attributes below (as class attributes, or as static fields
+    when they vary per instance, as :class:`smcjax.plants.ControlAffine`'s do) and implements
+    the abstract methods (docs/extending.md). The other methods have documented defaults.
+
+    Attributes
+    ----------
     name : str
         The scenario name of the plant.
     state_names : tuple of str
@@ -37,10 +41,10 @@ class AbstractPlant(eqx.Module):
         Sign of G near the operating point; the PID baseline multiplies its output by it.
     """
 
-    name: ClassVar[str]
-    state_names: ClassVar[tuple[str, ...]]
-    relative_degree: ClassVar[int]
-    input_sign: ClassVar[float] = 1.0
+    name: eqx.AbstractVar[str]
+    state_names: eqx.AbstractVar[tuple[str, ...]]
+    relative_degree: eqx.AbstractVar[int]
+    input_sign: eqx.AbstractVar[float]
 
     @abc.abstractmethod
     def default_params(self) -> NamedTuple:
@@ -66,26 +70,30 @@ class AbstractPlant(eqx.Module):
     def affine_terms(self, x, params) -> tuple[Array, Array]:
         """``(F, G)`` with y^(r) = F + G u (no disturbance)."""
 
+    @abc.abstractmethod
+    def gain_floor(self, params) -> Float[Array, ""]:
+        """g_min: |G| below it is regularised by the law and counted as near-singular
+        (0 for a plant whose G never vanishes)."""
+
     def invert(self, x, target, params) -> Float[Array, ""]:
         """The input u that makes y^(r) equal ``target`` under the model ``params``.
 
-        Where |G| falls below the plant's ``g_min`` the division uses ``g_min`` with G's sign,
-        so the law stays bounded (and the step is counted as near-singular by the metrics).
+        Where |G| falls below the plant's :meth:`gain_floor` g_min the division uses g_min
+        with G's sign, so the law stays bounded (and the step is counted as near-singular by
+        the metrics).
         """
         F, G = self.affine_terms(x, params)
         return (target - F) / self.regularised_gain(G, params)
 
     def regularised_gain(self, G, params):
-        if not hasattr(params, "g_min"):
-            # A plant whose G never vanishes (Van der Pol) needs no regularisation.
-            return G
-        g_min = params.g_min
+        """G, with |G| < g_min replaced by g_min with G's sign (unchanged when g_min = 0)."""
+        g_min = self.gain_floor(params)
         small = jnp.abs(G) < g_min
         return jnp.where(small, jnp.where(G >= 0, g_min, -g_min), G)
 
     def singularity_threshold(self, params) -> Float[Array, ""]:
-        """|G| below this counts as a near-singular step."""
-        return jnp.asarray(getattr(params, "g_min", 0.0), dtype=float)
+        """|G| below this counts as a near-singular step: the gain floor g_min."""
+        return jnp.asarray(self.gain_floor(params), dtype=float)
 
     def model_params(self, params):
         """The parameters the controller's internal model uses (default: the true ones)."""

@@ -1,36 +1,12 @@
 """The full 4-state cart-pole: smcjax's stand-in for the thesis's SimMechanics model."""
 
-from typing import NamedTuple
-
 import equinox as eqx
 import jax.numpy as jnp
 
+from .._parameters import CartPoleParams as CartPoleParams
+from .._registry import PLANTS
 from ._cart_pole_equations import accelerations, theta_affine_terms
 from .base import AbstractPlant
-
-
-class CartPoleParams(NamedTuple):
-    """Table 2.1 plus the optional DC-motor actuator (2.46). SI units.
-
-    The motor constants are public values for a Quanser IP02 cart (THESIS-NOTES 9); the thesis
-    gives none. With ``CartPole(motor=True)`` the input u is the motor voltage V_m [V] and the
-    cart force is F = alpha (V_m - Km Kg x' / r_m), alpha = eta_g Kg eta_m Kt / (R_m r_m).
-    """
-
-    M: float = 1.0
-    m: float = 0.1
-    I: float = 0.006
-    l: float = 0.3
-    g: float = 9.8
-    b: float = 0.0
-    g_min: float = 0.05
-    Kt: float = 0.00767
-    Km: float = 0.00767
-    Kg: float = 3.71
-    r_m: float = 6.35e-3
-    R_m: float = 2.6
-    eta_g: float = 1.0
-    eta_m: float = 1.0
 
 
 class CartPole(AbstractPlant):
@@ -42,17 +18,14 @@ class CartPole(AbstractPlant):
     horizontal momentum (M+m) v + m l cos(th) omega are conserved. Default x0 = (0, 0, pi/60, 0).
     """
 
-    name = "cart_pole"
-    state_names = ("x", "v", "theta", "omega")
-    relative_degree = 2
-    input_sign = -1.0
+    name, state_names, relative_degree, input_sign = PLANTS["cart_pole"].class_attributes()
     motor: bool = eqx.field(static=True, default=False)
 
     def default_params(self):
         return CartPoleParams()
 
     def default_x0(self):
-        return (0.0, 0.0, float(jnp.pi / 60), 0.0)
+        return PLANTS["cart_pole"].x0
 
     def _force_affine(self, v, params):
         """Cart force = a + b u (u a force, or the motor voltage with ``motor=True``)."""
@@ -73,6 +46,9 @@ class CartPole(AbstractPlant):
 
     def output_rate(self, x, params):
         return x[3]
+
+    def gain_floor(self, params):
+        return params.g_min
 
     def affine_terms(self, x, params):
         F, G = theta_affine_terms(x[1], x[2], x[3], params)

@@ -1,33 +1,11 @@
 """The conical tank of the thesis's chapter 5, (5.1)-(5.7), integrated in its volume."""
 
-from typing import NamedTuple
-
 import jax.numpy as jnp
 
+from .._parameters import ConicalTankParams as ConicalTankParams
+from .._parameters import holdable_level, tank_model_params
+from .._registry import PLANTS
 from .base import AbstractPlant
-
-
-class ConicalTankParams(NamedTuple):
-    """Table 5.1, in cm and s.
-
-    Attributes
-    ----------
-    R : top radius of the cone [cm] (17.5).  H : height [cm] (70).
-    discharge : outflow coefficient k of (5.5), F_out = discharge sqrt(h) [cm^3/s, h in cm]
-        (55; the table's "cm^2/s" is read this way, THESIS-NOTES 11).
-    F_in_max : the largest inflow [cm^3/s] (111.111 = Table 5.1's 400 LPH). The highest level
-        it can hold is (F_in_max/discharge)^2 = 4.08 cm. The rig's pump is rated 1500 LPH
-        (416.667 cm^3/s, up to 57.4 cm); the example scenario uses that value.
-    leak : coefficient of an extra outflow leak sqrt(h) [cm^3/s] (0).
-    leak_start : time the leak opens [s] (0).
-    """
-
-    R: float = 17.5
-    H: float = 70.0
-    discharge: float = 55.0
-    F_in_max: float = 400.0 * 1000.0 / 3600.0
-    leak: float = 0.0
-    leak_start: float = 0.0
 
 
 def _level_from_volume(V, p):
@@ -60,15 +38,13 @@ class ConicalTank(AbstractPlant):
     The inflow u is limited to [0, F_in_max] by the plant itself. Default x0 = (10,) cm.
     """
 
-    name = "conical_tank"
-    state_names = ("h",)
-    relative_degree = 1
+    name, state_names, relative_degree, input_sign = PLANTS["conical_tank"].class_attributes()
 
     def default_params(self):
         return ConicalTankParams()
 
     def default_x0(self):
-        return (10.0,)
+        return PLANTS["conical_tank"].x0
 
     def level(self, V, params):
         return _level_from_volume(V, params)
@@ -85,6 +61,9 @@ class ConicalTank(AbstractPlant):
     def output(self, x, params):
         return _level_from_volume(x[0], params)
 
+    def gain_floor(self, params):
+        return jnp.asarray(0.0)
+
     def affine_terms(self, x, params):
         h = _level_from_volume(x[0], params)
         area = _area(h, params)
@@ -98,12 +77,8 @@ class ConicalTank(AbstractPlant):
         h = _level_from_volume(x[0], params)
         return _area(h, params) * target + params.discharge * _sqrt0(h)
 
-    def singularity_threshold(self, params):
-        return jnp.asarray(0.0)
-
     def model_params(self, params):
-        # The leak is a disturbance the controller does not know about.
-        return params._replace(leak=0.0)
+        return tank_model_params(params)
 
     def observed_state(self, x, params, model):
         # The sensor measures the true level h(V; R, H); the controller's model holds the
@@ -123,4 +98,4 @@ class ConicalTank(AbstractPlant):
 
     def max_holdable_level(self, params) -> float:
         """The highest level the largest inflow can hold: (F_in_max / discharge)^2, <= H."""
-        return float(min(params.H, (params.F_in_max / params.discharge) ** 2))
+        return holdable_level(params, leak=False)

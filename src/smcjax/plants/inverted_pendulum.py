@@ -1,31 +1,11 @@
 """The inverted pendulum: the theta-subsystem of the cart-pole (2.45, corrected)."""
 
-from typing import NamedTuple
-
 import jax.numpy as jnp
 
+from .._parameters import PendulumParams as PendulumParams
+from .._registry import PLANTS
 from ._cart_pole_equations import accelerations, theta_affine_terms
 from .base import AbstractPlant
-
-
-class PendulumParams(NamedTuple):
-    """Table 2.1. SI units.
-
-    Attributes
-    ----------
-    M : cart mass [kg] (1).  m : pendulum mass [kg] (0.1).  I : moment of inertia about the
-    centre of mass [kg m^2] (0.006).  l : distance pivot to centre of mass [m] (0.3).
-    g : gravity [m/s^2] (9.8).  b : cart friction [N s/m] (0; the reduced model assumes 0).
-    g_min : |G| [rad/(s^2 N)] below which the law divides by g_min instead (0.05).
-    """
-
-    M: float = 1.0
-    m: float = 0.1
-    I: float = 0.006
-    l: float = 0.3
-    g: float = 9.8
-    b: float = 0.0
-    g_min: float = 0.05
 
 
 class InvertedPendulum(AbstractPlant):
@@ -40,16 +20,13 @@ class InvertedPendulum(AbstractPlant):
     the stabilisation case (3 degrees from upright).
     """
 
-    name = "inverted_pendulum"
-    state_names = ("theta", "omega")
-    relative_degree = 2
-    input_sign = -1.0
+    name, state_names, relative_degree, input_sign = PLANTS["inverted_pendulum"].class_attributes()
 
     def default_params(self):
         return PendulumParams()
 
     def default_x0(self):
-        return (float(jnp.pi / 60), 0.0)
+        return PLANTS["inverted_pendulum"].x0
 
     def dynamics(self, t, x, u, params, d=0.0):
         theta, omega = x[0], x[1]
@@ -61,6 +38,9 @@ class InvertedPendulum(AbstractPlant):
 
     def output_rate(self, x, params):
         return x[1]
+
+    def gain_floor(self, params):
+        return params.g_min
 
     def affine_terms(self, x, params):
         return theta_affine_terms(0.0, x[0], x[1], params._replace(b=0.0))

@@ -1,18 +1,10 @@
 """The Van der Pol oscillator of the thesis (2.47)."""
 
-from typing import NamedTuple
-
 import jax.numpy as jnp
 
+from .._parameters import VanDerPolParams as VanDerPolParams
+from .._registry import PLANTS
 from .base import AbstractPlant
-
-
-class VanDerPolParams(NamedTuple):
-    """(2.47): x1'' = -a x1 + mu (1 - x1^2) x1' + b u, with a = 2, mu = 3, b = 1 (unitless)."""
-
-    a: float = 2.0
-    mu: float = 3.0
-    b: float = 1.0
 
 
 class VanDerPol(AbstractPlant):
@@ -21,15 +13,13 @@ class VanDerPol(AbstractPlant):
     Default x0 = (pi/60, 0), as in the thesis's Example 2.
     """
 
-    name = "van_der_pol"
-    state_names = ("x1", "x2")
-    relative_degree = 2
+    name, state_names, relative_degree, input_sign = PLANTS["van_der_pol"].class_attributes()
 
     def default_params(self):
         return VanDerPolParams()
 
     def default_x0(self):
-        return (float(jnp.pi / 60), 0.0)
+        return PLANTS["van_der_pol"].x0
 
     def dynamics(self, t, x, u, params, d=0.0):
         F, G = self.affine_terms(x, params)
@@ -40,6 +30,9 @@ class VanDerPol(AbstractPlant):
 
     def output_rate(self, x, params):
         return x[1]
+
+    def gain_floor(self, params):
+        return jnp.asarray(0.0)  # G = b never vanishes
 
     def affine_terms(self, x, params):
         x1, x2 = x[0], x[1]

@@ -1,0 +1,169 @@
+"""A user's plant from its control-affine terms: y^(r) = F(x, p) + G(x, p) u (3.4)."""
+
+import math
+from collections.abc import Callable
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import ConfigError
+from .._registry import call_user_code, cut
+from .base import AbstractPlant
+
+
+class ControlAffine(AbstractPlant):
+    """A plant given by ``affine_terms(x, p) -> (F, G)`` with y^(r) = F + G u (3.4).
+
+    Parameters
+    ----------
+    affine_terms : callable
+        ``(x, p) -> (F, G)``, two scalars, traceable by JAX.
+    name : str
+        The plant's name (scenario files name it ``"module:attribute"``).
+    states : sequence of str
+        Names of the state components (the CSV columns).
+    params : NamedTuple
+        The parameters with their default values; a scenario's ``[plant] params`` overrides
+        its fields, ``[plant] scale`` multiplies them and ``[robust] vary`` varies them.
+    x0 : sequence of float
+        The default initial state.
+    relative_degree : int, optional
+        1 or 2. Default: ``len(states)``, the normal form x = (y, y', ..., y^(r-1)).
+    dynamics : callable, optional
+        ``(t, x, u, p) -> x'`` for a state that is not the normal form. By default the
+        dynamics follow from F and G: x_i' = x_(i+1), x_r' = F + G u. The disturbance d is
+        added to y^(r) = the last component of x' (normal form) or to the component of index
+        ``relative_degree - 1`` of x' (given dynamics, whose y = x[0] and y' = x[1]).
+    g_min : float, optional
+        Enables the singularity regularisation: where |G| < g_min the law divides by g_min
+        with G's sign, and such steps are counted as near-singular.
+
+    Notes
+    -----
+    The output is y = x[0] and, for relative degree 2, y' = x[1]. The input sign (for the
+    PID baseline) is the sign of G at x0 under the default parameters.
+    """
+
+    affine_fn: Callable = eqx.field(static=True)
+    name: str = eqx.field(static=True)
+    state_names: tuple = eqx.field(static=True)
+    defaults: NamedTuple = eqx.field(static=True)
+    initial_state: tuple = eqx.field(static=True)
+    relative_degree: int = eqx.field(static=True)
+    dynamics_fn: Callable | None = eqx.field(static=True)
+    g_min: float = eqx.field(static=True)
+    input_sign: float = eqx.field(static=True)
+
+    def __init__(
+        self,
+        affine_terms: Callable,
+        *,
+        name: str,
+        states,
+        params: NamedTuple,
+        x0,
+        relative_degree: int | None = None,
+        dynamics: Callable | None = None,
+        g_min: float | None = None,
+    ):
+        where = f"plant {cut(repr(name))}"
+        if not callable(affine_terms):
+            raise ConfigError(f"{where}: affine_terms must be a function (x, p) -> (F, G)")
+        if dynamics is not None and not callable(dynamics):
+            raise ConfigError(f"{where}: dynamics must be a function (t, x, u, p) -> x'")
+        states = tuple(states)
+        if not states or not all(isinstance(s, str) for s in states):
+            raise ConfigError(f"{where}: states must be a non-empty sequence of names")
+        if not (isinstance(params, tuple) and hasattr(params, "_fields")):
+            raise ConfigError(f"{where}: params must be a NamedTuple of default values")
+        x0 = tuple(float(v) for v in x0)
+        if len(x0) != len(states):
+            raise ConfigError(f"{where}: x0 has {len(x0)} values for {len(states)} states")
+        degree = len(states) if relative_degree is None else relative_degree
+        if degree not in (1, 2):
+            raise ConfigError(
+                f"{where}: relative degree {degree}; smcjax's laws need 1 or 2 (give "
+                "relative_degree and dynamics for a state beyond the normal form)"
+            )
+        if dynamics is None and degree != len(states):
+            raise ConfigError(
+                f"{where}: {len(states)} states with relative degree {degree} is not the "
+                "normal form (y, y', ...); give dynamics(t, x, u, p)"
+            )
+        if g_min is not None and not (math.isfinite(g_min) and g_min > 0):
+            raise ConfigError(f"{where}: g_min must be a positive number, got {g_min!r}")
+        self.affine_fn = affine_terms
+        self.name = name
+        self.state_names = states
+        self.defaults = params
+        self.initial_state = x0
+        self.relative_degree = degree
+        self.dynamics_fn = dynamics
+        self.g_min = 0.0 if g_min is None else float(g_min)
+        _, G = call_user_code(self.affine_terms, f"{name}: affine_terms", jnp.asarray(x0), params)
+        self.input_sign = -1.0 if float(jnp.ravel(jnp.asarray(G))[0]) < 0 else 1.0
+
+    def default_params(self):
+        return self.defaults
+
+    def default_x0(self):
+        return self.initial_state
+
+    def affine_terms(self, x, params):
+        F, G = self.affine_fn(x, params)
+        return jnp.asarray(F, dtype=float), jnp.asarray(G, dtype=float)
+
+    def dynamics(self, t, x, u, params, d=0.0):
+        r = self.relative_degree
+        if self.dynamics_fn is not None:
+            rate = jnp.asarray(self.dynamics_fn(t, x, u, params), dtype=float)
+            return rate.at[r - 1].add(d)
+        F, G = self.affine_terms(x, params)
+        return jnp.concatenate([x[1:], jnp.stack([F + G * u + d])])
+
+    def output(self, x, params):
+        return x[0]
+
+    def output_rate(self, x, params):
+        return x[1]
+
+    def gain_floor(self, params):
+        return jnp.asarray(self.g_min)
+
+
+def check_plant(plant: AbstractPlant, params, x0, where: str) -> None:
+    """A user plant evaluated once at x0 under its default parameters: ``affine_terms`` gives
+    two finite scalars, ``dynamics`` a finite vector of one entry per state."""
+    n = len(plant.state_names)
+    if len(x0) != n:
+        raise ConfigError(f"{where}: default_x0 has {len(x0)} values for {n} states")
+    if plant.relative_degree not in (1, 2):
+        raise ConfigError(f"{where}: relative degree {plant.relative_degree}; smcjax needs 1 or 2")
+    x = call_user_code(plant.to_state, f"{where}: to_state", jnp.asarray(x0, dtype=float), params)
+    terms = call_user_code(plant.affine_terms, f"{where}: affine_terms", x, params)
+    if not (isinstance(terms, tuple) and len(terms) == 2):
+        raise ConfigError(f"{where}: affine_terms must return (F, G), got {cut(repr(terms))}")
+    for label, value in zip(("F", "G"), terms, strict=True):
+        shape = jnp.shape(value)
+        if shape != ():
+            raise ConfigError(
+                f"{where}: affine_terms must return two scalars; {label} has shape {shape}"
+            )
+        if not np.isfinite(float(value)):
+            raise ConfigError(
+                f"{where}: affine_terms at x0 = {tuple(x0)} gives {label} = {float(value)}, "
+                "not finite"
+            )
+    rate = call_user_code(
+        jax.jit(lambda x, u, p: plant.dynamics(0.0, x, u, p)), f"{where}: dynamics", x, 0.0, params
+    )
+    if jnp.shape(rate) != (n,):
+        raise ConfigError(
+            f"{where}: dynamics must return one rate per state, shape ({n},); got "
+            f"{jnp.shape(rate)}"
+        )
+    if not np.all(np.isfinite(np.asarray(rate))):
+        raise ConfigError(f"{where}: dynamics at x0 = {tuple(x0)} is not finite")

@@ -1,0 +1,170 @@
+"""A user's own plant: ``ControlAffine`` in a module beside its scenario (examples/dc_motor.py).
+
+It simulates, tunes and refines from the command line; its trace matches an independent
+derivation of the same closed loop (SciPy's solve_ivp of the hand-written SMC law); bad
+modules and plants are refused in one line naming ``module:attribute``, and an exception in
+the user's own code is shown with the user's frames only.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import smcjax as sj
+from smcjax._registry import load_attribute, plant_info
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLE = ROOT / "examples" / "dc_motor_position.toml"
+
+
+def smcjax(*args, cwd):
+    return subprocess.run(
+        [sys.executable, "-m", "smcjax", *map(str, args)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT / "src"), "JAX_PLATFORMS": "cpu"},
+        timeout=600,
+    )
+
+
+@pytest.fixture()
+def folder(tmp_path):
+    """The example's scenario and module, copied to a folder of their own."""
+    for name in ("dc_motor_position.toml", "dc_motor.py"):
+        shutil.copy(ROOT / "examples" / name, tmp_path / name)
+    return tmp_path
+
+
+@pytest.mark.slow
+def test_the_user_plant_simulates_tunes_and_refines_from_the_cli(folder):
+    """Run from another folder, so the module is found beside the scenario, not on the path."""
+    elsewhere = folder / "run"
+    elsewhere.mkdir()
+    scenario = folder / "dc_motor_position.toml"
+    done = smcjax("simulate", scenario, "--out", "trace.csv", "--json", cwd=elsewhere)
+    assert done.returncode == 0, done.stderr
+    with open(elsewhere / "trace.csv") as handle:
+        assert next(csv.reader(handle))[:3] == ["t", "theta", "omega"]
+    assert json.loads(done.stdout)["diverged"] is False
+
+    gains = folder / "GAINS.json"
+    done = smcjax(
+        "tune", scenario, "--particles", 4, "--subswarms", 1, "--iterations", 2,
+        "--out", gains, "--quiet", cwd=elsewhere,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    document = json.loads(gains.read_text())
+    assert document["scenario"]["plant"]["name"] == "dc_motor:plant"
+    assert set(document["gains"]) == {"lam", "k", "eps"}
+
+    done = smcjax("refine", gains, "--steps", 2, "--out", folder / "REFINED.json", cwd=elsewhere)
+    assert done.returncode == 0, done.stderr
+    refined = json.loads((folder / "REFINED.json").read_text())
+    assert refined["refinement"]["final_cost"] <= refined["refinement"]["start_cost"]
+
+
+def test_the_trace_matches_an_independent_derivation():
+    """The SMC law s = e' + lam e, s' = -eps tanh(s/phi) - k s written out by hand on the
+    motor's F and G, integrated by solve_ivp at tight tolerances: the rk4 trace (dt = 1 ms)
+    agrees to 1e-7 rad."""
+    scenario = sj.load_scenario(EXAMPLE)
+    system, params, x0, config = scenario.build()
+    solution = sj.simulate(system, scenario.controller.gains, params, x0, config)
+    g = scenario.controller.gains
+    phi = scenario.controller.boundary
+    d = scenario.disturbance.fields["value"]
+    p = params
+    r = scenario.reference.fields["value"]
+
+    def closed_loop(t, x):
+        theta, omega = x
+        F = -(p.b / p.J + p.K**2 / (p.J * p.R)) * omega - p.mgl / p.J * np.sin(theta)
+        G = p.K / (p.J * p.R)
+        e, de = r - theta, -omega
+        s = de + g["lam"] * e
+        u = (g["lam"] * de + g["k"] * s + g["eps"] * np.tanh(s / phi) - F) / G
+        return [omega, F + G * u + d]
+
+    t = np.asarray(solution.ts)
+    reference = solve_ivp(closed_loop, (0.0, t[-1]), x0, t_eval=t, rtol=1e-12, atol=1e-12)
+    theta = np.asarray(solution.states)[:, 0]
+    np.testing.assert_allclose(theta, reference.y[0], rtol=0, atol=1e-7)
+    assert abs(theta[-1] - r) < 0.05, "the arm reaches the set-point (the test is not vacuous)"
+
+
+BAD_MODULES = {
+    "no such module": ("nowhere_at_all:plant", "", "module 'nowhere_at_all' not found"),
+    "no such attribute": ("mod:missing", "x = 1\n", "has no attribute 'missing'"),
+    "wrong type": ("mod:x", "x = 1\n", "not an smcjax.plants.AbstractPlant"),
+    "vector terms": (
+        "mod:plant",
+        "import jax.numpy as jnp\nimport smcjax as sj\nfrom typing import NamedTuple\n"
+        "class P(NamedTuple):\n    a: float = 1.0\n"
+        "plant = sj.plants.ControlAffine(lambda x, p: (x, x), name='v', states=('y', 'dy'),"
+        " params=P(), x0=(0.0, 0.0))\n",
+        "F has shape (2,)",
+    ),
+    "not finite at x0": (
+        "mod:plant",
+        "import jax.numpy as jnp\nimport smcjax as sj\nfrom typing import NamedTuple\n"
+        "class P(NamedTuple):\n    a: float = 0.0\n"
+        "plant = sj.plants.ControlAffine(lambda x, p: (jnp.asarray(1.0) / p.a, 1.0), name='v',"
+        " states=('y',), params=P(), x0=(0.0,))\n",
+        "gives F = inf, not finite",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_MODULES))
+def test_bad_user_plants_are_one_line_naming_module_attribute(case, tmp_path):
+    name, source, fragment = BAD_MODULES[case]
+    if source:
+        (tmp_path / "mod.py").write_text(source)
+    with pytest.raises(sj.ConfigError) as caught:
+        plant_info(name, base=tmp_path)
+    message = str(caught.value)
+    assert "\n" not in message and fragment in message and name.split(":")[0] in message
+
+
+def test_an_exception_in_the_users_code_shows_the_users_frames(tmp_path):
+    (tmp_path / "broken.py").write_text("def helper():\n    return 1 / 0\n\nvalue = helper()\n")
+    with pytest.raises(sj.ConfigError) as caught:
+        load_attribute("broken:value", tmp_path)
+    message = str(caught.value)
+    first, *frames = message.splitlines()
+    assert first == "broken:value: ZeroDivisionError: division by zero"
+    assert any("broken.py" in line and "helper" in line for line in frames)
+    assert not any("smcjax" in line or "importlib" in line for line in frames)
+
+
+def test_a_bad_user_plant_through_the_cli_exits_2_without_a_traceback(folder):
+    scenario = folder / "dc_motor_position.toml"
+    scenario.write_text(scenario.read_text().replace("dc_motor:plant", "dc_motor:plnt"))
+    done = smcjax("simulate", scenario, "--out", "o.csv", cwd=folder)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("smcjax: error: 'dc_motor:plnt'")
+    assert "has no attribute 'plnt'" in lines[0] and "Traceback" not in done.stderr
+    assert not (folder / "o.csv").exists()
+
+
+def test_register_plant_makes_a_name_available():
+    module = load_attribute("dc_motor:plant", ROOT / "examples")
+    info = sj.register_plant(module)
+    assert info.name == "dc_motor" and info.states == ("theta", "omega")
+    data = sj.load_scenario(EXAMPLE).to_dict()
+    data["plant"]["name"] = "dc_motor"
+    scenario = sj.scenario_from_dict(data)
+    assert scenario.plant.info is info
+    assert scenario.plant.parameters(scale={"J": 2.0}).J == pytest.approx(0.02)
