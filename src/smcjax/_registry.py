@@ -35,6 +35,12 @@ def cut(text: str) -> str:
     return text if len(text) <= MAX_QUOTED else f"{text[: MAX_QUOTED - 3]}..."
 
 
+def cut_lines(text: str, limit: int = 400) -> str:
+    """``text`` on one line, at most ``limit`` characters."""
+    text = " ".join(text.split())
+    return text if len(text) <= limit else f"{text[: limit - 3]}..."
+
+
 def quoted(value: Any) -> str:
     """``repr(value)``, cut to :data:`MAX_QUOTED` characters: error lines quote user input."""
     if isinstance(value, int) and value.bit_length() > 256:
@@ -348,8 +354,10 @@ def call_user_code(function, where: str, *args):
             for frame in traceback.extract_tb(err.__traceback__)
             if not frame.filename.startswith(_library_folders())
         ]
+        message = cut_lines(f"{where}: {type(err).__name__}: {err}")
+        if not frames:  # raised by smcjax or a library on the user's behalf: one line
+            raise UserCodeError(message) from None
         lines = "".join(traceback.format_list(frames))
-        message = f"{where}: {type(err).__name__}: {err}"
         raise UserCodeError(
             f"{message}\nTraceback of {where} (most recent call last):\n{lines.rstrip()}"
         ) from None
@@ -445,6 +453,8 @@ def _controller_info_from(obj, where: str) -> ControllerInfo:
             f"{quoted(where)} is {quoted(getattr(obj, '__name__', type(obj).__name__))}, not an "
             "smcjax.control.AbstractController subclass"
         )
+    # The scenario passes these settings: a class that cannot take them is refused now.
+    call_user_code(lambda: obj(alpha=0.5, switching="sat", boundary=0.05), where)
     return ControllerInfo(
         name=where if ":" in where else obj.name,
         gain_names=tuple(obj.gain_names),

@@ -47,7 +47,7 @@ ODD_VALUES = st.one_of(
     st.booleans(),
     st.none(),
     st.lists(st.integers(), max_size=3),
-    st.just([["Kp"]]),
+    st.builds(lambda: [["Kp"]]),
     st.dictionaries(st.text(max_size=5), st.integers(), max_size=2),
 )
 
@@ -77,7 +77,7 @@ def mutated(draw, documents):
             parent = parent[key]
         how = draw(st.sampled_from(["replace", "delete", "add"]))
         if how == "replace":
-            parent[path[-1]] = draw(ODD_VALUES)
+            parent[path[-1]] = copy.deepcopy(draw(ODD_VALUES))
         elif how == "delete" and isinstance(parent, dict):
             del parent[path[-1]]
         elif isinstance(parent, dict):

@@ -168,3 +168,64 @@ def test_register_plant_makes_a_name_available():
     scenario = sj.scenario_from_dict(data)
     assert scenario.plant.info is info
     assert scenario.plant.parameters(scale={"J": 2.0}).J == pytest.approx(0.02)
+
+
+USER_CONTROLLER = '''
+import equinox as eqx
+from smcjax.control import AbstractController, error_signals
+
+
+class PD(AbstractController):
+    """u = (Kp e + Kd e') / G-free: a plain PD on the output, a user's own law."""
+
+    name = "user_pd"
+    gain_names = ("Kp", "Kd")
+    positive_gains = ("Kp",)
+    relative_degrees = (2,)
+    default_gains = {"Kp": 20.0, "Kd": 2.0}
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
+
+    def surface(self, sig, integral, gains):
+        return gains["Kp"] * sig.e + gains["Kd"] * sig.de
+
+    def control(self, t, x, integral, gains, plant, params, reference):
+        sig = error_signals(t, x, plant, params, reference)
+        s = self.surface(sig, integral, gains)
+        return s, s
+'''
+
+
+def test_a_user_controller_on_a_user_plant_over_a_robust_grid(folder):
+    """``[controller] name = "module:attribute"`` and ``[robust] vary`` over the user plant's
+    own parameters: the grid's costs are finite and differ between the corners."""
+    (folder / "user_law.py").write_text(USER_CONTROLLER)
+    data = sj.load_scenario(folder / "dc_motor_position.toml").to_dict()
+    data["controller"] = {"name": "user_law:PD", "gains": {"Kp": 20.0, "Kd": 2.0}}
+    data["simulation"].update(t1=0.5, dt=0.005)
+    data["tuning"] = {"bounds": {"Kp": [1.0, 100.0]}}
+    data["robust"] = {"vary": {"J": 0.3}}
+    scenario = sj.scenario_from_dict(data, source=str(folder / "dc_motor_position.toml"))
+    assert scenario.controller.info.gain_names == ("Kp", "Kd")
+    report = sj.robust_report(scenario, scenario.controller.gains)
+    costs = [entry["cost"] for entry in report["scenarios"]]
+    assert len(costs) == 2 and all(np.isfinite(costs)) and costs[0] != costs[1]
+    assert [entry["params"]["J"] for entry in report["scenarios"]] == pytest.approx([0.007, 0.013])
+
+
+def test_an_installed_package_registers_through_the_entry_point_group(monkeypatch):
+    from importlib.metadata import EntryPoint
+
+    import smcjax._registry as registry
+
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))
+    entry = EntryPoint(name="packaged_motor", value="dc_motor:plant", group="smcjax.plants")
+    monkeypatch.setattr(
+        registry.importlib.metadata,
+        "entry_points",
+        lambda group, name: [entry] if (group, name) == (entry.group, entry.name) else [],
+    )
+    monkeypatch.setattr(registry, "_USER", {"plant": {}, "controller": {}})
+    info = plant_info("packaged_motor")
+    assert info.states == ("theta", "omega") and info.default_params().J == 0.01

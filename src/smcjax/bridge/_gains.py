@@ -29,14 +29,18 @@ from typing import Any
 from .._errors import ConfigError
 from .._parameters import ConicalTankParams, holdable_level, tank_model_params
 from .._registry import CONTROLLERS, cut
-from .._schema import GAINS_SCHEMA, check_gains_envelope, document_gains, read_json
+from .._schema import (
+    GAINS_SCHEMA,
+    check_gains_envelope,
+    document_gains,
+    read_json,
+)
 from .._schema import scenario_from_dict as _scenario_from_dict
 
 SCHEMA = GAINS_SCHEMA
 PLANT_NAME = "conical_tank"
 CONTROLLER_NAME = "pi_smc"
 GAIN_NAMES = CONTROLLERS[CONTROLLER_NAME].gain_names
-SWITCHING_NAMES = ("sign", "sat", "tanh")
 REFERENCE_KINDS = ("constant", "step")
 #: The ``[simulation]`` the bridge assumes for a file without one: chapter 5's sampled loop.
 DEFAULT_SIMULATION = {"t1": 200.0, "dt": 0.01, "x0": [10.0], "sample_time": 0.1}
