@@ -15,7 +15,9 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -229,3 +231,51 @@ def test_an_installed_package_registers_through_the_entry_point_group(monkeypatc
     monkeypatch.setattr(registry, "_USER", {"plant": {}, "controller": {}})
     info = plant_info("packaged_motor")
     assert info.states == ("theta", "omega") and info.default_params().J == 0.01
+
+
+class _Pendulum(NamedTuple):
+    a: float = 1.0
+
+
+def _loop(plant, controller: dict, reference: float, t1: float):
+    sj.register_plant(plant)
+    data = {
+        "plant": {"name": plant.name},
+        "controller": controller,
+        "reference": {"kind": "constant", "value": reference},
+        "simulation": {"t1": t1, "dt": 0.01},
+    }
+    scenario = sj.scenario_from_dict(data)
+    system, params, x0, config = scenario.build()
+    return sj.simulate(system, scenario.controller.gains, params, x0, config)
+
+
+def test_a_user_plants_singularity_is_regularised_and_counted():
+    """G = cos(y) vanishes at y = pi/2, which the swing from 0 to 2 rad crosses: with g_min the
+    law stays bounded and the metrics count the near-singular steps."""
+    plant = sj.plants.ControlAffine(
+        lambda x, p: (-p.a * x[1], jnp.cos(x[0])),
+        name="cos_gain",
+        states=("y", "dy"),
+        params=_Pendulum(),
+        x0=(0.0, 0.0),
+        g_min=0.2,
+    )
+    smc = {"name": "smc", "gains": {"lam": 2.0, "k": 2.0, "eps": 0.5}, "u_limit": 50.0}
+    metrics = _loop(plant, smc, 2.0, 6.0).metrics
+    assert int(metrics["near_singular_steps"]) > 0
+    assert float(metrics["min_abs_g"]) < 0.2
+    assert float(metrics["max_abs_u"]) <= 50.0 and not bool(metrics["diverged"])
+
+
+def test_a_user_plant_that_blows_up_is_reported_as_divergent():
+    """y'' = y^3 from y = 1 without control escapes in finite time: data, not a crash."""
+    plant = sj.plants.ControlAffine(
+        lambda x, p: (p.a * x[0] ** 3, 1.0),
+        name="cubic",
+        states=("y", "dy"),
+        params=_Pendulum(),
+        x0=(1.0, 0.0),
+    )
+    metrics = _loop(plant, {"name": "none"}, 0.0, 5.0).metrics
+    assert bool(metrics["diverged"]) and 0.0 < float(metrics["divergence_time"]) < 5.0
