@@ -272,6 +272,7 @@ CONTROLLERS: dict[str, ControllerInfo] = {
 ENTRY_POINT_GROUPS = {"plant": "smcjax.plants", "controller": "smcjax.controllers"}
 _USER: dict[str, dict[str, Any]] = {"plant": {}, "controller": {}}
 _TABLES = {"plant": PLANTS, "controller": CONTROLLERS}
+_RESOLVED: dict[tuple, Any] = {}
 
 
 def _resolve(target):
@@ -325,9 +326,12 @@ def _lookup(kind: str, name, base):
     if name in _USER[kind]:
         return _USER[kind][name]
     if ":" in name:
-        obj = load_attribute(name, base)
-        make = _plant_info_from if kind == "plant" else _controller_info_from
-        return make(obj, name)
+        # Loaded and checked once per name and folder: the schema asks for the entry often.
+        key = (kind, name, None if base is None else str(base))
+        if key not in _RESOLVED:
+            make = _plant_info_from if kind == "plant" else _controller_info_from
+            _RESOLVED[key] = make(load_attribute(name, base), name)
+        return _RESOLVED[key]
     for entry in importlib.metadata.entry_points(group=ENTRY_POINT_GROUPS[kind], name=name):
         obj = call_user_code(entry.load, name)
         make = _plant_info_from if kind == "plant" else _controller_info_from

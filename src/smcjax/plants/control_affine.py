@@ -5,7 +5,6 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -157,9 +156,7 @@ def check_plant(plant: AbstractPlant, params, x0, where: str) -> None:
                 f"{where}: affine_terms at x0 = {tuple(x0)} gives {label} = {float(value)}, "
                 "not finite"
             )
-    rate = call_user_code(
-        jax.jit(lambda x, u, p: plant.dynamics(0.0, x, u, p)), f"{where}: dynamics", x, 0.0, params
-    )
+    rate = call_user_code(plant.dynamics, f"{where}: dynamics", 0.0, x, 0.0, params)
     if jnp.shape(rate) != (n,):
         raise ConfigError(
             f"{where}: dynamics must return one rate per state, shape ({n},); got "
