@@ -279,3 +279,61 @@ def test_a_user_plant_that_blows_up_is_reported_as_divergent():
     )
     metrics = _loop(plant, {"name": "none"}, 0.0, 5.0).metrics
     assert bool(metrics["diverged"]) and 0.0 < float(metrics["divergence_time"]) < 5.0
+
+
+SUBCLASS = '''
+from typing import NamedTuple
+
+import jax.numpy as jnp
+from smcjax.plants import AbstractPlant
+
+
+class LagParams(NamedTuple):
+    tau: float = 0.5
+
+
+class Lag(AbstractPlant):
+    """y' = (-y + u) / tau: a first-order lag written against the AbstractPlant contract."""
+
+    name = "lag"
+    state_names = ("y",)
+    relative_degree = 1
+    input_sign = 1.0
+
+    def default_params(self):
+        return LagParams()
+
+    def default_x0(self):
+        return (0.0,)
+
+    def dynamics(self, t, x, u, params, d=0.0):
+        F, G = self.affine_terms(x, params)
+        return jnp.stack([F + G * u + d])
+
+    def output(self, x, params):
+        return x[0]
+
+    def affine_terms(self, x, params):
+        return -x[0] / params.tau, 1.0 / params.tau + 0.0 * x[0]
+
+    def gain_floor(self, params):
+        return jnp.asarray(0.0)
+'''
+
+
+def test_an_abstract_plant_subclass_is_a_plant_too(tmp_path):
+    """The attribute may be an AbstractPlant subclass (instantiated without arguments); its
+    parameters are checked and overridden like a built-in's."""
+    (tmp_path / "lag.py").write_text(SUBCLASS)
+    info = plant_info("lag:Lag", base=tmp_path)
+    assert (info.states, info.relative_degree, info.default_params().tau) == (("y",), 1, 0.5)
+    data = {
+        "plant": {"name": "lag:Lag", "params": {"tau": 0.25}},
+        "controller": {"name": "pi_smc", "gains": {"Kp": 1.0, "Ki": 1.0, "k": 1.0, "ksc": 0.1}},
+        "simulation": {"t1": 1.0, "dt": 0.01},
+    }
+    scenario = sj.scenario_from_dict(data, source=str(tmp_path / "s.toml"))
+    assert scenario.plant.parameters().tau == 0.25
+    data["plant"]["params"] = {"tao": 0.25}
+    with pytest.raises(sj.ConfigError, match="unknown lag:Lag parameter 'tao'.*valid: tau"):
+        sj.scenario_from_dict(data, source=str(tmp_path / "s.toml"))
