@@ -372,7 +372,10 @@ def _check_rules(info: registry.PlantInfo, params, where: str) -> None:
             "nonzero": abs(value) < 1e-100,
         }[rule]
         if bad:
-            raise ConfigError(f"{info.name} parameter {key} must be {rule}, got {value:.6g}")
+            floor = " (at least 1e-100)" if rule == "positive" else ""
+            raise ConfigError(
+                f"{info.name} parameter {key} must be {rule}{floor}, got {value:.6g}"
+            )
     for key, value in params._asdict().items():
         if not math.isfinite(value) or abs(value) > MAX_MAGNITUDE:
             raise ConfigError(f"{where} {key} = {value:.4g} is beyond |x| <= {MAX_MAGNITUDE:g}")
@@ -882,12 +885,17 @@ def document_gains(document: dict, info: registry.ControllerInfo, source: str) -
 
 
 def scenario_from_gains_document(document: dict, source: str) -> tuple[Scenario, dict]:
-    """``(scenario with the document's gains, gains)`` of a gains document with a scenario."""
+    """``(scenario with the document's gains, gains)`` of a gains document with a scenario.
+
+    ``source`` names the document in messages; when it is the file's path, a
+    ``"module:attribute"`` plant or controller is looked up in the file's folder first.
+    """
+    shown = cut(str(source))
     data = document.get("scenario")
     if not isinstance(data, dict):
         raise ConfigError(
-            f"{source}: the gains document has no 'scenario'; refine needs the tuned scenario"
+            f"{shown}: the gains document has no 'scenario'; refine needs the tuned scenario"
         )
-    scenario = scenario_from_dict(data, source=source if Path(source).exists() else None)
-    gains = document_gains(document, scenario.controller.info, source)
+    scenario = scenario_from_dict(data, source=source if Path(source).is_file() else None)
+    gains = document_gains(document, scenario.controller.info, shown)
     return scenario.replace(gains=gains), gains

@@ -43,7 +43,6 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from .._errors import ConfigError
     from .._refine import refine, surrogate_scenario
-    from .._registry import cut
     from .._robust import format_robust_report, robust_cost, robust_report
     from .._schema import read_gains_document, scenario_from_gains_document
     from .._sharding import device_mesh
@@ -58,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     device_mesh(args.devices)
     cost_fn = surrogate_fn = None
     if args.robust:
-        scenario, _ = scenario_from_gains_document(document, cut(str(args.gains)))
+        scenario, _ = scenario_from_gains_document(document, str(args.gains))
         cost_fn = robust_cost(scenario, devices=args.devices)
         smooth = surrogate_scenario(scenario)
         if smooth is not None:
