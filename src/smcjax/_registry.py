@@ -294,7 +294,7 @@ def controller_names() -> tuple[str, ...]:
 def register_plant(plant) -> PlantInfo:
     """Make ``plant`` (an :class:`smcjax.plants.AbstractPlant` instance or subclass) available
     by its ``name`` in scenarios. Returns its registry entry."""
-    info = _plant_info_from(plant, repr(plant))
+    info = _plant_info_from(plant, cut(repr(plant)))
     _USER["plant"][info.name] = info
     return info
 
@@ -302,7 +302,7 @@ def register_plant(plant) -> PlantInfo:
 def register_controller(controller) -> ControllerInfo:
     """Make ``controller`` (an :class:`smcjax.control.AbstractController` subclass) available
     by its ``name`` in scenarios. Returns its registry entry."""
-    info = _controller_info_from(controller, repr(controller))
+    info = _controller_info_from(controller, cut(repr(controller)))
     _USER["controller"][info.name] = info
     return info
 
@@ -330,12 +330,12 @@ def _lookup(kind: str, name, base):
         key = (kind, name, None if base is None else str(base))
         if key not in _RESOLVED:
             make = _plant_info_from if kind == "plant" else _controller_info_from
-            _RESOLVED[key] = make(load_attribute(name, base), name)
+            _RESOLVED[key] = make(load_attribute(name, base), name, name)
         return _RESOLVED[key]
     for entry in importlib.metadata.entry_points(group=ENTRY_POINT_GROUPS[kind], name=name):
         obj = call_user_code(entry.load, name)
         make = _plant_info_from if kind == "plant" else _controller_info_from
-        info = make(obj, name)
+        info = make(obj, name, name)
         _USER[kind][name] = info
         return info
     valid = ", ".join(quoted(n)[1:-1] for n in (*table, *_USER[kind]))
@@ -420,7 +420,8 @@ def _raise(err):
     raise err
 
 
-def _plant_info_from(obj, where: str) -> PlantInfo:
+def _plant_info_from(obj, where: str, name: str | None = None) -> PlantInfo:
+    """The entry of a user's plant; ``name`` is its scenario name (default: ``plant.name``)."""
     # A user's plant is a JAX object already: checking its type imports the JAX plant base.
     from .plants.base import AbstractPlant
     from .plants.control_affine import check_plant
@@ -438,7 +439,7 @@ def _plant_info_from(obj, where: str) -> PlantInfo:
     x0 = tuple(float(v) for v in call_user_code(plant.default_x0, where))
     check_plant(plant, params, x0, where)
     return PlantInfo(
-        name=where if ":" in where else plant.name,
+        name=plant.name if name is None else name,
         params=type(params),
         states=tuple(plant.state_names),
         relative_degree=int(plant.relative_degree),
@@ -449,7 +450,8 @@ def _plant_info_from(obj, where: str) -> PlantInfo:
     )
 
 
-def _controller_info_from(obj, where: str) -> ControllerInfo:
+def _controller_info_from(obj, where: str, name: str | None = None) -> ControllerInfo:
+    """The entry of a user's controller; ``name`` is its scenario name (default: the class's ``name``)."""
     from .control.base import AbstractController
 
     if not (isinstance(obj, type) and issubclass(obj, AbstractController)):
@@ -460,7 +462,7 @@ def _controller_info_from(obj, where: str) -> ControllerInfo:
     # The scenario passes these settings: a class that cannot take them is refused now.
     call_user_code(lambda: obj(alpha=0.5, switching="sat", boundary=0.05), where)
     return ControllerInfo(
-        name=where if ":" in where else obj.name,
+        name=obj.name if name is None else name,
         gain_names=tuple(obj.gain_names),
         positive_gains=tuple(obj.positive_gains),
         relative_degrees=tuple(obj.relative_degrees),

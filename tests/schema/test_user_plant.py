@@ -230,7 +230,8 @@ def test_an_installed_package_registers_through_the_entry_point_group(monkeypatc
     )
     monkeypatch.setattr(registry, "_USER", {"plant": {}, "controller": {}})
     info = plant_info("packaged_motor")
-    assert info.states == ("theta", "omega") and info.default_params().J == 0.01
+    assert info.name == "packaged_motor" and info.states == ("theta", "omega")
+    assert info.default_params().J == 0.01
 
 
 class _Pendulum(NamedTuple):
