@@ -451,7 +451,7 @@ def _plant_info_from(obj, where: str, name: str | None = None) -> PlantInfo:
 
 
 def _controller_info_from(obj, where: str, name: str | None = None) -> ControllerInfo:
-    """The entry of a user's controller; ``name`` is its scenario name (default: the class's ``name``)."""
+    """The entry of a user's controller; ``name`` is its scenario name (default: its own)."""
     from .control.base import AbstractController
 
     if not (isinstance(obj, type) and issubclass(obj, AbstractController)):
