@@ -101,9 +101,13 @@ class PlantInfo:
     def default_params(self):
         return self.params() if self.defaults is None else self.defaults
 
+    def load(self):
+        """The plant class or instance (imports its module)."""
+        return _resolve(self.target)
+
     def build(self, **options):
         """The plant object (imports its module)."""
-        target = _resolve(self.target)
+        target = self.load()
         return target(**options) if isinstance(target, type) else target
 
 
@@ -145,8 +149,13 @@ class ControllerInfo:
             dict(self.default_gains),
         )
 
+    def load(self) -> type:
+        """The controller class (imports its module)."""
+        return _resolve(self.target)
+
     def build(self, **settings):
-        return _resolve(self.target)(**settings)
+        """The controller object with these settings (alpha, switching, boundary, ...)."""
+        return self.load()(**settings)
 
 
 _PI = 3.141592653589793

@@ -1,6 +1,9 @@
 """Controllers: the PID baseline and the thesis's sliding-mode laws."""
 
-from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .. import (
+    _jax_setup,  # noqa: F401  (float64 before any array)
+    _registry,
+)
 from .base import AbstractController as AbstractController
 from .base import ErrorSignals as ErrorSignals
 from .base import error_signals as error_signals
@@ -13,7 +16,5 @@ from .pid_smc import PIDSMC as PIDSMC
 from .pid_smc_eq import PIDSMCEquivalent as PIDSMCEquivalent
 from .smc import SMC as SMC
 
-CONTROLLERS = {
-    cls.name: cls
-    for cls in (NoControl, PID, SMC, PIDSMCEquivalent, PIDSMC, PISMC, PI2SMC, PI2SMCWithPD)
-}
+# Name -> class of the built-in laws, from the registry (one line per law there).
+CONTROLLERS = {name: entry.load() for name, entry in _registry.CONTROLLERS.items()}
