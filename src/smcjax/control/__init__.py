@@ -1,7 +1,10 @@
 """Controllers: the PID baseline, the thesis's sliding-mode laws, and two beyond it
 (super-twisting and nonsingular terminal SMC)."""
 
-from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .. import (
+    _jax_setup,  # noqa: F401  (float64 before any array)
+    _registry,
+)
 from .base import AbstractController as AbstractController
 from .base import ErrorSignals as ErrorSignals
 from .base import error_signals as error_signals
@@ -16,18 +19,5 @@ from .smc import SMC as SMC
 from .super_twisting import SuperTwisting as SuperTwisting
 from .terminal import Terminal as Terminal
 
-CONTROLLERS = {
-    cls.name: cls
-    for cls in (
-        NoControl,
-        PID,
-        SMC,
-        PIDSMCEquivalent,
-        PIDSMC,
-        PISMC,
-        PI2SMC,
-        PI2SMCWithPD,
-        SuperTwisting,
-        Terminal,
-    )
-}
+# Name -> class of the built-in laws, from the registry (one line per law there).
+CONTROLLERS = {name: entry.load() for name, entry in _registry.CONTROLLERS.items()}

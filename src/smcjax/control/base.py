@@ -14,7 +14,6 @@ closed-loop surface therefore follows the reaching law to solver accuracy.
 """
 
 import abc
-from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -57,18 +56,27 @@ class AbstractController(eqx.Module):
     gain_intervals : dict of str to (lo, hi)
         Gains that must lie in the open interval lo < gain < hi (e.g. the terminal surface's
         exponent 1 < gamma < 2), checked at load like ``positive_gains``.
+
+    Fields (declared by each concrete law)
+    --------------------------------------
+    alpha : float
+        Exponent of the power-rate term of (3.16), in [0, 2] (0.5).
+    switching : str
+        ``sign``, ``sat`` or ``tanh`` (static; ``sat``).
+    boundary : float
+        Boundary-layer width phi (0.05).
     """
 
-    name: ClassVar[str]
-    gain_names: ClassVar[tuple[str, ...]]
-    positive_gains: ClassVar[tuple[str, ...]] = ()
-    relative_degrees: ClassVar[tuple[int, ...]] = (2,)
-    default_gains: ClassVar[dict[str, float]] = {}
-    gain_intervals: ClassVar[dict[str, tuple[float, float]]] = {}
+    name: eqx.AbstractClassVar[str]
+    gain_names: eqx.AbstractClassVar[tuple[str, ...]]
+    positive_gains: eqx.AbstractClassVar[tuple[str, ...]]
+    relative_degrees: eqx.AbstractClassVar[tuple[int, ...]]
+    default_gains: eqx.AbstractClassVar[dict[str, float]]
+    gain_intervals: eqx.AbstractClassVar[dict[str, tuple[float, float]]]
 
-    alpha: float = 0.5
-    switching: str = eqx.field(static=True, default="sat")
-    boundary: float = 0.05
+    alpha: eqx.AbstractVar[float]
+    switching: eqx.AbstractVar[str]
+    boundary: eqx.AbstractVar[float]
 
     def sw(self, s):
         return switching_function(self.switching)(s, self.boundary)

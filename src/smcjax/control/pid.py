@@ -1,5 +1,8 @@
 """The PID baseline of Figures 3.2-3.4."""
 
+import equinox as eqx
+
+from .._registry import CONTROLLERS
 from .base import AbstractController, error_signals
 
 
@@ -18,10 +21,17 @@ class PID(AbstractController):
     at upright has omega_n = 9.7 rad/s, zeta = 0.59 (without Ki).
     """
 
-    name = "pid"
-    gain_names = ("Kp", "Ki", "Kd")
-    relative_degrees = (1, 2)
-    default_gains = {"Kp": 60.0, "Ki": 10.0, "Kd": 6.0}
+    (
+        name,
+        gain_names,
+        positive_gains,
+        relative_degrees,
+        default_gains,
+        gain_intervals,
+    ) = CONTROLLERS["pid"].class_attributes()
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
 
     def surface(self, sig, integral, gains):
         total = gains["Kp"] * sig.e + gains["Ki"] * integral

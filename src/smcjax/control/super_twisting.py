@@ -1,8 +1,10 @@
 """The super-twisting algorithm on the linear surface: a continuous second-order sliding mode
 (beyond the thesis; docs/derivations.md, "Super-twisting")."""
 
+import equinox as eqx
 import jax.numpy as jnp
 
+from .._registry import CONTROLLERS
 from ..sliding import linear_surface, super_twisting
 from .base import AbstractController, error_signals
 
@@ -18,9 +20,17 @@ class SuperTwisting(AbstractController):
     model lacks. ``alpha`` is not used: the exponent is the algorithm's 1/2.
     """
 
-    name = "super_twisting"
-    gain_names = ("lam", "k1", "k2")
-    positive_gains = ("lam",)
+    (
+        name,
+        gain_names,
+        positive_gains,
+        relative_degrees,
+        default_gains,
+        gain_intervals,
+    ) = CONTROLLERS["super_twisting"].class_attributes()
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
 
     def surface(self, sig, integral, gains):
         return linear_surface(sig.e, sig.de, gains["lam"])

@@ -1,6 +1,9 @@
 """Nonsingular terminal sliding mode: finite-time convergence of e (beyond the thesis;
 docs/derivations.md, "Nonsingular terminal SMC")."""
 
+import equinox as eqx
+
+from .._registry import CONTROLLERS
 from ..sliding import nonsingular_terminal_surface, terminal_equivalent
 from .base import AbstractController, error_signals
 
@@ -19,10 +22,17 @@ class Terminal(AbstractController):
     of the smoothing that keeps the law differentiable. ``alpha`` is not used.
     """
 
-    name = "terminal"
-    gain_names = ("beta", "gamma", "k", "eps")
-    positive_gains = ("beta",)
-    gain_intervals = {"gamma": (1.0, 2.0)}
+    (
+        name,
+        gain_names,
+        positive_gains,
+        relative_degrees,
+        default_gains,
+        gain_intervals,
+    ) = CONTROLLERS["terminal"].class_attributes()
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
 
     def surface(self, sig, integral, gains):
         return nonsingular_terminal_surface(

@@ -1,34 +1,12 @@
 """The conical tank of the thesis's chapter 5, (5.1)-(5.7), integrated in its volume."""
 
-from typing import NamedTuple
-
 import jax.numpy as jnp
 
+from .._parameters import ConicalTankParams as ConicalTankParams
+from .._parameters import holdable_level, tank_model_params
+from .._registry import PLANTS
 from .._tank_floor import MODEL_LEVEL_FLOOR, model_level
 from .base import AbstractPlant
-
-
-class ConicalTankParams(NamedTuple):
-    """Table 5.1, in cm and s.
-
-    Attributes
-    ----------
-    R : top radius of the cone [cm] (17.5).  H : height [cm] (70).
-    discharge : outflow coefficient k of (5.5), F_out = discharge sqrt(h) [cm^3/s, h in cm]
-        (55; the table's "cm^2/s" is read this way, THESIS-NOTES 11).
-    F_in_max : the largest inflow [cm^3/s] (111.111 = Table 5.1's 400 LPH). The highest level
-        it can hold is (F_in_max/discharge)^2 = 4.08 cm. The rig's pump is rated 1500 LPH
-        (416.667 cm^3/s, up to 57.4 cm); the example scenario uses that value.
-    leak : coefficient of an extra outflow leak sqrt(h) [cm^3/s] (0).
-    leak_start : time the leak opens [s] (0).
-    """
-
-    R: float = 17.5
-    H: float = 70.0
-    discharge: float = 55.0
-    F_in_max: float = 400.0 * 1000.0 / 3600.0
-    leak: float = 0.0
-    leak_start: float = 0.0
 
 
 def _level_from_volume(V, p):
@@ -72,9 +50,7 @@ class ConicalTank(AbstractPlant):
         The floor of the inverse's model level [cm] (default 1.0).
     """
 
-    name = "conical_tank"
-    state_names = ("h",)
-    relative_degree = 1
+    name, state_names, relative_degree, input_sign = PLANTS["conical_tank"].class_attributes()
 
     model_level_floor: float = MODEL_LEVEL_FLOOR
 
@@ -82,7 +58,7 @@ class ConicalTank(AbstractPlant):
         return ConicalTankParams()
 
     def default_x0(self):
-        return (10.0,)
+        return PLANTS["conical_tank"].x0
 
     def level(self, V, params):
         return _level_from_volume(V, params)
@@ -99,6 +75,9 @@ class ConicalTank(AbstractPlant):
     def output(self, x, params):
         return _level_from_volume(x[0], params)
 
+    def gain_floor(self, params):
+        return jnp.asarray(0.0)
+
     def affine_terms(self, x, params):
         h = _level_from_volume(x[0], params)
         area = _area(h, params)
@@ -114,12 +93,8 @@ class ConicalTank(AbstractPlant):
         )
         return _area(h, params) * target + params.discharge * _sqrt0(h)
 
-    def singularity_threshold(self, params):
-        return jnp.asarray(0.0)
-
     def model_params(self, params):
-        # The leak is a disturbance the controller does not know about.
-        return params._replace(leak=0.0)
+        return tank_model_params(params)
 
     def observed_state(self, x, params, model):
         # The sensor measures the true level h(V; R, H); the controller's model holds the
@@ -139,4 +114,4 @@ class ConicalTank(AbstractPlant):
 
     def max_holdable_level(self, params) -> float:
         """The highest level the largest inflow can hold: (F_in_max / discharge)^2, <= H."""
-        return float(min(params.H, (params.F_in_max / params.discharge) ** 2))
+        return holdable_level(params, leak=False)
