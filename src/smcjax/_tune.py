@@ -12,7 +12,6 @@ on the same machine.
 import dataclasses
 import hashlib
 import json
-import os
 import sys
 import time
 from collections.abc import Callable
@@ -23,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _jax_setup  # noqa: F401  (float64 before any array)
+from ._atomic import atomic_write
 from ._cost import make_cost
 from ._errors import ConfigError
 from ._sharding import shard_batch
@@ -130,33 +130,87 @@ def _fingerprint(scenario, algorithm, particles, subswarms, iterations, seed, ra
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+CHECKPOINT_SCHEMA = "smcjax.tune-checkpoint/1"
+
+
+def _checkpoint_digest(arrays: dict) -> str:
+    """SHA-256 of every array's name, dtype, shape and bytes, in name order."""
+    digest = hashlib.sha256()
+    for name in sorted(arrays):
+        value = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}|{value.dtype.str}|{value.shape}|".encode())
+        digest.update(value.tobytes())
+    return digest.hexdigest()
+
+
 def _save_checkpoint(path: Path, state, history, fingerprint) -> None:
-    """Atomic write: a crash during the write leaves the previous checkpoint intact."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as handle:
-        np.savez(
-            handle,
-            history=np.asarray(history, dtype=float),
-            fingerprint=np.asarray(fingerprint),
-            **{f"state_{k}": v for k, v in state_to_dict(state).items()},
-        )
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
+    """Atomic write (a crash during the write leaves the previous checkpoint intact), with a
+    checksum of the content so that a damaged file is refused on resume, never resumed."""
+    arrays = {
+        "schema": np.asarray(CHECKPOINT_SCHEMA),
+        "history": np.asarray(history, dtype=float),
+        "fingerprint": np.asarray(fingerprint),
+        **{f"state_{k}": v for k, v in state_to_dict(state).items()},
+    }
+    with atomic_write(path, "wb") as handle:
+        np.savez(handle, checksum=np.asarray(_checkpoint_digest(arrays)), **arrays)
 
 
-def _load_checkpoint(path: Path, fingerprint):
+def _load_checkpoint(path: Path, fingerprint, template):
+    """The swarm state and history saved by :func:`_save_checkpoint`, checked against the
+    run's ``fingerprint`` and the shapes and dtypes of a fresh state ``template``.
+
+    Any damage (empty, truncated, flipped bytes, another format, a pickle, missing fields,
+    wrong shapes) or a checkpoint of another run raises :class:`ConfigError`; the file is
+    never unpickled.
+    """
+    where = f"checkpoint {str(path)!r}"
     try:
-        data = np.load(path)
-    except (OSError, ValueError) as err:
-        raise ConfigError(f"cannot read checkpoint {str(path)!r}: {err}") from None
-    if str(data["fingerprint"]) != fingerprint:
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):  # a plain .npy array
+            raise ConfigError(f"{where} is not an smcjax tuning checkpoint (a plain array)")
+        with data:
+            arrays = {name: data[name] for name in data.files}
+    except ConfigError:
+        raise
+    except Exception as err:  # zipfile, zlib, EOF, pickle refusal: all mean a damaged file
         raise ConfigError(
-            f"checkpoint {str(path)!r} belongs to another tuning run (scenario, algorithm, "
-            "swarm size, iterations or seed differ)"
+            f"{where} is damaged or not a checkpoint ({type(err).__name__}); delete it or "
+            "run without --resume"
+        ) from None
+    checksum = arrays.pop("checksum", None)
+    if checksum is None or "schema" not in arrays or str(arrays["schema"]) != CHECKPOINT_SCHEMA:
+        raise ConfigError(
+            f"{where} is not an smcjax tuning checkpoint (schema {CHECKPOINT_SCHEMA}); delete "
+            "it or run without --resume"
         )
-    state = state_from_dict({k[6:]: data[k] for k in data.files if k.startswith("state_")})
-    return state, list(data["history"])
+    if str(checksum) != _checkpoint_digest(arrays):
+        raise ConfigError(
+            f"{where} fails its checksum (a damaged file); delete it or run without --resume"
+        )
+    if "fingerprint" not in arrays or str(arrays["fingerprint"]) != fingerprint:
+        raise ConfigError(
+            f"{where} belongs to another tuning run (scenario, algorithm, swarm size, "
+            "iterations or seed differ)"
+        )
+    expected = state_to_dict(template)
+    saved = {k[6:]: v for k, v in arrays.items() if k.startswith("state_")}
+    try:
+        state = state_from_dict(saved)
+    except ConfigError as err:  # names the missing or unknown fields
+        raise ConfigError(f"{where}: {err}") from None
+    for name, value in expected.items():
+        if saved[name].shape != value.shape or saved[name].dtype != value.dtype:
+            raise ConfigError(
+                f"{where}: swarm field {name} has shape {saved[name].shape} "
+                f"{saved[name].dtype}, this run needs {value.shape} {value.dtype}"
+            )
+    history = arrays.get("history")
+    if history is None or history.ndim != 1 or history.size != int(state.iteration):
+        raise ConfigError(
+            f"{where}: the history does not match the saved iteration {int(state.iteration)}"
+        )
+    return state, [float(v) for v in history]
 
 
 class ProgressLine:
@@ -245,7 +299,7 @@ def tune(
             raise ConfigError("--resume needs --checkpoint FILE")
         if not checkpoint.exists():
             raise ConfigError(f"no checkpoint to resume at {str(checkpoint)!r}")
-        state, history = _load_checkpoint(checkpoint, fingerprint)
+        state, history = _load_checkpoint(checkpoint, fingerprint, optimizer.init(key_init))
     else:
         state, history = optimizer.init(key_init), []
 

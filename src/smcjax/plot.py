@@ -20,6 +20,8 @@ if "MPLBACKEND" not in os.environ:
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ._atomic import atomic_write  # noqa: E402
+
 DPI = 100
 STATE_UNITS = {
     "theta": "rad",
@@ -43,10 +45,15 @@ def _with_unit(text, unit):
 
 
 def _save(fig, path, **savefig):
+    """Write the figure atomically (a failed write keeps the earlier file), in the format its
+    suffix names (PNG without one), and close it."""
     if path:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=DPI, **savefig)
-        plt.close(fig)
+        suffix = Path(path).suffix.lower().lstrip(".") or "png"
+        try:
+            with atomic_write(path, "wb") as handle:
+                fig.savefig(handle, dpi=DPI, format=suffix, **savefig)
+        finally:
+            plt.close(fig)
     return fig
 
 

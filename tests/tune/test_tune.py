@@ -166,7 +166,9 @@ def test_cli_tune_rejects_bad_tuning_tables(tmp_path, edit, message):
 def test_cli_tune_rejects_bad_options(tmp_path, options, message):
     proc = run_cli("tune", VDP, "--out", "g.json", *options, cwd=tmp_path, check=False)
     assert proc.returncode == 2
-    assert proc.stderr.startswith("smcjax: error:") and message in proc.stderr
+    # Range errors are argparse usage errors of the subcommand ("smcjax tune: error: ...").
+    assert proc.stderr.startswith(("smcjax: error:", "smcjax tune: error:"))
+    assert message in proc.stderr
     assert "Traceback" not in proc.stderr
 
 

@@ -1,11 +1,32 @@
-"""Helpers shared by the commands: trace CSV, metric tables, JSON."""
+"""Helpers shared by the commands: trace CSV, metric tables, JSON, and the checks of output
+paths and numeric arguments that run before any work starts.
 
+Every output is written atomically (:mod:`smcjax._atomic`): a failed command leaves the
+earlier file intact.
+"""
+
+import argparse
 import csv
 import json
 import math
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from .._atomic import atomic_write, write_text
+from .._errors import ConfigError
+
+# Figure formats matplotlib's Agg/vector backends write (FigureCanvasBase.filetypes), listed
+# here so that a bad --plot suffix is refused before any work without importing matplotlib;
+# tests/core/test_output_paths.py checks the list against matplotlib's.
+FIGURE_FORMATS = (
+    "eps", "jpeg", "jpg", "pdf", "pgf", "png", "ps", "raw", "rgba", "svg", "svgz", "tif",
+    "tiff", "webp",
+)  # fmt: skip
+# The largest seed: jax.random.PRNGKey keeps 32 bits of it, so larger ones would alias.
+MAX_SEED = 2**32 - 1
 
 
 def to_python(value):
@@ -39,8 +60,6 @@ def metrics_dict(metrics: dict) -> dict:
 
 def write_trace_csv(path, names, solution) -> None:
     """One row per grid point: t, the plant's state names, u, e, s, then y_d and I."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     columns = [
         np.asarray(solution.ts),
         *np.asarray(solution.states).T,
@@ -50,7 +69,7 @@ def write_trace_csv(path, names, solution) -> None:
         np.asarray(solution.reference),
         np.asarray(solution.integral),
     ]
-    with path.open("w", newline="") as handle:
+    with atomic_write(path, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["t", *names, "u", "e", "s", "y_d", "I"])
         for row in zip(*columns, strict=True):
@@ -72,6 +91,112 @@ def format_metrics(metrics: dict) -> str:
 def dump_json(data, path=None) -> str:
     text = json.dumps(to_python(data), indent=2)
     if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(text + "\n")
+        write_text(path, text + "\n")
     return text
+
+
+def _quoted(path) -> str:
+    """A path for an error line, cut so that a huge argument does not make a huge line."""
+    text = str(path)
+    return repr(text if len(text) <= 200 else text[:200] + "...")
+
+
+def _probe_folder(folder: Path, option: str, path) -> None:
+    """Refuse ``folder`` unless a file can be created in it (or in the ancestor that exists,
+    where the missing folders will be made): the only test that also holds for root,
+    read-only mounts and pseudo file systems such as /proc."""
+    existing = folder
+    while not existing.exists():
+        if existing.parent == existing:
+            break
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ConfigError(f"{option} {_quoted(path)}: {_quoted(existing)} is not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as err:
+        raise ConfigError(
+            f"{option} {_quoted(path)}: cannot write in folder {_quoted(existing)} "
+            f"({err.strerror or err})"
+        ) from None
+
+
+def check_output_file(path, option: str, *, formats: tuple | None = None) -> Path:
+    """Check, before any work, that ``path`` can be written as a file; return it.
+
+    Refused with :class:`ConfigError`: an empty path, an existing folder, a folder that
+    cannot be written or created, and (given ``formats``) a suffix not in ``formats``.
+    What only fails at the end (a full disk) is reported by the atomic write, which keeps
+    the earlier file.
+    """
+    if path is None:
+        return None
+    if not str(path).strip():
+        raise ConfigError(f"{option} must name a file, got an empty path")
+    target = Path(path)
+    if target.is_dir():
+        raise ConfigError(f"{option} {_quoted(path)} is a folder; give a file name")
+    if formats is not None:
+        suffix = target.suffix.lower().lstrip(".")
+        if suffix not in formats:
+            raise ConfigError(
+                f"{option} {_quoted(path)}: unsupported figure format {suffix or '(none)'!r};"
+                f" valid: {', '.join(formats)}"
+            )
+    _probe_folder(target.parent, option, path)
+    return target
+
+
+def check_output_folder(path, option: str) -> Path:
+    """Check, before any work, that ``path`` is (or can be made) a writable folder."""
+    if not str(path).strip():
+        raise ConfigError(f"{option} must name a folder, got an empty path")
+    target = Path(path)
+    if target.exists() and not target.is_dir():
+        raise ConfigError(f"{option} {_quoted(path)} is an existing file; give a folder")
+    _probe_folder(target, option, path)
+    return target
+
+
+def check_distinct(**paths) -> None:
+    """Refuse two options naming one file (the second write would replace the first)."""
+    seen = {}
+    for option, path in paths.items():
+        if path is None:
+            continue
+        key = os.path.abspath(path)
+        if key in seen:
+            raise ConfigError(f"{seen[key]} and {option} name the same file {_quoted(path)}")
+        seen[key] = option
+
+
+def bounded_int(minimum: int, maximum: int):
+    """An argparse ``type``: a whole number in [minimum, maximum] (usage error, exit 2)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number, got {text[:40]!r}"
+            ) from None
+        if not minimum <= value <= maximum:
+            raise argparse.ArgumentTypeError(
+                f"must be between {minimum:,} and {maximum:,}, got {text[:40]}"
+            )
+        return value
+
+    parse.__name__ = "whole number"
+    return parse
+
+
+def positive_float(text: str) -> float:
+    """An argparse ``type``: a finite number > 0 (NaN, infinities and 0 are usage errors)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text[:40]!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text[:40]}")
+    return value

@@ -9,6 +9,9 @@ import argparse
 from importlib import resources
 from pathlib import Path
 
+from ._output import MAX_SEED, bounded_int
+from .tune import MAX_ITERATIONS, MAX_PARTICLES
+
 COMPARED = (
     "ise",
     "iae",
@@ -31,9 +34,9 @@ def register(sub) -> None:
     )
     p.add_argument("--out", default="out", help="output folder (default out/)")
     p.add_argument("--scenario", help="another scenario instead of the built-in default")
-    p.add_argument("--particles", type=int, default=50)
-    p.add_argument("--iterations", type=int, default=90)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--particles", type=bounded_int(1, MAX_PARTICLES), default=50)
+    p.add_argument("--iterations", type=bounded_int(1, MAX_ITERATIONS), default=90)
+    p.add_argument("--seed", type=bounded_int(0, MAX_SEED), default=0)
     p.set_defaults(func=run)
 
 
@@ -42,19 +45,18 @@ def default_scenario_path() -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
-
+    from .._atomic import write_text
     from .._cost import objective_value
     from .._scenario import load_scenario
     from .._simulate import simulate
     from .._tune import ProgressLine, tune
     from ..plot import plot_convergence, plot_response
-    from ._output import dump_json, metrics_dict, to_python, write_trace_csv
+    from ._output import check_output_folder, dump_json, metrics_dict, write_trace_csv
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_output_folder(args.out, "--out")
     path = Path(args.scenario) if args.scenario else default_scenario_path()
     scenario = load_scenario(path)
+    out.mkdir(parents=True, exist_ok=True)
     print(f"scenario: {path.name} ({scenario.plant.name}, {scenario.controller.name})")
     result = tune(
         scenario,
@@ -80,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
         )
         table[label] = {"gains": dict(gains), "metrics": metrics}
         write_trace_csv(out / f"trace_{label}.csv", system.plant.state_names, sol)
-    (out / "metrics.json").write_text(json.dumps(to_python(table), indent=2) + "\n")
+    dump_json(table, out / "metrics.json")
 
     lines = [
         f"# {scenario.plant.name} / {scenario.controller.name}: thesis gains vs MPSO-tuned",
@@ -106,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         f"Tuning: compile {t['compile_s']:.2f} s, run {t['run_s']:.2f} s for {t['rollouts']} "
         f"rollouts of {t['steps_per_rollout']} steps.",
     ]
-    (out / "metrics.md").write_text("\n".join(lines) + "\n")
+    write_text(out / "metrics.md", "\n".join(lines) + "\n")
     state_names = scenario.build()[0].plant.state_names
     plot_response(
         [solutions["thesis"], solutions["mpso"]],

@@ -3,6 +3,12 @@
 import argparse
 import dataclasses
 
+from ._output import bounded_int, positive_float
+
+# Far above any useful refinement (the default is 200): refused at once instead of running
+# for days on a typo.
+MAX_STEPS = 1_000_000
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -14,13 +20,21 @@ def register(sub) -> None:
     )
     p.add_argument("gains", help="GAINS.json from `smcjax tune` (schema smcjax.gains/1)")
     p.add_argument("--out", required=True, help="REFINED.json to write")
-    p.add_argument("--steps", type=int, default=200, help="optimiser steps (default 200)")
+    p.add_argument(
+        "--steps",
+        type=bounded_int(1, MAX_STEPS),
+        default=200,
+        help="optimiser steps (default 200)",
+    )
     p.add_argument(
         "--optimizer", default="adam", help="adam (default), adamw, nadam, rmsprop, sgd, lbfgs"
     )
-    p.add_argument("--lr", type=float, help="learning rate (default: per optimiser)")
+    p.add_argument("--lr", type=positive_float, help="learning rate (default: per optimiser)")
     p.add_argument(
-        "--clip-norm", type=float, default=1.0, help="gradient clipping norm (default 1.0)"
+        "--clip-norm",
+        type=positive_float,
+        default=1.0,
+        help="gradient clipping norm (default 1.0)",
     )
     p.add_argument(
         "--gradient",
@@ -46,9 +60,10 @@ def run(args: argparse.Namespace) -> int:
     from .._robust import format_robust_report, robust_cost, robust_report
     from .._scenario import scenario_from_dict
     from .._sharding import device_mesh
-    from ._output import dump_json
+    from ._output import check_output_file, dump_json
     from .simulate import load_gains_file
 
+    check_output_file(args.out, "--out")
     document = load_gains_file(args.gains)
     if args.devices > 1 and not args.robust:
         raise ConfigError(

@@ -34,7 +34,9 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .._reproduce import reproduce
+    from ._output import check_output_folder
 
+    check_output_folder(args.out, "--out")
     results = reproduce(
         args.out, quick=args.quick, progress=not args.no_progress, scenarios=args.scenarios
     )

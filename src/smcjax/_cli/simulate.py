@@ -54,7 +54,11 @@ def load_gains_file(path) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from .._scenario import load_scenario
+    from ._output import FIGURE_FORMATS, check_distinct, check_output_file
 
+    check_output_file(args.out, "--out")
+    check_output_file(args.plot, "--plot", formats=FIGURE_FORMATS)
+    check_distinct(**{"--out": args.out, "--plot": args.plot})
     scenario = load_scenario(args.scenario)
     if args.gains:
         data = load_gains_file(args.gains)

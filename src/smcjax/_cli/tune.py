@@ -4,6 +4,14 @@ import argparse
 import sys
 from pathlib import Path
 
+from ._output import MAX_SEED, bounded_int
+
+# Upper limits of the swarm arguments: far above any useful run (the thesis uses 50 x 90),
+# low enough that the swarm's arrays and the history stay small and a typo such as
+# --iterations 1000000000 is refused at once instead of running for days.
+MAX_PARTICLES = 1_000_000
+MAX_ITERATIONS = 1_000_000
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -14,10 +22,27 @@ def register(sub) -> None:
     )
     p.add_argument("scenario", help="scenario TOML file with a [tuning] table")
     p.add_argument("--algorithm", default="mpso", help="mpso (2.33)-(2.35) or pso (2.31)")
-    p.add_argument("--particles", type=int, default=50, help="swarm size (default 50)")
-    p.add_argument("--subswarms", type=int, default=5, help="subpopulations (default 5)")
-    p.add_argument("--iterations", type=int, default=90, help="iterations (default 90)")
-    p.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
+    p.add_argument(
+        "--particles",
+        type=bounded_int(1, MAX_PARTICLES),
+        default=50,
+        help="swarm size (default 50)",
+    )
+    p.add_argument(
+        "--subswarms",
+        type=bounded_int(1, MAX_PARTICLES),
+        default=5,
+        help="subpopulations (default 5)",
+    )
+    p.add_argument(
+        "--iterations",
+        type=bounded_int(1, MAX_ITERATIONS),
+        default=90,
+        help="iterations (default 90)",
+    )
+    p.add_argument(
+        "--seed", type=bounded_int(0, MAX_SEED), default=0, help="PRNG seed (default 0)"
+    )
     p.add_argument(
         "--no-random-factors",
         action="store_true",
@@ -26,7 +51,12 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, help="GAINS.json to write")
     p.add_argument("--plot", help="PNG of the convergence curve")
     p.add_argument("--checkpoint", help="checkpoint file, written every --checkpoint-every")
-    p.add_argument("--checkpoint-every", type=int, default=10, help="iterations (default 10)")
+    p.add_argument(
+        "--checkpoint-every",
+        type=bounded_int(1, MAX_ITERATIONS),
+        default=10,
+        help="iterations (default 10)",
+    )
     p.add_argument("--resume", action="store_true", help="continue from --checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument(
@@ -40,10 +70,14 @@ def run(args: argparse.Namespace) -> int:
     from .._errors import ConfigError
     from .._scenario import load_scenario
     from .._tune import ProgressLine, tune
-    from ._output import dump_json
+    from ._output import FIGURE_FORMATS, check_distinct, check_output_file, dump_json
 
-    if args.checkpoint_every < 1:
-        raise ConfigError(f"--checkpoint-every must be at least 1, got {args.checkpoint_every}")
+    check_output_file(args.out, "--out")
+    check_output_file(args.plot, "--plot", formats=FIGURE_FORMATS)
+    check_output_file(args.checkpoint, "--checkpoint")
+    check_distinct(**{"--out": args.out, "--plot": args.plot, "--checkpoint": args.checkpoint})
+    if args.resume and not args.checkpoint:
+        raise ConfigError("--resume needs --checkpoint FILE")
     scenario = load_scenario(args.scenario)
     cost_fn = None
     if args.robust:

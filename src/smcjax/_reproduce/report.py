@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._atomic import write_text
 from ..plot import format_cell
 
 RESULTS_SCHEMA = "smcjax.reproduction/1"
@@ -132,9 +133,9 @@ def write_report(out: Path, header: list, sections: list, results: dict) -> None
     markdown = "\n\n".join(
         [*header, "## Contents\n\n" + "\n".join(contents), *(s.to_markdown() for s in sections)]
     )
-    (out / "report.md").write_text(markdown + "\n")
+    write_text(out / "report.md", markdown + "\n")
     results = {**results, "cases": {s.key: s.to_json() for s in sections}}
-    (out / "results.json").write_text(json.dumps(json_value(results), indent=1) + "\n")
+    write_text(out / "results.json", json.dumps(json_value(results), indent=1) + "\n")
 
 
 def anchor(title: str) -> str:

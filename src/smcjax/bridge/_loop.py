@@ -51,6 +51,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from .._atomic import write_text
 from .._errors import ConfigError
 from ._gains import Reference, TankParams
 from ._law import PiSmcLaw
@@ -685,7 +686,6 @@ def _print_stderr(message: str) -> None:
 
 
 def write_summary(summary: RunSummary, path: str | Path) -> Path:
-    """Write the summary as JSON and return the path."""
-    target = Path(path)
-    target.write_text(json.dumps(summary.to_dict(), indent=2) + "\n", encoding="utf-8")
-    return target
+    """Write the summary as JSON (atomically: a failed write keeps the earlier file) and
+    return the path."""
+    return write_text(path, json.dumps(summary.to_dict(), indent=2) + "\n")
