@@ -22,7 +22,7 @@ from .._errors import ConfigError
 # here so that a bad --plot suffix is refused before any work without importing matplotlib;
 # tests/core/test_output_paths.py checks the list against matplotlib's.
 FIGURE_FORMATS = (
-    "eps", "jpeg", "jpg", "pdf", "pgf", "png", "ps", "raw", "rgba", "svg", "svgz", "tif",
+    "eps", "gif", "jpeg", "jpg", "pdf", "pgf", "png", "ps", "raw", "rgba", "svg", "svgz", "tif",
     "tiff", "webp",
 )  # fmt: skip
 # The largest seed: jax.random.PRNGKey keeps 32 bits of it, so larger ones would alias.
