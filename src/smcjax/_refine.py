@@ -48,6 +48,7 @@ import optax
 from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._cost import make_cost
 from ._errors import ConfigError
+from ._resources import check_compiled
 from ._scenario import Scenario, scenario_from_dict
 from ._tune import GAINS_SCHEMA, search_bounds
 from ._version import __version__
@@ -379,6 +380,14 @@ def refine(
     begin = time.perf_counter()
     compiled = jax.jit(run).lower(z_start, start_vector).compile()
     compile_s = time.perf_counter() - begin
+    check_compiled(
+        compiled,
+        f"refinement with the {gradient}-mode gradient",
+        "use --gradient forward (memory independent of the horizon and the grid's "
+        "residuals) or fewer [robust] variants"
+        if gradient == "reverse"
+        else "use fewer [robust] variants or a shorter horizon",
+    )
     begin = time.perf_counter()
     best_vector, best_step, costs, history, grad_norms = jax.block_until_ready(
         compiled(z_start, start_vector)

@@ -34,6 +34,7 @@ import numpy as np
 from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._cost import gains_from_vector, objective_value
 from ._errors import ConfigError
+from ._resources import check_fits
 from ._scenario import (
     DISTURBANCE_FIELDS,
     _check_keys,
@@ -51,6 +52,11 @@ ROBUST_KEYS = ("vary", "method", "samples", "seed", "disturbances", "aggregate",
 GRID_METHODS = ("corners", "lhs")
 AGGREGATES = ("mean", "worst", "cvar")
 MAX_CORNER_PARAMETERS = 12
+# Host memory one grid scenario takes while the grid is built and evaluated: its factors and
+# parameters as Python objects (0.67 to 0.94 kB measured for 10^4 to 10^5 samples of two
+# varied parameters) and its share of the vmapped forward rollout (about 0.15 kB);
+# benchmarks/results/memory.md. Grids whose estimate exceeds the free memory are refused.
+GRID_BYTES_PER_VARIANT = 1200
 
 
 def _whole_number(value, where: str, minimum: int) -> int:
@@ -290,6 +296,14 @@ def robust_grid(scenario) -> RobustGrid:
             "the scenario has no [robust] table; add e.g. [robust] vary = { m = 0.1 } "
             "aggregate = 'worst'"
         )
+    count = (
+        2 ** len(robust["vary"]) if robust["method"] == "corners" else robust["samples"]
+    ) * len(robust.get("disturbances", [None]))
+    check_fits(
+        count * GRID_BYTES_PER_VARIANT,
+        f"a robust grid of {count:,} scenarios",
+        "use fewer robust.samples or disturbance variants",
+    )
     nominal = scenario.plant.parameters()
     factors = _variant_factors(robust)
     variants = [

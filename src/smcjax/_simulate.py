@@ -35,6 +35,9 @@ from ._solvers import DIFFRAX_SOLVERS, check_solver, rk4_step
 
 MODES = ("continuous", "sampled")
 MAX_STEPS = 10_000_000
+# Scans shorter than this run as one plain lax.scan; longer ones without a trace are cut
+# into checkpointed segments (see _scan).
+CHECKPOINT_MIN_STEPS = 1024
 
 
 class SimulationConfig(eqx.Module):
@@ -211,6 +214,36 @@ def _trace_entry(system, carry, record, t, params):
     )
 
 
+def _scan(body, carry, num, save_trace):
+    """``lax.scan(body, carry, jnp.arange(num))``, in O(sqrt(N)) memory under reverse mode.
+
+    Reverse mode stores every step's residuals (about 840 B per step for the pendulum), so
+    memory grows with the horizon: 10^7 steps over four robust corners need 32 GB. Without a
+    trace (what the tuner and refinement differentiate), the N steps run instead as about
+    sqrt(N) segments of about sqrt(N) steps, each segment under ``jax.checkpoint``: the
+    forward pass keeps only the carry at each segment's start, and the backward pass
+    recomputes one segment at a time, so at most one segment's residuals are alive. This is
+    the two-level form of the recursive checkpointing of diffrax's
+    ``RecursiveCheckpointAdjoint``; it costs one extra forward rollout and gives the same
+    gradient up to rounding. The step indices are made inside each segment (no N-long
+    array), and without differentiation the segments are the same steps in the same order,
+    so the values are unchanged bit for bit.
+    """
+    if save_trace or num < CHECKPOINT_MIN_STEPS:
+        return jax.lax.scan(body, carry, jnp.arange(num))
+    length = int(np.ceil(np.sqrt(num)))
+    segments = num // length
+
+    @jax.checkpoint
+    def segment(carry, first):
+        return jax.lax.scan(body, carry, first + jnp.arange(length))[0], None
+
+    carry, _ = jax.lax.scan(segment, carry, jnp.arange(segments) * length)
+    if segments * length < num:
+        carry, _ = jax.lax.scan(body, carry, jnp.arange(segments * length, num))
+    return carry, None
+
+
 def _continuous_scan(system, gains, params, z0, config, ctx, save_trace):
     dt = config.dt
 
@@ -243,7 +276,7 @@ def _continuous_scan(system, gains, params, z0, config, ctx, save_trace):
         return carry, out
 
     carry = _Carry(z0, init_metrics(), jnp.asarray(True), jnp.asarray(jnp.nan), solver_state)
-    carry, trace = jax.lax.scan(body, carry, jnp.arange(config.num_steps))
+    carry, trace = _scan(body, carry, config.num_steps, save_trace)
 
     return carry, trace
 
@@ -289,7 +322,7 @@ def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
 
     carry = _Carry(z0, init_metrics(), jnp.asarray(True), jnp.asarray(jnp.nan), None)
     num_samples = config.num_steps // m
-    carry, trace = jax.lax.scan(sample_body, carry, jnp.arange(num_samples))
+    carry, trace = _scan(sample_body, carry, num_samples, save_trace)
     if save_trace:
         trace = jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), trace)
 

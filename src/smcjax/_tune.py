@@ -25,6 +25,7 @@ from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._atomic import atomic_write
 from ._cost import make_cost
 from ._errors import ConfigError
+from ._resources import check_compiled
 from ._sharding import shard_batch
 from ._version import __version__
 from .optim import MPSO, PSO, Bounds, state_from_dict, state_to_dict
@@ -313,6 +314,9 @@ def tune(
             start = time.perf_counter()
             compiled[length] = jax.jit(run_chunk, static_argnums=1).lower(state, length).compile()
             compile_s += time.perf_counter() - start
+            check_compiled(
+                compiled[length], "tuning", "use fewer --particles or [robust] variants"
+            )
         start = time.perf_counter()
         new_state, chunk_history = compiled[length](state)
         chunk_history = np.asarray(jax.block_until_ready(chunk_history))

@@ -1,0 +1,167 @@
+"""Memory of reverse-mode gradients over long horizons: plain scan vs checkpointed segments.
+
+``smcjax.rollout`` without a trace runs its N steps as about sqrt(N) segments under
+``jax.checkpoint`` (``smcjax._simulate._scan``), so reverse mode keeps one segment's
+residuals instead of every step's. For the pendulum stabilisation scenario
+(examples/pendulum_stabilisation.toml: sampled RK4, dt = 1 ms) over horizons of 10^4 to 10^7
+steps, nominal and over a robust grid of 4 corners, each case runs in its own subprocess and
+records: XLA's memory estimate of the compiled value-and-gradient program, the process's
+peak RSS after compiling and after the gradient ran, the time of one gradient and of one
+forward rollout (after compilation), and the gradient, so that the plain and checkpointed
+gradients can be compared. Cases whose plain gradient would not fit in memory are compiled
+only (their estimate is reported; they do not run).
+
+Writes benchmarks/results/memory.json and memory.md.
+"""
+
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+SCENARIO = ROOT.parent / "examples" / "pendulum_stabilisation.toml"
+# (steps, robust corners, run the plain scan too)
+CASES = (
+    (10_000, 0, True),
+    (100_000, 0, True),
+    (1_000_000, 0, True),
+    (10_000_000, 0, False),
+    (1_000_000, 4, True),
+    (10_000_000, 4, False),
+)
+MB = 1e6
+
+
+def child(steps: int, corners: int, variant: str, run: bool) -> dict:
+    """One case, in this (fresh) process."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import smcjax as sj
+    from smcjax import _resources, _simulate
+    from smcjax._cost import make_cost
+    from smcjax._robust import robust_cost
+    from smcjax._scenario import scenario_from_dict
+
+    if variant == "plain":
+        _simulate.CHECKPOINT_MIN_STEPS = 10**9
+    scenario = sj.load_scenario(SCENARIO)
+    data = scenario.to_dict()
+    data["simulation"]["t1"] = steps * data["simulation"]["dt"]
+    if corners:
+        data["robust"] = {"vary": {"m": 0.1, "M": 0.1}, "aggregate": "worst"}
+    scenario = scenario_from_dict(data)
+    cost = robust_cost(scenario) if corners else make_cost(scenario)
+    vector = jnp.asarray([scenario.controller.gains[n] for n in scenario.tuning.names])
+    gradient = jax.jit(jax.value_and_grad(cost)).lower(vector).compile()
+    out = {
+        "xla_estimate_bytes": _resources.compiled_bytes(gradient),
+        "rss_after_compile_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+    }
+    if not run:
+        return out
+    forward = jax.jit(cost).lower(vector).compile()
+    start = time.perf_counter()
+    value, grad = jax.block_until_ready(gradient(vector))
+    out["gradient_s"] = time.perf_counter() - start
+    out["rss_peak_bytes"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    start = time.perf_counter()
+    forward_value = jax.block_until_ready(forward(vector))
+    out["forward_s"] = time.perf_counter() - start
+    out["value"] = float(value)
+    out["forward_value"] = float(forward_value)
+    out["gradient"] = [float(g) for g in np.asarray(grad)]
+    return out
+
+
+def run_case(steps, corners, variant, run):
+    proc = subprocess.run(
+        [sys.executable, __file__, "--child", str(steps), str(corners), variant, str(int(run))],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def main():
+    import jax
+
+    device = jax.devices()[0]
+    rows = []
+    for steps, corners, run_plain in CASES:
+        row = {"steps": steps, "scenarios": max(corners, 1)}
+        for variant in ("plain", "checkpointed"):
+            run = run_plain or variant == "checkpointed"
+            row[variant] = run_case(steps, corners, variant, run)
+            print(steps, corners, variant, row[variant].get("rss_peak_bytes"), flush=True)
+        plain, ckpt = row["plain"], row["checkpointed"]
+        if "gradient" in plain:
+            row["max_relative_gradient_difference"] = max(
+                abs(a - b) / max(abs(a), 1e-300)
+                for a, b in zip(plain["gradient"], ckpt["gradient"], strict=True)
+            )
+        row["checkpointed_value_equals_forward"] = ckpt["value"] == ckpt["forward_value"]
+        rows.append(row)
+    result = {
+        "machine": {
+            "device": f"{device.device_kind} ({device.platform})",
+            "processor": platform.processor(),
+            "cpu_count": os.cpu_count(),
+            "load_average_1min": os.getloadavg()[0],
+            "python": platform.python_version(),
+            "jax": jax.__version__,
+        },
+        "scenario": "examples/pendulum_stabilisation.toml (t1 = steps x dt)",
+        "cases": rows,
+    }
+    out = ROOT / "results"
+    out.mkdir(exist_ok=True)
+    (out / "memory.json").write_text(json.dumps(result, indent=2) + "\n")
+    lines = [
+        f"Device: {result['machine']['device']}; 1-minute load average "
+        f"{result['machine']['load_average_1min']:.1f} on {os.cpu_count()} cores. "
+        "Reverse-mode value and gradient of the tuning objective of "
+        "examples/pendulum_stabilisation.toml (sampled RK4, dt = 1 ms), over its nominal "
+        "plant or a robust grid of 4 corners (m, M +- 10 %). Each case in a fresh process; "
+        "peak RSS includes the JAX runtime and compilation (the 'after compile' column). "
+        "Cases marked 'not run' were compiled only: XLA's estimate shows they would not fit.",
+        "",
+        "| steps | scenarios | scan | XLA estimate [MB] | peak RSS after compile [MB] | "
+        "peak RSS after the gradient [MB] | gradient [s] | forward [s] | "
+        "max rel. gradient difference |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        for variant in ("plain", "checkpointed"):
+            r = row[variant]
+            ran = "gradient_s" in r
+            diff = row.get("max_relative_gradient_difference")
+            lines.append(
+                f"| {row['steps']:,} | {row['scenarios']} | {variant} | "
+                f"{r['xla_estimate_bytes'] / MB:,.1f} | "
+                f"{r['rss_after_compile_bytes'] / MB:,.0f} | "
+                + (
+                    f"{r['rss_peak_bytes'] / MB:,.0f} | {r['gradient_s']:.2f} | "
+                    f"{r['forward_s']:.2f} | "
+                    if ran
+                    else "not run | | | "
+                )
+                + (f"{diff:.1e} |" if diff is not None and variant == "checkpointed" else " |")
+            )
+    (out / "memory.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        steps, corners, variant, run = sys.argv[2:6]
+        print(json.dumps(child(int(steps), int(corners), variant, bool(int(run)))))
+    else:
+        main()
