@@ -33,6 +33,7 @@ SECTIONS = (
     ),
     ("Optimisers on analytic functions", "`bench_optimisers.py`", "optimisers.md"),
     ("Gradient refinement", "`bench_refine.py`", "refine.md"),
+    ("Reverse-mode memory over long horizons", "`bench_memory.py`", "memory.md"),
     ("Sharding over devices", "`bench_sharding.py`", "sharding.md"),
     ("The NumPy bridge and the real-time loop", "`bench_bridge.py`", "bridge.md"),
 )

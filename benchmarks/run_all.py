@@ -11,6 +11,7 @@ SCRIPTS = (
     "bench_tune.py",
     "bench_optimisers.py",
     "bench_refine.py",
+    "bench_memory.py",
     "bench_sharding.py",
     "bench_bridge.py",
 )

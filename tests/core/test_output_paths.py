@@ -302,20 +302,30 @@ def test_a_full_disk_at_the_end_is_one_line_and_keeps_the_earlier_trace(
     assert no_leftovers(tmp_path)
 
 
-def test_a_bad_out_in_a_real_process(tmp_path):
-    """The in-process refusals are what a real `python -m smcjax` prints."""
-    start = time.perf_counter()
+@pytest.mark.parametrize(
+    ("extra", "start"),
+    [
+        (["--out", "/proc/x/g.json"], "smcjax: error: --out '/proc/x/g.json'"),
+        (["--out", "g.json", "--plot", "fig.txt"], "smcjax: error: --plot 'fig.txt'"),
+        (["--out", "g.json", "--seed", str(2**64)], "smcjax tune: error: argument --seed"),
+        (["--out", "g.json", "--particles", "nan"], "smcjax tune: error: argument --particles"),
+    ],
+)
+def test_bad_arguments_in_a_real_process(tmp_path, extra, start):
+    """The in-process refusals are what a real `python -m smcjax` prints, before any work."""
+    began = time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, "-m", "smcjax", "tune", str(VDP), "--out", "/proc/x/g.json"],
+        [sys.executable, "-m", "smcjax", "tune", str(VDP), *extra],
         capture_output=True,
         text=True,
         timeout=300,
         cwd=tmp_path,
     )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert proc.stderr.startswith("smcjax: error: --out '/proc/x/g.json'")
+    assert proc.stderr.startswith(start), proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
-    assert time.perf_counter() - start < 120, "refused without tuning"
+    assert not list(tmp_path.iterdir()), "nothing written"
+    assert time.perf_counter() - began < 120, "refused without tuning"
 
 
 # -------------------------------------------------------------------- numeric arguments
