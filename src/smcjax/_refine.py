@@ -54,6 +54,9 @@ from ._tune import GAINS_SCHEMA, search_bounds
 from ._version import __version__
 
 OPTIMIZERS = ("adam", "adamw", "nadam", "rmsprop", "sgd", "lbfgs")
+# Far above any useful refinement (the default is 200): a typo such as --steps 10**9 is
+# refused at once instead of running for days.
+MAX_STEPS = 1_000_000
 DEFAULT_LEARNING_RATES = {
     "adam": 0.05,
     "adamw": 0.05,
@@ -224,8 +227,9 @@ def _scenario_and_document(source) -> tuple[Scenario, dict | None]:
 
 
 def _check_settings(steps, optimizer, lr, clip_norm, gradient):
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ConfigError(f"steps must be a whole number >= 1, got {steps!r}")
+    if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_STEPS:
+        shown = f"{steps:.4g}" if isinstance(steps, int) and steps > MAX_STEPS else repr(steps)
+        raise ConfigError(f"steps must be a whole number >= 1 and <= {MAX_STEPS:,}, got {shown}")
     if optimizer not in OPTIMIZERS:
         raise ConfigError(f"unknown optimizer {optimizer!r}; valid: {', '.join(OPTIMIZERS)}")
     if gradient not in GRADIENT_MODES:

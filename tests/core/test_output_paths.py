@@ -338,9 +338,8 @@ INT_OPTIONS = {
     ("tune", "--seed"): (0, 2**32 - 1),
     ("demo", "--seed"): (0, 2**32 - 1),
     ("demo", "--particles"): (1, 1_000_000),
-    ("refine", "--steps"): (1, 1_000_000),
 }
-POSITIONAL = {"tune": ["s.toml", "--out", "g.json"], "refine": ["g.json", "--out", "r.json"]}
+POSITIONAL = {"tune": ["s.toml", "--out", "g.json"]}
 
 
 def parse(command, option, text):
@@ -383,16 +382,49 @@ def test_whole_numbers_in_range_are_accepted(key, data):
     assert getattr(args, option.lstrip("-").replace("-", "_")) == value
 
 
+@pytest.fixture(scope="module")
+def gains_document(tmp_path_factory):
+    """A GAINS.json by hand (no tuning): refine checks its settings before any rollout."""
+    import json
+
+    import smcjax as sj
+
+    scenario = sj.load_scenario(VDP)
+    path = tmp_path_factory.mktemp("gains") / "gains.json"
+    document = {
+        "schema": "smcjax.gains/1",
+        "scenario": scenario.to_dict(),
+        "gains": dict(scenario.controller.gains),
+    }
+    path.write_text(json.dumps(document))
+    return path
+
+
 @FAST
-@given(
-    option=st.sampled_from(["--lr", "--clip-norm"]),
-    bad=st.one_of(
-        st.floats(max_value=0.0).map(repr),
-        st.sampled_from(["nan", "inf", "-inf", "1e999", "NaN", "", "fast", "0"]),
-    ),
-)
-def test_non_finite_or_non_positive_rates_are_usage_errors(capsys, option, bad):
-    with pytest.raises(SystemExit) as stop:
-        parse("refine", option, bad)
-    err = capsys.readouterr().err
-    assert stop.value.code == 2 and option in err and len(err.strip().splitlines()) == 1
+@given(option=st.sampled_from(["--lr", "--clip-norm", "--steps"]), data=st.data())
+def test_refine_rejects_non_finite_non_positive_or_huge_settings(
+    tmp_path, capsys, monkeypatch, gains_document, option, data
+):
+    """Through the whole CLI in-process; refine's settings are checked before any rollout."""
+    import smcjax._refine
+
+    def no_compile(*args, **kwargs):
+        raise AssertionError("refine compiled before refusing its settings")
+
+    monkeypatch.setattr(smcjax._refine, "make_cost", no_compile)
+    if option == "--steps":
+        bad = data.draw(
+            st.one_of(st.integers(max_value=0), st.integers(min_value=1_000_001)).map(str)
+        )
+    else:
+        bad = data.draw(
+            st.one_of(
+                st.floats(max_value=0.0).map(repr),
+                st.sampled_from(["nan", "inf", "-inf", "1e999", "NaN", "-0.0"]),
+            )
+        )
+    args = ["refine", str(gains_document), "--out", str(tmp_path / "r.json"), f"{option}={bad}"]
+    code, err = run_main(args, capsys)
+    fragment = {"--lr": "learning rate", "--clip-norm": "clip norm", "--steps": "steps must"}
+    assert_one_line_refusal(code, err, fragment[option])
+    assert not (tmp_path / "r.json").exists()

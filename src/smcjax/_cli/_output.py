@@ -189,14 +189,3 @@ def bounded_int(minimum: int, maximum: int):
 
     parse.__name__ = "whole number"
     return parse
-
-
-def positive_float(text: str) -> float:
-    """An argparse ``type``: a finite number > 0 (NaN, infinities and 0 are usage errors)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text[:40]!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text[:40]}")
-    return value

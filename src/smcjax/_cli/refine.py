@@ -3,12 +3,6 @@
 import argparse
 import dataclasses
 
-from ._output import bounded_int, positive_float
-
-# Far above any useful refinement (the default is 200): refused at once instead of running
-# for days on a typo.
-MAX_STEPS = 1_000_000
-
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -20,21 +14,13 @@ def register(sub) -> None:
     )
     p.add_argument("gains", help="GAINS.json from `smcjax tune` (schema smcjax.gains/1)")
     p.add_argument("--out", required=True, help="REFINED.json to write")
-    p.add_argument(
-        "--steps",
-        type=bounded_int(1, MAX_STEPS),
-        default=200,
-        help="optimiser steps (default 200)",
-    )
+    p.add_argument("--steps", type=int, default=200, help="optimiser steps (default 200)")
     p.add_argument(
         "--optimizer", default="adam", help="adam (default), adamw, nadam, rmsprop, sgd, lbfgs"
     )
-    p.add_argument("--lr", type=positive_float, help="learning rate (default: per optimiser)")
+    p.add_argument("--lr", type=float, help="learning rate (default: per optimiser)")
     p.add_argument(
-        "--clip-norm",
-        type=positive_float,
-        default=1.0,
-        help="gradient clipping norm (default 1.0)",
+        "--clip-norm", type=float, default=1.0, help="gradient clipping norm (default 1.0)"
     )
     p.add_argument(
         "--gradient",
