@@ -124,14 +124,24 @@ def main():
     out = ROOT / "results"
     out.mkdir(exist_ok=True)
     (out / "memory.json").write_text(json.dumps(result, indent=2) + "\n")
+    render(result)
+
+
+def render(result):
+    """benchmarks/results/memory.md from the measurements (``--render`` redoes it from
+    memory.json)."""
+    rows = result["cases"]
     lines = [
         f"Device: {result['machine']['device']}; 1-minute load average "
-        f"{result['machine']['load_average_1min']:.1f} on {os.cpu_count()} cores. "
+        f"{result['machine']['load_average_1min']:.1f} on {result['machine']['cpu_count']} cores. "
         "Reverse-mode value and gradient of the tuning objective of "
         "examples/pendulum_stabilisation.toml (sampled RK4, dt = 1 ms), over its nominal "
         "plant or a robust grid of 4 corners (m, M +- 10 %). Each case in a fresh process; "
         "peak RSS includes the JAX runtime and compilation (the 'after compile' column). "
-        "Cases marked 'not run' were compiled only: XLA's estimate shows they would not fit.",
+        "Cases marked 'not run' were compiled only, not run on this shared machine: XLA's "
+        "estimate is what they would need (`smcjax refine` refuses a program whose estimate "
+        "exceeds the free memory). Times are of one call after compilation, under the load "
+        "shown: compare them within a row pair only.",
         "",
         "| steps | scenarios | scan | XLA estimate [MB] | peak RSS after compile [MB] | "
         "peak RSS after the gradient [MB] | gradient [s] | forward [s] | "
@@ -155,7 +165,7 @@ def main():
                 )
                 + (f"{diff:.1e} |" if diff is not None and variant == "checkpointed" else " |")
             )
-    (out / "memory.md").write_text("\n".join(lines) + "\n")
+    (ROOT / "results" / "memory.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
@@ -163,5 +173,7 @@ if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "--child":
         steps, corners, variant, run = sys.argv[2:6]
         print(json.dumps(child(int(steps), int(corners), variant, bool(int(run)))))
+    elif len(sys.argv) > 1 and sys.argv[1] == "--render":
+        render(json.loads((ROOT / "results" / "memory.json").read_text()))
     else:
         main()

@@ -217,8 +217,9 @@ def _trace_entry(system, carry, record, t, params):
 def _scan(body, carry, num, save_trace):
     """``lax.scan(body, carry, jnp.arange(num))``, in O(sqrt(N)) memory under reverse mode.
 
-    Reverse mode stores every step's residuals (about 840 B per step for the pendulum), so
-    memory grows with the horizon: 10^7 steps over four robust corners need 32 GB. Without a
+    Reverse mode stores every step's residuals (617 B per step for the sampled pendulum,
+    benchmarks/results/memory.md), so memory grows with the horizon: 10^7 steps over four
+    robust corners need 24 GB. Without a
     trace (what the tuner and refinement differentiate), the N steps run instead as about
     sqrt(N) segments of about sqrt(N) steps, each segment under ``jax.checkpoint``: the
     forward pass keeps only the carry at each segment's start, and the backward pass
