@@ -116,3 +116,18 @@ def test_huge_robust_grids_are_refused_before_they_are_built(monkeypatch, sample
 def test_a_robust_grid_that_fits_is_built():
     scenario = with_steps(VDP, 100, vary={"mu": 0.1}, samples=7)
     assert _robust.robust_grid(scenario).shape == (1, 7)
+
+
+def test_available_memory_is_positive_and_at_most_the_physical_memory():
+    import os
+
+    available = _resources.available_memory()
+    physical = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    assert isinstance(available, int) and 0 < available <= physical
+
+
+def test_check_fits_names_the_estimate_and_the_alternative(monkeypatch):
+    monkeypatch.setattr(_resources, "available_memory", lambda device=None: 2**30)
+    _resources.check_fits(2**30, "a run", "do less")  # exactly what is free: accepted
+    with pytest.raises(sj.ConfigError, match=r"^a run needs about 2 GiB, more than the 1 GiB"):
+        _resources.check_fits(2**31, "a run", "do less")
