@@ -277,6 +277,26 @@ def test_demo_and_reproduce_refuse_an_existing_file_as_out(
     assert existing.read_text() == "mine"
 
 
+@FAST
+@given(
+    name=st.one_of(
+        st.text(min_size=1, max_size=300),
+        st.text(alphabet="ab/.\x00", min_size=1, max_size=20),
+        st.integers(256, 5000).map(lambda n: "x" * n),
+    ),
+    folder=st.booleans(),
+)
+def test_any_path_text_is_accepted_or_refused_in_one_line(tmp_path, name, folder):
+    """Names the OS refuses (too long, NUL bytes, ...) are ConfigErrors, never tracebacks."""
+    path = str(tmp_path / "sub") + "/" + name
+    check = _output.check_output_folder if folder else _output.check_output_file
+    try:
+        check(path, "--out")
+    except ConfigError as err:
+        assert "\n" not in str(err) and len(str(err)) < 600
+    assert no_leftovers(tmp_path)
+
+
 def test_missing_folders_that_can_be_made_are_accepted(tmp_path):
     target = tmp_path / "new" / "deeper" / "g.json"
     assert _output.check_output_file(target, "--out") == target

@@ -122,13 +122,31 @@ def _probe_folder(folder: Path, option: str, path) -> None:
         ) from None
 
 
+def _checked(check):
+    """Run a path check; the operating system's refusals of the name itself (too long, a NUL
+    byte, ...) become one-line errors too."""
+
+    def wrapper(path, option, **kwargs):
+        try:
+            return check(path, option, **kwargs)
+        except (OSError, ValueError) as err:
+            if isinstance(err, ConfigError):
+                raise
+            reason = getattr(err, "strerror", None) or str(err)
+            raise ConfigError(f"{option} {_quoted(path)}: {reason}") from None
+
+    wrapper.__doc__ = check.__doc__
+    return wrapper
+
+
+@_checked
 def check_output_file(path, option: str, *, formats: tuple | None = None) -> Path:
     """Check, before any work, that ``path`` can be written as a file; return it.
 
     Refused with :class:`ConfigError`: an empty path, an existing folder, a folder that
-    cannot be written or created, and (given ``formats``) a suffix not in ``formats``.
-    What only fails at the end (a full disk) is reported by the atomic write, which keeps
-    the earlier file.
+    cannot be written or created, a name the operating system refuses, and (given
+    ``formats``) a suffix not in ``formats``. What only fails at the end (a full disk) is
+    reported by the atomic write, which keeps the earlier file.
     """
     if path is None:
         return None
@@ -148,6 +166,7 @@ def check_output_file(path, option: str, *, formats: tuple | None = None) -> Pat
     return target
 
 
+@_checked
 def check_output_folder(path, option: str) -> Path:
     """Check, before any work, that ``path`` is (or can be made) a writable folder."""
     if not str(path).strip():
