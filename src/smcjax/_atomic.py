@@ -81,7 +81,10 @@ def atomic_write(
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp_name = tempfile.mkstemp(
-            dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"
+            # The name is cut so that a target name near the 255-byte limit still fits.
+            dir=target.parent,
+            prefix=f".{target.name[:100]}.",
+            suffix=".tmp",
         )
         with os.fdopen(fd, mode, **text) as handle:
             yield handle

@@ -98,6 +98,12 @@ def test_a_success_replaces_the_file_and_keeps_its_permissions(tmp_path):
     assert no_leftovers(target.parent)
 
 
+def test_a_name_at_the_length_limit_is_written(tmp_path):
+    target = tmp_path / ("g" * 250 + ".json")
+    _atomic.write_text(target, "{}")
+    assert target.read_text() == "{}" and no_leftovers(tmp_path)
+
+
 def test_sigkill_in_the_middle_of_a_write_keeps_the_earlier_file(tmp_path):
     """A process killed while writing 100 chunks leaves the earlier file byte-identical."""
     target = tmp_path / "trace.csv"
