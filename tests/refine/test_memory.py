@@ -131,3 +131,26 @@ def test_check_fits_names_the_estimate_and_the_alternative(monkeypatch):
     _resources.check_fits(2**30, "a run", "do less")  # exactly what is free: accepted
     with pytest.raises(sj.ConfigError, match=r"^a run needs about 2 GiB, more than the 1 GiB"):
         _resources.check_fits(2**31, "a run", "do less")
+
+
+@pytest.mark.parametrize("command", ["tune", "refine"])
+def test_cli_refuses_a_huge_robust_grid_in_one_line(tmp_path, capsys, command):
+    scenario = tmp_path / "big.toml"
+    text = VDP.read_text().replace("t1 = 10.0", "t1 = 0.5")
+    scenario.write_text(
+        text + "\n[robust]\nvary = { mu = 0.1 }\nsamples = 10000000000000000000000\n"
+    )
+    if command == "tune":
+        args = ["tune", str(scenario), "--robust", "--out", str(tmp_path / "g.json")]
+    else:
+        document = {
+            "schema": "smcjax.gains/1",
+            "scenario": sj.load_scenario(scenario).to_dict(),
+            "gains": dict(sj.load_scenario(scenario).controller.gains),
+        }
+        (tmp_path / "g.json").write_text(json.dumps(document))
+        args = ["refine", str(tmp_path / "g.json"), "--robust", "--out", str(tmp_path / "r.json")]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "a robust grid of 10,000,000,000,000,000,000,000 scenarios needs about" in err
