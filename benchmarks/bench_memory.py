@@ -8,8 +8,10 @@ steps, nominal and over a robust grid of 4 corners, each case runs in its own su
 records: XLA's memory estimate of the compiled value-and-gradient program, the process's
 peak RSS after compiling and after the gradient ran, the time of one gradient and of one
 forward rollout (after compilation), and the gradient, so that the plain and checkpointed
-gradients can be compared. Cases whose plain gradient would not fit in memory are compiled
-only (their estimate is reported; they do not run).
+gradients can be compared. The largest plain cases are compiled only, not run on a shared
+machine (their estimate is reported). A last table times the tuner's forward swarm cost
+with and without the segments (``--swarm`` reruns it alone, ``--render`` redoes the
+markdown from memory.json).
 
 Writes benchmarks/results/memory.json and memory.md.
 """
@@ -80,6 +82,49 @@ def child(steps: int, corners: int, variant: str, run: bool) -> dict:
     return out
 
 
+def swarm_forward(repeats: int = 15) -> dict:
+    """The tuner's hot path with and without the segments: the tank scenario's 10,000-step
+    swarm cost (50 particles), both traced in this process, timed round-robin."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import smcjax as sj
+    from smcjax import _simulate
+    from smcjax._cost import make_cost
+
+    scenario = sj.load_scenario(ROOT.parent / "examples" / "conical_tank_leak.toml")
+    names = scenario.tuning.names
+    lower = np.array([scenario.tuning.bounds[n][0] for n in names])
+    upper = np.array([scenario.tuning.bounds[n][1] for n in names])
+    vectors = jnp.asarray(
+        lower + (upper - lower) * np.random.default_rng(0).random((50, len(names)))
+    )
+    compiled = {"checkpointed": jax.jit(jax.vmap(make_cost(scenario))).lower(vectors).compile()}
+    saved, _simulate.CHECKPOINT_MIN_STEPS = _simulate.CHECKPOINT_MIN_STEPS, 10**9
+    compiled["plain"] = jax.jit(jax.vmap(make_cost(scenario))).lower(vectors).compile()
+    _simulate.CHECKPOINT_MIN_STEPS = saved
+    costs = {label: np.asarray(fn(vectors)) for label, fn in compiled.items()}
+    times = {label: [] for label in compiled}
+    for _ in range(repeats):
+        for label, fn in compiled.items():
+            start = time.perf_counter()
+            jax.block_until_ready(fn(vectors))
+            times[label].append(time.perf_counter() - start)
+    return {
+        "scenario": "examples/conical_tank_leak.toml",
+        "particles": 50,
+        "steps": scenario.build()[3].num_steps,
+        "bit_identical": bool(
+            np.array_equal(costs["plain"], costs["checkpointed"], equal_nan=True)
+        ),
+        **{
+            label: {"median_s": float(np.median(t)), "min_s": float(np.min(t))}
+            for label, t in times.items()
+        },
+    }
+
+
 def run_case(steps, corners, variant, run):
     proc = subprocess.run(
         [sys.executable, __file__, "--child", str(steps), str(corners), variant, str(int(run))],
@@ -120,6 +165,7 @@ def main():
         },
         "scenario": "examples/pendulum_stabilisation.toml (t1 = steps x dt)",
         "cases": rows,
+        "swarm_forward": swarm_forward(),
     }
     out = ROOT / "results"
     out.mkdir(exist_ok=True)
@@ -165,6 +211,19 @@ def render(result):
                 )
                 + (f"{diff:.1e} |" if diff is not None and variant == "checkpointed" else " |")
             )
+    swarm = result.get("swarm_forward")
+    if swarm:
+        plain, ckpt = swarm["plain"], swarm["checkpointed"]
+        lines += [
+            "",
+            f"The tuner's forward hot path ({swarm['scenario']}, {swarm['particles']} particles "
+            f"x {swarm['steps']:,} steps, round-robin): plain {1e3 * plain['median_s']:.1f} ms "
+            f"median ({1e3 * plain['min_s']:.1f} min), checkpointed "
+            f"{1e3 * ckpt['median_s']:.1f} ms ({1e3 * ckpt['min_s']:.1f}); ratio "
+            f"{ckpt['median_s'] / plain['median_s']:.2f} by median, "
+            f"{ckpt['min_s'] / plain['min_s']:.2f} by minimum; swarm costs bit-identical: "
+            f"{swarm['bit_identical']}.",
+        ]
     (ROOT / "results" / "memory.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
@@ -175,5 +234,11 @@ if __name__ == "__main__":
         print(json.dumps(child(int(steps), int(corners), variant, bool(int(run)))))
     elif len(sys.argv) > 1 and sys.argv[1] == "--render":
         render(json.loads((ROOT / "results" / "memory.json").read_text()))
+    elif len(sys.argv) > 1 and sys.argv[1] == "--swarm":  # rerun the swarm table alone
+        path = ROOT / "results" / "memory.json"
+        result = json.loads(path.read_text())
+        result["swarm_forward"] = swarm_forward()
+        path.write_text(json.dumps(result, indent=2) + "\n")
+        render(result)
     else:
         main()
