@@ -49,6 +49,7 @@ from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._cost import make_cost
 from ._errors import ConfigError
 from ._registry import quoted
+from ._resources import check_compiled
 from ._schema import (
     GAINS_SCHEMA,
     Scenario,
@@ -60,6 +61,9 @@ from ._tune import search_bounds
 from ._version import __version__
 
 OPTIMIZERS = ("adam", "adamw", "nadam", "rmsprop", "sgd", "lbfgs")
+# Far above any useful refinement (the default is 200): a typo such as --steps 10**9 is
+# refused at once instead of running for days.
+MAX_STEPS = 1_000_000
 DEFAULT_LEARNING_RATES = {
     "adam": 0.05,
     "adamw": 0.05,
@@ -221,8 +225,9 @@ def _scenario_and_document(source, path=None) -> tuple[Scenario, dict | None]:
 
 
 def _check_settings(steps, optimizer, lr, clip_norm, gradient):
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ConfigError(f"steps must be a whole number >= 1, got {steps!r}")
+    if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_STEPS:
+        shown = f"{steps:.4g}" if isinstance(steps, int) and steps > MAX_STEPS else repr(steps)
+        raise ConfigError(f"steps must be a whole number >= 1 and <= {MAX_STEPS:,}, got {shown}")
     if optimizer not in OPTIMIZERS:
         raise ConfigError(f"unknown optimizer {optimizer!r}; valid: {', '.join(OPTIMIZERS)}")
     if gradient not in GRADIENT_MODES:
@@ -381,6 +386,14 @@ def refine(
     begin = time.perf_counter()
     compiled = jax.jit(run).lower(z_start, start_vector).compile()
     compile_s = time.perf_counter() - begin
+    check_compiled(
+        compiled,
+        f"refinement with the {gradient}-mode gradient",
+        "use --gradient forward (memory independent of the horizon and the grid's "
+        "residuals) or fewer [robust] variants"
+        if gradient == "reverse"
+        else "use fewer [robust] variants or a shorter horizon",
+    )
     begin = time.perf_counter()
     best_vector, best_step, costs, history, grad_norms = jax.block_until_ready(
         compiled(z_start, start_vector)

@@ -46,8 +46,9 @@ def run(args: argparse.Namespace) -> int:
     from .._robust import format_robust_report, robust_cost, robust_report
     from .._schema import read_gains_document, scenario_from_gains_document
     from .._sharding import device_mesh
-    from ._output import dump_json
+    from ._output import check_output_file, dump_json
 
+    check_output_file(args.out, "--out")
     document = read_gains_document(args.gains)
     if args.devices > 1 and not args.robust:
         raise ConfigError(

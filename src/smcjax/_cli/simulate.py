@@ -26,6 +26,11 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ._output import FIGURE_FORMATS, check_distinct, check_output_file
+
+    check_output_file(args.out, "--out")
+    check_output_file(args.plot, "--plot", formats=FIGURE_FORMATS)
+    check_distinct(**{"--out": args.out, "--plot": args.plot})
     scenario = load_scenario(args.scenario)
     if args.gains:
         document = read_gains_document(args.gains)
