@@ -91,7 +91,7 @@ nav:
       - Refinement and robust tuning: refine-robust.md
       - Scaling over devices: scaling.md
       - Precision: precision.md
-      # - Extending smcjax: extending.md
+      - Extending smcjax: extending.md
       - Identification: identify.md
   - Derivations: derivations.md
   - Reproducing the thesis:
@@ -104,6 +104,7 @@ nav:
       - MPSO tuning: notebooks/02_mpso_tuning.ipynb
       - Refinement and robustness: notebooks/03_refine_robust.ipynb
       - The tank bridge: notebooks/04_tank_bridge.ipynb
+      - Bring your own plant: notebooks/05_bring_your_own_plant.ipynb
       - Identification: notebooks/06_identify.ipynb
   - API reference:
       - smcjax: api/smcjax.md

@@ -9,7 +9,14 @@ import pytest
 from nbclient import NotebookClient
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
-NAMES = ("01_quickstart", "02_mpso_tuning", "03_refine_robust", "04_tank_bridge", "06_identify")
+NAMES = (
+    "01_quickstart",
+    "02_mpso_tuning",
+    "03_refine_robust",
+    "04_tank_bridge",
+    "05_bring_your_own_plant",
+    "06_identify",
+)
 # Generous: each notebook takes well under a minute on an idle two-core machine.
 TIMEOUT_S = 600
 

@@ -14,6 +14,7 @@ closed-loop surface therefore follows the reaching law to solver accuracy.
 """
 
 import abc
+from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -72,7 +73,9 @@ class AbstractController(eqx.Module):
     positive_gains: eqx.AbstractClassVar[tuple[str, ...]]
     relative_degrees: eqx.AbstractClassVar[tuple[int, ...]]
     default_gains: eqx.AbstractClassVar[dict[str, float]]
-    gain_intervals: eqx.AbstractClassVar[dict[str, tuple[float, float]]]
+    # Optional: most laws constrain their gains by sign only, so a law (a user's too) need not
+    # declare intervals.
+    gain_intervals: ClassVar[dict[str, tuple[float, float]]] = {}
 
     alpha: eqx.AbstractVar[float]
     switching: eqx.AbstractVar[str]
