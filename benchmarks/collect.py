@@ -25,6 +25,11 @@ SECTIONS = (
         "`bench_swarm.py`, benchmarks 1 and 3",
         "swarm.md",
     ),
+    (
+        "Every example scenario against its own Numba kernel",
+        "`bench_scenarios.py`",
+        "scenarios.md",
+    ),
     ("Design of the hot path", "`bench_stepper.py`", "stepper.md"),
     (
         "Whole MPSO tune and optimiser convergence",

@@ -8,6 +8,7 @@ HERE = Path(__file__).resolve().parent
 SCRIPTS = (
     "bench_stepper.py",
     "bench_swarm.py",
+    "bench_scenarios.py",
     "bench_tune.py",
     "bench_optimisers.py",
     "bench_refine.py",

@@ -1,0 +1,483 @@
+"""Hand-written Numba kernels of every example scenario's closed loop: the compiled limit.
+
+Each kernel evaluates the same swarm cost as ``smcjax.swarm_cost`` on one scenario file of
+``examples/``, written from the scenario's numbers alone (``tomllib``, no smcjax import):
+the same law, the same solver (classic RK4), the same hold and the same cost terms. The time
+loop is outer and the particle loop innermost over ``(P,)`` arrays, branch-free so that LLVM
+can vectorise it; everything that depends only on time (reference, its derivatives, the
+disturbance at each RK4 stage, the tank's leak switch) is tabulated once per scenario.
+
+Closed loop of a ``sampled`` scenario (every example but Van der Pol, whose continuous loop
+is ``_baselines.numba_swarm_cost``), with ``sample_time = dt`` as in every example:
+
+- at t_n the controller reads the state, computes ``u_raw`` and ``u = clip(u_raw, lo, hi)``
+  and the integral rate ``e``, frozen to 0 while ``sign(G) e (u_raw - u) > 0``
+  (conditional integration);
+- the plant is integrated over [t_n, t_n + dt] by RK4 with u held; a step whose state (the
+  integral included) is non-finite or beyond 1e6 ends the rollout at ``+inf``;
+- then I += dt * rate (forward Euler at the sample).
+
+Cost: the trapezoidal ISE (2.36) of e over the grid t_0..t_N plus ``weights.chattering`` times
+the total variation of u over the grid, sum |u_n - u_{n-1}|, with u_N the law's input at t_N.
+
+Laws (docs/derivations.md; sat(v) = clip(v, -1, 1), |s|^0.5 a square root):
+
+- ``pid_smc`` (3.19): s = Kp e + Kd e' + Ki I, y''* = r'' + (Ki e + Kp e' + k s + ksc |s|^a
+  sat(s/phi)) / Kd;
+- ``pi_smc`` (5.9): s = Kp e + Ki I, y'* = r' + (Ki e + k s + ksc |s|^a sat(s/phi)) / Kp;
+- ``pi_2smc_pd`` (4.6, 4.10, 4.12): the blend of the PI-2SMC and PD-SMC demands on y''.
+
+Plants invert y^(r)* = F + G u (the pendulum's G regularised to +-g_min below g_min); the
+tank is integrated in its volume V and its level is h = cbrt(3 H^2 V / (pi R^2)).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+BLOWUP = 1e6
+
+_JIT = {"fastmath": False, "error_model": "numpy", "cache": False}
+_INLINE = {"inline": "always", "fastmath": False, "error_model": "numpy"}
+
+PENDULUM_DEFAULTS = {"M": 1.0, "m": 0.1, "I": 0.006, "l": 0.3, "g": 9.8, "b": 0.0, "g_min": 0.05}
+TANK_DEFAULTS = {
+    "R": 17.5,
+    "H": 70.0,
+    "discharge": 55.0,
+    "F_in_max": 400.0 * 1000.0 / 3600.0,
+    "leak": 0.0,
+    "leak_start": 0.0,
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# Time-only signals.
+# ---------------------------------------------------------------------------------------------
+
+
+def _reference(spec: dict, t: np.ndarray) -> np.ndarray:
+    """``(r, r', r'')`` at the times ``t``, shape (len(t), 3)."""
+    kind = spec.get("kind", "constant")
+    zero = np.zeros_like(t)
+    if kind == "constant":
+        return np.stack([zero + float(spec.get("value", 0.0)), zero, zero], axis=1)
+    if kind == "sine":
+        a, w = float(spec.get("amplitude", 1.0)), float(spec.get("omega", 1.0))
+        off = float(spec.get("offset", 0.0))
+        return np.stack(
+            [off + a * np.sin(w * t), a * w * np.cos(w * t), -a * w**2 * np.sin(w * t)], axis=1
+        )
+    raise ValueError(f"reference kind {kind!r} is not modelled")
+
+
+def _disturbance(spec: dict, t: np.ndarray) -> np.ndarray:
+    kind = spec.get("kind", "none")
+    if kind == "none":
+        return np.zeros_like(t)
+    if kind == "sine":
+        return float(spec.get("amplitude", 1.0)) * np.sin(float(spec.get("omega", 1.0)) * t)
+    if kind == "pulse":
+        area, start = float(spec.get("area", 1.0)), float(spec.get("start", 0.0))
+        width = float(spec.get("width", 0.01))
+        return np.where((t >= start) & (t < start + width), area / width, 0.0)
+    raise ValueError(f"disturbance kind {kind!r} is not modelled")
+
+
+def _stage_times(n_steps: int, dt: float) -> np.ndarray:
+    """(N, 3): t_n, t_n + dt/2 and t_n + dt, with t_n = n dt as the rollout forms them."""
+    t = np.arange(n_steps) * dt
+    return np.stack([t, t + 0.5 * dt, t + dt], axis=1)
+
+
+# ---------------------------------------------------------------------------------------------
+# Laws: the demanded y^(r)* from (e, e', I) and the reference's derivatives.
+# ---------------------------------------------------------------------------------------------
+
+
+@njit(**_INLINE)
+def _sat(v):
+    return -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
+
+
+@njit(**_INLINE)
+def _pid_smc(g, p, e, de, integ, rd, rdd, phi):
+    kp, ki, kd, kk, ksc = g[p, 0], g[p, 1], g[p, 2], g[p, 3], g[p, 4]
+    s = kp * e + kd * de + ki * integ
+    law = -kk * s - ksc * math.sqrt(abs(s)) * _sat(s / phi)
+    return rdd + (ki * e + kp * de - law) / kd
+
+
+@njit(**_INLINE)
+def _pi_smc(g, p, e, de, integ, rd, rdd, phi):
+    kp, ki, kk, ksc = g[p, 0], g[p, 1], g[p, 2], g[p, 3]
+    s = kp * e + ki * integ
+    law = -kk * s - ksc * math.sqrt(abs(s)) * _sat(s / phi)
+    return rd + (ki * e - law) / kp
+
+
+def _pi_2smc_pd_law(blend: float):
+    @njit(**_INLINE)
+    def law(g, p, e, de, integ, rd, rdd, phi):
+        kp, ki, k1, k2 = g[p, 0], g[p, 1], g[p, 2], g[p, 3]
+        eps1, eps2, c = g[p, 4], g[p, 5], g[p, 6]
+        s = kp * e + ki * integ
+        ds = kp * de + ki * e
+        power = math.sqrt(abs(s))
+        second = -k1 * ds - k2 * s - eps1 * power * _sat(s / phi) - eps2 * power * _sat(ds / phi)
+        target_pi = rdd + (ki * de - second) / kp
+        s_pd = c * e + de
+        first = -k1 * s_pd - eps1 * math.sqrt(abs(s_pd)) * _sat(s_pd / phi)
+        target_pd = rdd + c * de - first
+        return (1.0 - blend) * target_pi + blend * target_pd
+
+    return law
+
+
+# ---------------------------------------------------------------------------------------------
+# Kernels, one per plant.
+# ---------------------------------------------------------------------------------------------
+
+
+def _pendulum_kernel(law, cart: bool):
+    """The reduced pendulum (theta, omega) or, with ``cart``, the cart-pole (x, v, theta,
+    omega), both under a cart force with |u| <= u_limit (Table 2.1 parameters, b = 0)."""
+
+    @njit(**_INLINE)
+    def accel(v, th, om, force, pm):
+        big_m, m, inertia_c, ell, grav, b = pm[0], pm[1], pm[2], pm[3], pm[4], pm[5]
+        sn, cs = math.sin(th), math.cos(th)
+        ml = m * ell
+        inertia = inertia_c + m * ell**2
+        det = (big_m + m) * inertia - ml**2 * cs**2
+        rhs = force - b * v + ml * om**2 * sn
+        x_acc = (inertia * rhs - ml * cs * ml * grav * sn) / det
+        th_acc = ((big_m + m) * ml * grav * sn - ml * cs * rhs) / det
+        return x_acc, th_acc
+
+    @njit(**_INLINE)
+    def affine(v, th, om, pm):
+        big_m, m, inertia_c, ell, grav, b = pm[0], pm[1], pm[2], pm[3], pm[4], pm[5]
+        sn, cs = math.sin(th), math.cos(th)
+        ml = m * ell
+        inertia = inertia_c + m * ell**2
+        det = (big_m + m) * inertia - ml**2 * cs**2
+        f = ((big_m + m) * ml * grav * sn - ml * cs * (-b * v + ml * om**2 * sn)) / det
+        return f, -ml * cs / det
+
+    @njit(**_INLINE)
+    def control(g, p, pos, v, th, om, integ, r, rd, rdd, pm, phi, u_lim):
+        e = r - th
+        de = rd - om
+        target = law(g, p, e, de, integ, rd, rdd, phi)
+        f, gain = affine(v, th, om, pm)
+        g_min = pm[6]
+        reg = (g_min if gain >= 0.0 else -g_min) if abs(gain) < g_min else gain
+        u_raw = (target - f) / reg
+        u = -u_lim if u_raw < -u_lim else (u_lim if u_raw > u_lim else u_raw)
+        direction = 1.0 if gain >= 0.0 else -1.0
+        rate = 0.0 if direction * e * (u_raw - u) > 0.0 else e
+        return u, e, rate
+
+    @njit(**_JIT)
+    def kernel(g, x0, sig, dist, pm, dt, phi, u_lim, w_tv, blowup):
+        n = g.shape[0]
+        pos = np.full(n, x0[0])
+        vel = np.full(n, x0[1])
+        th = np.full(n, x0[2])
+        om = np.full(n, x0[3])
+        integ = np.zeros(n)
+        ise = np.zeros(n)
+        tv = np.zeros(n)
+        u_prev = np.zeros(n)
+        alive = np.ones(n, dtype=np.bool_)
+        half = 0.5 * dt
+        dt6 = dt / 6.0
+        n_steps = dist.shape[0]
+        for step in range(n_steps):
+            r, rd, rdd = sig[step, 0], sig[step, 1], sig[step, 2]
+            da, db, dc = dist[step, 0], dist[step, 1], dist[step, 2]
+            weight = 0.5 * dt if step == 0 else dt
+            for p in range(n):
+                y0, y1, y2, y3, yi = pos[p], vel[p], th[p], om[p], integ[p]
+                u, e, rate = control(g, p, y0, y1, y2, y3, yi, r, rd, rdd, pm, phi, u_lim)
+                ok_before = alive[p]
+                ise[p] += weight * e * e if ok_before else 0.0
+                change = abs(u - u_prev[p]) if step > 0 else 0.0
+                tv[p] += change if ok_before else 0.0
+                u_prev[p] = u
+                if cart:
+                    a1, b1 = accel(y1, y2, y3, u, pm)
+                    q1, q2 = y1 + half * a1, y2 + half * y3
+                    q3 = y3 + half * (b1 + da)
+                    a2, b2 = accel(q1, q2, q3, u, pm)
+                    r1, r2 = y1 + half * a2, y2 + half * q3
+                    r3 = y3 + half * (b2 + db)
+                    a3, b3 = accel(r1, r2, r3, u, pm)
+                    s1, s2 = y1 + dt * a3, y2 + dt * r3
+                    s3 = y3 + dt * (b3 + db)
+                    a4, b4 = accel(s1, s2, s3, u, pm)
+                    n0 = y0 + dt6 * (y1 + 2.0 * q1 + 2.0 * r1 + s1)
+                    n1 = y1 + dt6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                    n2 = y2 + dt6 * (y3 + 2.0 * q3 + 2.0 * r3 + s3)
+                    n3 = y3 + dt6 * ((b1 + da) + 2.0 * (b2 + db) + 2.0 * (b3 + db) + (b4 + dc))
+                else:
+                    _, b1 = accel(0.0, y2, y3, u, pm)
+                    q2, q3 = y2 + half * y3, y3 + half * (b1 + da)
+                    _, b2 = accel(0.0, q2, q3, u, pm)
+                    r2, r3 = y2 + half * q3, y3 + half * (b2 + db)
+                    _, b3 = accel(0.0, r2, r3, u, pm)
+                    s2, s3 = y2 + dt * r3, y3 + dt * (b3 + db)
+                    _, b4 = accel(0.0, s2, s3, u, pm)
+                    n0, n1 = y0, y1
+                    n2 = y2 + dt6 * (y3 + 2.0 * q3 + 2.0 * r3 + s3)
+                    n3 = y3 + dt6 * ((b1 + da) + 2.0 * (b2 + db) + 2.0 * (b3 + db) + (b4 + dc))
+                ok = (
+                    ok_before
+                    & (abs(n0) <= blowup)
+                    & (abs(n1) <= blowup)
+                    & (abs(n2) <= blowup)
+                    & (abs(n3) <= blowup)
+                    & (abs(yi) <= blowup)
+                )
+                alive[p] = ok
+                pos[p] = n0 if ok else y0
+                vel[p] = n1 if ok else y1
+                th[p] = n2 if ok else y2
+                om[p] = n3 if ok else y3
+                integ[p] = yi + dt * rate if ok else yi
+        costs = np.empty(n)
+        r, rd, rdd = sig[n_steps, 0], sig[n_steps, 1], sig[n_steps, 2]
+        for p in range(n):
+            u, e, _ = control(
+                g, p, pos[p], vel[p], th[p], om[p], integ[p], r, rd, rdd, pm, phi, u_lim
+            )
+            total = ise[p] + 0.5 * dt * e * e + w_tv * (tv[p] + abs(u - u_prev[p]))
+            costs[p] = total if (alive[p] and math.isfinite(total)) else np.inf
+        return costs
+
+    return kernel
+
+
+def _tank_kernel(law):
+    """The conical tank in its volume, PI-SMC, inflow in [0, F_in_max], leak from leak_start.
+
+    The true geometry and discharge are per rollout (the robust grid); the controller's model
+    is ``model`` (R, H, discharge), the sensor its level read back as the model's volume.
+    """
+
+    @njit(**_INLINE)
+    def level(V, R, H):
+        return np.cbrt(3.0 * H**2 * V / (math.pi * R**2)) if V > 0.0 else 0.0
+
+    @njit(**_INLINE)
+    def rate(V, u, R, H, outflow):
+        h = level(V, R, H)
+        return u - outflow * (math.sqrt(h) if h > 0.0 else 0.0)
+
+    @njit(**_INLINE)
+    def control(g, p, V, integ, R, H, Rm, Hm, dism, f_max, r, rd, phi):
+        seen = V * ((Rm / R) ** 2 * (H / Hm) ** 2)
+        h = level(seen, Rm, Hm)
+        e = r - h
+        target = law(g, p, e, 0.0, integ, rd, 0.0, phi)
+        sq = math.sqrt(h) if h > 0.0 else 0.0
+        u_raw = math.pi * Rm**2 * h**2 / Hm**2 * target + dism * sq
+        u = 0.0 if u_raw < 0.0 else (f_max if u_raw > f_max else u_raw)
+        return u, e, (0.0 if e * (u_raw - u) > 0.0 else e)
+
+    @njit(**_JIT)
+    def kernel(g, true_p, model, h0, sig, leak_open, leak, dt, phi, w_tv, blowup):
+        n = g.shape[0]
+        R, H, dis, fmax = true_p[:, 0], true_p[:, 1], true_p[:, 2], true_p[:, 3]
+        Rm, Hm, dism = model[0], model[1], model[2]
+        vol = np.empty(n)
+        for p in range(n):
+            vol[p] = math.pi * R[p] ** 2 * h0**3 / (3.0 * H[p] ** 2)
+        integ = np.zeros(n)
+        ise = np.zeros(n)
+        tv = np.zeros(n)
+        u_prev = np.zeros(n)
+        alive = np.ones(n, dtype=np.bool_)
+        half = 0.5 * dt
+        dt6 = dt / 6.0
+        n_steps = leak_open.shape[0]
+        for step in range(n_steps):
+            r, rd = sig[step, 0], sig[step, 1]
+            la, lb, lc = leak_open[step, 0], leak_open[step, 1], leak_open[step, 2]
+            weight = 0.5 * dt if step == 0 else dt
+            for p in range(n):
+                V, yi = vol[p], integ[p]
+                Rp, Hp, dp, fp = R[p], H[p], dis[p], fmax[p]
+                u, e, irate = control(g, p, V, yi, Rp, Hp, Rm, Hm, dism, fp, r, rd, phi)
+                ok_before = alive[p]
+                ise[p] += weight * e * e if ok_before else 0.0
+                change = abs(u - u_prev[p]) if step > 0 else 0.0
+                tv[p] += change if ok_before else 0.0
+                u_prev[p] = u
+                k1 = rate(V, u, Rp, Hp, dp + la * leak)
+                k2 = rate(V + half * k1, u, Rp, Hp, dp + lb * leak)
+                k3 = rate(V + half * k2, u, Rp, Hp, dp + lb * leak)
+                k4 = rate(V + dt * k3, u, Rp, Hp, dp + lc * leak)
+                new = V + dt6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                ok = ok_before & (abs(new) <= blowup) & (abs(yi) <= blowup)
+                alive[p] = ok
+                vol[p] = new if ok else V
+                integ[p] = yi + dt * irate if ok else yi
+        costs = np.empty(n)
+        r, rd = sig[n_steps, 0], sig[n_steps, 1]
+        for p in range(n):
+            u, e, _ = control(
+                g, p, vol[p], integ[p], R[p], H[p], Rm, Hm, dism, fmax[p], r, rd, phi
+            )
+            total = ise[p] + 0.5 * dt * e * e + w_tv * (tv[p] + abs(u - u_prev[p]))
+            costs[p] = total if (alive[p] and math.isfinite(total)) else np.inf
+        return costs
+
+    return kernel
+
+
+# ---------------------------------------------------------------------------------------------
+# Scenario files to kernels.
+# ---------------------------------------------------------------------------------------------
+
+_LAWS = {"pid_smc": _pid_smc, "pi_smc": _pi_smc}
+_KERNELS: dict = {}
+
+
+def _kernel(key, build):
+    if key not in _KERNELS:
+        _KERNELS[key] = build()
+    return _KERNELS[key]
+
+
+def _law(controller: dict):
+    if controller["name"] == "pi_2smc_pd":
+        return _pi_2smc_pd_law(float(controller.get("blend", 0.5)))
+    return _LAWS[controller["name"]]
+
+
+def load(path: str | Path) -> dict:
+    with open(path, "rb") as f:
+        return tomllib.load(f)
+
+
+def gain_names(doc: dict) -> tuple:
+    return tuple(doc["tuning"]["bounds"])
+
+
+def scenario_kernel(doc: dict, robust_vary: dict | None = None):
+    """``f(gains (P, D)) -> (P,)`` costs of a sampled example scenario (``doc`` its TOML).
+
+    ``robust_vary`` (the tank only): ``{parameter: fraction}``, the corners of the box the true
+    plant's R, H, discharge and F_in_max take (the controller keeps the nominal values); the
+    cost is then the worst over the corners, as ``[robust] aggregate = "worst"``.
+    """
+    sim, ctl = doc["simulation"], doc["controller"]
+    if sim.get("mode") != "sampled" or sim.get("solver", "rk4") != "rk4":
+        raise ValueError("only sampled RK4 scenarios have a kernel here")
+    dt, t1 = float(sim["dt"]), float(sim["t1"])
+    if float(sim["sample_time"]) != dt:
+        raise ValueError("the kernels hold u for one step (sample_time = dt)")
+    if ctl.get("switching", "sat") != "sat" or float(ctl.get("alpha", 0.5)) != 0.5:
+        raise ValueError("the kernels model sat switching with alpha = 0.5")
+    n_steps = int(round(t1 / dt))
+    names = gain_names(doc)
+    fixed = dict(ctl.get("gains", {}))
+    order = _law_gain_order(ctl["name"])
+    phi = float(ctl.get("boundary", 0.05))
+    w_tv = float(doc["tuning"].get("weights", {}).get("chattering", 0.0))
+    extra = set(doc["tuning"].get("weights", {})) - {"chattering"}
+    if doc["tuning"].get("objective", "ise") != "ise" or extra:
+        raise ValueError("the kernels compute ISE + chattering weight only")
+    grid = np.arange(n_steps + 1) * dt
+    sig = np.ascontiguousarray(_reference(doc.get("reference", {}), grid))
+    stages = _stage_times(n_steps, dt)
+    plant = doc["plant"]["name"]
+    params = dict(doc["plant"].get("params", {}))
+    law = _law(ctl)
+    x0 = np.asarray(sim["x0"], dtype=float)
+
+    def gains_matrix(vectors):
+        vectors = np.atleast_2d(np.asarray(vectors, dtype=float))
+        full = np.empty((vectors.shape[0], len(order)))
+        for j, name in enumerate(order):
+            full[:, j] = vectors[:, names.index(name)] if name in names else fixed[name]
+        return np.ascontiguousarray(full)
+
+    if plant in ("inverted_pendulum", "cart_pole"):
+        if robust_vary:
+            raise ValueError("the robust grid is modelled for the tank only")
+        p = {**PENDULUM_DEFAULTS, **params}
+        pm = np.array([p[k] for k in ("M", "m", "I", "l", "g", "b", "g_min")])
+        dist = np.ascontiguousarray(_disturbance(doc.get("disturbance", {}), stages))
+        cart = plant == "cart_pole"
+        state = x0 if cart else np.array([0.0, 0.0, x0[0], x0[1]])
+        kernel = _kernel(
+            (plant, ctl["name"], ctl.get("blend")), lambda: _pendulum_kernel(law, cart)
+        )
+        u_lim = float(ctl.get("u_limit", math.inf))
+
+        def cost(vectors):
+            return kernel(
+                gains_matrix(vectors), state, sig, dist, pm, dt, phi, u_lim, w_tv, BLOWUP
+            )
+
+        return cost
+
+    if plant == "conical_tank":
+        if (
+            ctl.get("u_limit") is not None
+            or doc.get("disturbance", {}).get("kind", "none") != "none"
+        ):
+            raise ValueError("the tank kernel models no u_limit and no disturbance")
+        p = {**TANK_DEFAULTS, **params}
+        nominal = np.array([p["R"], p["H"], p["discharge"], p["F_in_max"]])
+        keys = ("R", "H", "discharge", "F_in_max")
+        if robust_vary:
+            import itertools
+
+            signs = np.array(list(itertools.product((-1.0, 1.0), repeat=len(robust_vary))))
+            corners = np.tile(nominal, (len(signs), 1))
+            for j, name in enumerate(robust_vary):
+                corners[:, keys.index(name)] = nominal[keys.index(name)] * (
+                    1.0 + signs[:, j] * robust_vary[name]
+                )
+        else:
+            corners = nominal[None, :]
+        leak_open = np.ascontiguousarray((stages >= p["leak_start"]).astype(float))
+        kernel = _kernel(("tank", ctl["name"]), lambda: _tank_kernel(law))
+        model = nominal[:3].copy()
+
+        def corner_costs(vectors):
+            g = gains_matrix(vectors)
+            n_var = corners.shape[0]
+            rep = np.ascontiguousarray(np.repeat(g, n_var, axis=0))
+            true_p = np.ascontiguousarray(np.tile(corners, (g.shape[0], 1)))
+            leak = float(p["leak"])
+            out = kernel(
+                rep, true_p, model, float(x0[0]), sig, leak_open, leak, dt, phi, w_tv, BLOWUP
+            )
+            return out.reshape(g.shape[0], n_var)
+
+        def cost(vectors):
+            return corner_costs(vectors).max(axis=1)
+
+        cost.corner_costs = corner_costs
+        return cost
+
+    raise ValueError(f"no kernel for plant {plant!r}")
+
+
+def _law_gain_order(controller: str) -> tuple:
+    return {
+        "pid_smc": ("Kp", "Ki", "Kd", "k", "ksc"),
+        "pi_smc": ("Kp", "Ki", "k", "ksc"),
+        "pi_2smc_pd": ("Kp", "Ki", "k1", "k2", "eps1", "eps2", "c"),
+    }[controller]

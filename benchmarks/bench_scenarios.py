@@ -1,0 +1,420 @@
+"""Every example scenario's swarm cost against a hand-written Numba kernel of its closed loop.
+
+For each ``examples/*.toml`` (and the conical tank under a robust grid of four true plants,
+R and discharge +-10 % at the corners, worst case), ``smcjax.swarm_cost`` with 50 particles
+(log-uniform in the scenario's tuning box, the scenario's own gains first) is timed against
+the kernel of ``_scenario_kernels`` (``_baselines.numba_swarm_cost`` for the continuous Van der
+Pol loop), round-robin in one process pinned to one CPU, best and median of several warm
+calls. The costs must agree: on every vector whose kernel cost moves by less than 1e-10
+relative under a one-ulp change of any gain or initial state (the others are chaotic discrete
+loops, where only bitwise-equal arithmetic agrees), to :data:`AGREEMENT_RTOL`; infinite
+(diverged) costs must be infinite in both. The run fails otherwise.
+
+Profile of each compiled JAX program (XLA's cost analysis and its optimised HLO): flops and
+bytes per particle-step, and per step, in the rollout loop's body, the transcendental
+operations (cbrt, sqrt, sin, cos, exp, log, power, tanh), divides and selects, and whether the
+loop is compiled as one function (XLA's small-while-loop call, ``smcjax._xla_flags``).
+
+Results: ``results/scenarios.json`` and ``results/scenarios.md``. Run
+``python benchmarks/bench_scenarios.py`` (a few minutes; ``--quick`` for fewer repeats).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+
+from bench_swarm import (  # noqa: E402  (the affinity helpers import nothing heavy)
+    _import_smcjax,
+    _machine_info,
+    _round_robin,
+    _set_affinity,
+    _summary,
+)
+
+SWARM_SIZE = 50
+AGREEMENT_RTOL = 1e-6
+CONDITIONING_RTOL = 1e-10
+ROBUST_EXAMPLE = "conical_tank_leak"
+ROBUST_VARY = {"R": 0.1, "discharge": 0.1}
+TARGET_RATIO = 0.5
+TRANSCENDENTALS = (
+    "cbrt",
+    "sqrt",
+    "rsqrt",
+    "sine",
+    "cosine",
+    "exponential",
+    "log",
+    "power",
+    "tanh",
+)
+
+
+def _cases():
+    """(label, example path, robust vary or None), every example then the robust grid."""
+    cases = [(p.stem, p, None) for p in sorted((ROOT / "examples").glob("*.toml"))]
+    cases.append(
+        (
+            f"{ROBUST_EXAMPLE}, robust grid (4 corners)",
+            ROOT / "examples" / f"{ROBUST_EXAMPLE}.toml",
+            ROBUST_VARY,
+        )
+    )
+    return cases
+
+
+def _gains(doc: dict, n: int, seed: int = 0):
+    import numpy as np
+
+    bounds = doc["tuning"]["bounds"]
+    names = list(bounds)
+    lo = np.array([bounds[k][0] for k in names], dtype=float)
+    hi = np.array([bounds[k][1] for k in names], dtype=float)
+    u = np.random.default_rng(seed).random((n, len(names)))
+    vectors = np.exp(np.log(lo) + u * (np.log(hi) - np.log(lo)))
+    own = doc["controller"]["gains"]
+    vectors[0] = [own[k] for k in names]
+    return vectors
+
+
+def _numba_cost(doc: dict, path: Path, vary, x0_component: int | None = None):
+    """The kernel's cost function; with ``x0_component``, that component of x0 one ulp up."""
+    import copy
+
+    import _baselines as bl
+    import _scenario_kernels as sk
+    import numpy as np
+
+    doc = copy.deepcopy(doc)
+    if x0_component is not None:
+        x0 = doc["simulation"]["x0"]
+        x0[x0_component] = float(np.nextafter(x0[x0_component], np.inf))
+    if doc["simulation"].get("mode") == "continuous":
+        setup = bl.VdpSetup.from_toml(path)
+        setup = setup.replace(x0=tuple(float(v) for v in doc["simulation"]["x0"]))
+        return lambda g: bl.numba_swarm_cost(g, setup)
+    return sk.scenario_kernel(doc, robust_vary=vary)
+
+
+def _jax_cost(sj, path: Path, vary):
+    import jax
+
+    scenario = sj.load_scenario(path)
+    if vary is None:
+        return sj.swarm_cost(scenario), scenario
+    from smcjax._robust import robust_cost
+    from smcjax._scenario import scenario_from_dict
+
+    data = scenario.to_dict()
+    data["robust"] = {"vary": dict(vary), "aggregate": "worst"}
+    robust = scenario_from_dict(data)
+    return jax.jit(jax.vmap(robust_cost(robust))), robust
+
+
+def _conditioning(doc, path, vary, gains):
+    """The kernel's costs, and their largest relative change under a one-ulp increase of
+    each gain and of each component of x0."""
+    import _baselines as bl
+    import numpy as np
+
+    def each(fn):
+        # The robust grid's conditioning is that of its worst corner.
+        return getattr(fn, "corner_costs", lambda g: fn(g)[:, None])
+
+    numba_fn = _numba_cost(doc, path, vary)
+    base = each(numba_fn)(gains)
+    worst = np.zeros(len(gains))
+    for j in range(gains.shape[1]):
+        bumped = gains.copy()
+        bumped[:, j] = np.nextafter(bumped[:, j], np.inf)
+        change = bl.relative_difference(each(numba_fn)(bumped), base).max(axis=1)
+        worst = np.maximum(worst, change)
+    for i in range(len(doc["simulation"]["x0"])):
+        shifted = each(_numba_cost(doc, path, vary, x0_component=i))(gains)
+        worst = np.maximum(worst, bl.relative_difference(shifted, base).max(axis=1))
+    return base.max(axis=1), worst
+
+
+# ---------------------------------------------------------------------------------------------
+# HLO profile.
+# ---------------------------------------------------------------------------------------------
+
+_HEADER = re.compile(r"^(?:ENTRY )?%?([\w.\-]+) .*\{\s*$")
+_CALLEE = re.compile(
+    r"(?:calls|to_apply|body|condition|true_computation|false_computation)=%?([\w.\-]+)"
+)
+_BRANCHES = re.compile(r"branch_computations=\{([^}]*)\}")
+_OPCODE = re.compile(r"=\s*[^=]*?\s([a-z][\w\-]*)\(")
+
+
+def _computations(text: str) -> dict:
+    comps, name, body = {}, None, []
+    for line in text.splitlines():
+        match = _HEADER.match(line)
+        if match and name is None:
+            name, body = match.group(1), []
+        elif name is not None and line.strip() == "}":
+            comps[name] = body
+            name = None
+        elif name is not None:
+            body.append(line)
+    return comps
+
+
+def _closure(comps: dict, root: str) -> set:
+    seen, todo = set(), [root]
+    while todo:
+        name = todo.pop()
+        if name in seen or name not in comps:
+            continue
+        seen.add(name)
+        for line in comps[name]:
+            todo += _CALLEE.findall(line)
+            for group in _BRANCHES.findall(line):
+                todo += [c.strip().lstrip("%") for c in group.split(",")]
+    return seen
+
+
+def loop_profile(text: str) -> dict:
+    """Op counts in the largest while loop's body (and what it calls) of an HLO module."""
+    comps = _computations(text)
+    bodies = {
+        m
+        for lines in comps.values()
+        for line in lines
+        for m in re.findall(r"body=%?([\w.\-]+)", line)
+    }
+    if not bodies:
+        return {"loop_found": False}
+    closures = {b: _closure(comps, b) for b in bodies}
+    outer = max(closures, key=lambda b: sum(len(comps[c]) for c in closures[b]))
+    counts: dict = {}
+    for comp in closures[outer]:
+        for line in comps[comp]:
+            match = _OPCODE.search(line)
+            if match:
+                counts[match.group(1)] = counts.get(match.group(1), 0) + 1
+    return {
+        "loop_found": True,
+        "transcendentals": {op: counts[op] for op in TRANSCENDENTALS if counts.get(op)},
+        "transcendental_total": sum(counts.get(op, 0) for op in TRANSCENDENTALS),
+        "divides": counts.get("divide", 0),
+        "selects": counts.get("select", 0),
+        "nested_while_loops": counts.get("while", 0),
+    }
+
+
+def profile(fn, gains_device, n_steps: int, rollouts_per_particle: int) -> dict:
+    import jax
+
+    compiled = jax.jit(fn).lower(gains_device).compile()
+    ca = compiled.cost_analysis()
+    ca = ca[0] if isinstance(ca, list) else ca
+    text = compiled.as_text()
+    per = SWARM_SIZE * rollouts_per_particle
+    out = {
+        "flops_per_particle_step": float(ca.get("flops", float("nan"))) / per,
+        "bytes_per_particle_step": float(ca.get("bytes accessed", float("nan"))) / per,
+        "xla_transcendentals_per_particle_step": float(ca.get("transcendentals", float("nan")))
+        / per,
+        "loop_compiled_whole": 'xla_cpu_small_call="true"' in text,
+    }
+    out.update(loop_profile(text))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def bench_case(sj, label: str, path: Path, vary, repeats: int) -> dict:
+    import _baselines as bl
+    import _scenario_kernels as sk
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    doc = sk.load(path)
+    gains = _gains(doc, SWARM_SIZE)
+    gains_device = jax.device_put(jnp.asarray(gains, dtype=jnp.float64))
+    numba_fn = _numba_cost(doc, path, vary)
+    jax_fn, scenario = _jax_cost(sj, path, vary)
+    t0 = time.perf_counter()
+    jax_costs = np.asarray(jax_fn(gains_device).block_until_ready())
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    numba_costs, sensitivity = _conditioning(doc, path, vary, gains)
+    numba_compile_s = time.perf_counter() - t0
+    rel = bl.relative_difference(jax_costs, numba_costs)
+    both_inf = np.isinf(jax_costs) & np.isinf(numba_costs)
+    well = (sensitivity < CONDITIONING_RTOL) & ~both_inf
+    n_steps = int(round(float(doc["simulation"]["t1"]) / float(doc["simulation"]["dt"])))
+    rollouts = 1 if vary is None else 2 ** len(vary)
+    work = SWARM_SIZE * rollouts * n_steps
+    times = _round_robin(
+        {
+            "jax": lambda: jax_fn(gains_device).block_until_ready(),
+            "numba": lambda: numba_fn(gains),
+        },
+        {"jax": repeats, "numba": repeats},
+    )
+    jax_row, numba_row = _summary(times["jax"], work), _summary(times["numba"], work)
+    agreement = {
+        "rtol": AGREEMENT_RTOL,
+        "well_conditioned": int(well.sum()),
+        "ill_conditioned": int((~well & ~both_inf).sum()),
+        "diverged_in_both": int(both_inf.sum()),
+        "inf_mismatch": int((np.isinf(jax_costs) != np.isinf(numba_costs)).sum()),
+        "max_rel_well_conditioned": float(rel[well].max()) if well.any() else float("nan"),
+        "median_rel_all_finite": float(np.median(rel[~both_inf])) if (~both_inf).any() else 0.0,
+        "scenario_gains_rel": float(rel[0]),
+        "scenario_gains_cost": float(jax_costs[0]),
+    }
+    agreement["ok"] = bool(
+        agreement["inf_mismatch"] == 0
+        and well.any()
+        and agreement["max_rel_well_conditioned"] <= AGREEMENT_RTOL
+    )
+    return {
+        "label": label,
+        "example": path.name,
+        "mode": doc["simulation"]["mode"],
+        "plant": doc["plant"]["name"],
+        "controller": doc["controller"]["name"],
+        "steps": n_steps,
+        "rollouts_per_particle": rollouts,
+        "particles": SWARM_SIZE,
+        "jax": jax_row,
+        "numba": numba_row,
+        "ratio_best": numba_row["best_s"] / jax_row["best_s"],
+        "ratio_median": numba_row["median_s"] / jax_row["median_s"],
+        "ratio_cpu_median": numba_row["cpu_median_s"] / jax_row["cpu_median_s"],
+        "jax_compile_s": compile_s,
+        "numba_compile_and_conditioning_s": numba_compile_s,
+        "agreement": agreement,
+        "profile": profile(jax_fn, gains_device, n_steps, rollouts),
+    }
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def write_markdown(results: dict, path: Path) -> None:
+    m = results["machine"]
+    lines = [
+        "## Every example scenario against a hand-written Numba kernel (50 particles, float64)",
+        "",
+        f"Machine: {m['cpu_model']}, {m['logical_cpus']} logical CPUs, pinned to CPU "
+        f"{m['pinned_to_cpu']}; JAX {m['jax']}, Numba {m['numba']}. Load average at start "
+        f"{m['load_average_at_start']}, at end {results['load_average_at_end']} (shared machine: "
+        "JAX and Numba timed round-robin in one process, "
+        f"{results['repeats']} warm calls each; ratios = Numba time / JAX time, >= 1 means JAX "
+        "is as fast as the kernel).",
+        "",
+        "| example | mode | steps | JAX best [particle-steps/s] | Numba best | JAX / Numba (best) "
+        "| (median) | (CPU time) | target >= 0.5 | costs agree (well-conditioned, max rel) "
+        "| JAX compile [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results["cases"]:
+        a = r["agreement"]
+        agree = (
+            f"{'yes' if a['ok'] else 'NO'} ({a['well_conditioned']}/{r['particles']}, "
+            f"{a['max_rel_well_conditioned']:.1e})"
+        )
+        lines.append(
+            f"| {r['label']} | {r['mode']} | {r['steps']} | {_fmt(r['jax']['throughput_best'])} "
+            f"| {_fmt(r['numba']['throughput_best'])} | {r['ratio_best']:.2f} "
+            f"| {r['ratio_median']:.2f} | {r['ratio_cpu_median']:.2f} "
+            f"| {'met' if r['ratio_best'] >= TARGET_RATIO else 'not met'} | {agree} "
+            f"| {r['jax_compile_s']:.2f} |"
+        )
+    lines += [
+        "",
+        "Agreement: relative difference of the costs on the vectors whose kernel cost moves by "
+        f"less than {CONDITIONING_RTOL:g} under a one-ulp change of any gain or of x0, required "
+        f"<= {AGREEMENT_RTOL:g}; a diverged (infinite) cost must diverge in both. Particle 0 is "
+        "the scenario's own gains:",
+        "",
+        "| example | scenario gains: cost | rel. diff | median rel. diff (all finite) "
+        "| ill-conditioned | diverged in both |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results["cases"]:
+        a = r["agreement"]
+        lines.append(
+            f"| {r['label']} | {a['scenario_gains_cost']:.10g} | {a['scenario_gains_rel']:.1e} "
+            f"| {a['median_rel_all_finite']:.1e} | {a['ill_conditioned']} "
+            f"| {a['diverged_in_both']} |"
+        )
+    lines += [
+        "",
+        "Profile of the compiled JAX program (XLA cost analysis per particle-step; op counts "
+        "per step in the rollout loop's body):",
+        "",
+        "| example | flops | bytes | transcendentals in the loop body | divides | selects "
+        "| loop compiled whole |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in results["cases"]:
+        p = r["profile"]
+        trans = ", ".join(f"{k} {v}" for k, v in p.get("transcendentals", {}).items()) or "-"
+        lines.append(
+            f"| {r['label']} | {p['flops_per_particle_step']:.0f} "
+            f"| {p['bytes_per_particle_step']:.0f} | {trans} | {p.get('divides', '-')} "
+            f"| {p.get('selects', '-')} | {p['loop_compiled_whole']} |"
+        )
+    notes = results.get("notes")
+    if notes:
+        lines += ["", notes]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats (smoke run)")
+    parser.add_argument("--out", type=Path, default=HERE / "results")
+    parser.add_argument("--only", help="run only the cases whose label contains this")
+    args = parser.parse_args(argv)
+    pinned = _set_affinity(pin=True)
+    sj = _import_smcjax()
+    start = time.perf_counter()
+    repeats = 5 if args.quick else 15
+    results = {"machine": _machine_info(pinned), "repeats": repeats, "cases": []}
+    for label, path, vary in _cases():
+        if args.only and args.only not in label:
+            continue
+        row = bench_case(sj, label, path, vary, repeats)
+        results["cases"].append(row)
+        agree = row["agreement"]
+        print(
+            f"{label:45s} JAX/Numba best {row['ratio_best']:.2f} median {row['ratio_median']:.2f}"
+            f"  agree {agree['ok']} ({agree['max_rel_well_conditioned']:.1e})",
+            flush=True,
+        )
+    results["load_average_at_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
+    results["wall_time_s"] = time.perf_counter() - start
+    if not args.only:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "scenarios.json").write_text(json.dumps(results, indent=2))
+        write_markdown(results, args.out / "scenarios.md")
+        print(f"wrote scenarios.json, scenarios.md in {results['wall_time_s']:.0f} s")
+    failed = [r["label"] for r in results["cases"] if not r["agreement"]["ok"]]
+    if failed:
+        print(f"costs disagree with the kernel: {', '.join(failed)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
