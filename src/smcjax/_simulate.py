@@ -31,7 +31,7 @@ from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._closed_loop import ClosedLoop
 from ._errors import ConfigError
 from ._metrics import MetricContext, StepRecord, finalize_metrics, init_metrics, update_metrics
-from ._solvers import DIFFRAX_SOLVERS, check_solver, rk4_step
+from ._solvers import DIFFRAX_SOLVERS, FUSED_SOLVERS, check_solver, fused_step
 
 MODES = ("continuous", "sampled")
 MAX_STEPS = 10_000_000
@@ -217,7 +217,7 @@ def _continuous_scan(system, gains, params, z0, config, ctx, save_trace):
     def field(t, z):
         return system.vector_field(t, z, gains, params)
 
-    if config.solver == "rk4":
+    if config.solver in FUSED_SOLVERS:
         solver, terms, solver_state = None, None, None
     else:
         solver = DIFFRAX_SOLVERS[config.solver]()
@@ -230,7 +230,7 @@ def _continuous_scan(system, gains, params, z0, config, ctx, save_trace):
         record = system.record(t, carry.z, u, integral_rate, gains, params)
         if solver is None:
             k1 = jnp.concatenate([system.plant_rate(t, carry.z, u, params), integral_rate[None]])
-            z_new = rk4_step(field, t, carry.z, dt, k1)
+            z_new = fused_step(config.solver, field, t, carry.z, dt, k1)
             new_state = None
         else:
             z_new, _, _, new_state, _ = solver.step(
@@ -252,7 +252,7 @@ def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
     dt, m = config.dt, config.substeps
     ts_sample = config.sample_time
 
-    if config.solver == "rk4":
+    if config.solver in FUSED_SOLVERS:
         solver, terms = None, None
     else:
         solver = DIFFRAX_SOLVERS[config.solver]()
@@ -273,7 +273,7 @@ def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
                 def held(tt, zz):
                     return system.held_vector_field(tt, zz, u, params)
 
-                z_new = rk4_step(held, t, carry.z, dt, held(t, carry.z))
+                z_new = fused_step(config.solver, held, t, carry.z, dt, held(t, carry.z))
             else:
                 z_new, _, _, solver_state, _ = solver.step(
                     terms, t, t + dt, carry.z, u, solver_state, False

@@ -3,9 +3,17 @@
 ``rk4`` is the classic fourth-order Runge-Kutta method written out in the scan body so that
 its first stage, f(t_n, z_n), is also the evaluation that records u, e and s at t_n: one
 vector-field evaluation fewer per step than driving a diffrax solver's ``step`` and evaluating
-the outputs separately (benchmarks/bench_stepper.py measures the three designs). The other
-fixed-step names drive diffrax's own solvers through ``solver.step``; ``rk4_diffrax`` is the
-same classic tableau as a diffrax ERK, for cross-checking.
+the outputs separately (benchmarks/bench_stepper.py measures the three designs).
+
+``heun``, ``midpoint``, ``ralston`` and ``tsit5`` are stepped the same way from diffrax's own
+Butcher tableaus (:func:`erk_step`): the stage combinations are written out as sums of
+constant times stage, where diffrax's ``AbstractERK.step`` forms them with a dot product over
+the stacked stages. That dot is an op XLA:CPU cannot put inside a loop compiled as one
+function (``smcjax._xla_flags``), so a scan around ``solver.step`` runs one kernel per
+operation, about 8x slower (benchmarks/README.md, "Design of the hot path"). Stages that no
+later stage and no output uses are never evaluated (Tsit5's seventh, first-same-as-last stage
+exists for its error estimate only). ``euler`` (no stage combination) and ``rk4_diffrax`` (the
+classic tableau driven through diffrax's ``solver.step``, for cross-checking) drive diffrax.
 """
 
 import diffrax
@@ -40,6 +48,11 @@ DIFFRAX_SOLVERS = {
     "rk4_diffrax": ClassicRK4,
 }
 
+# Solvers stepped by erk_step from the tableau of the diffrax solver of the same name.
+TABLEAU_SOLVERS = ("heun", "midpoint", "ralston", "tsit5")
+# Solvers whose step the scan body writes out (the others drive diffrax's solver.step).
+FUSED_SOLVERS = ("rk4", *TABLEAU_SOLVERS)
+
 SOLVER_ORDER = {
     "euler": 1,
     "heun": 2,
@@ -67,3 +80,49 @@ def rk4_step(vector_field, t, z, dt, k1):
     k3 = vector_field(t + half, z + half * k2)
     k4 = vector_field(t + dt, z + dt * k3)
     return z + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def _used_stages(tableau) -> list[bool]:
+    """Which stages the solution needs, directly (b_sol) or through a later needed stage."""
+    n = len(tableau.b_sol)
+    used = [bool(b != 0.0) for b in tableau.b_sol]
+    for i in range(n - 1, 0, -1):
+        if used[i]:
+            for j, a in enumerate(tableau.a_lower[i - 1]):
+                used[j] = used[j] or bool(a != 0.0)
+    used[0] = True
+    return used
+
+
+def _combination(coefficients, stages):
+    """sum_j a_j k_j over the non-zero a_j, as plain multiply-adds (no dot product)."""
+    total = None
+    for a, k in zip(coefficients, stages, strict=False):
+        if a != 0.0:
+            term = float(a) * k
+            total = term if total is None else total + term
+    return total
+
+
+def erk_step(vector_field, t, z, dt, tableau, k1):
+    """One explicit Runge-Kutta step of a diffrax ``ButcherTableau`` given k1 = f(t, z).
+
+    Stage i is k_i = f(t + c_i dt, z + dt sum_j a_ij k_j) and the step
+    z + dt sum_i b_i k_i (the tableau's ``b_sol``), the same method as diffrax's solver of
+    that tableau, with its sums in another order (agreement to rounding).
+    """
+    used = _used_stages(tableau)
+    stages = [k1]
+    for i, (c, row) in enumerate(zip(tableau.c, tableau.a_lower, strict=True), start=1):
+        if not used[i]:
+            stages.append(None)
+            continue
+        stages.append(vector_field(t + float(c) * dt, z + dt * _combination(row, stages)))
+    return z + dt * _combination(tableau.b_sol, stages)
+
+
+def fused_step(solver: str, vector_field, t, z, dt, k1):
+    """One step of a solver of :data:`FUSED_SOLVERS` given its first stage k1 = f(t, z)."""
+    if solver == "rk4":
+        return rk4_step(vector_field, t, z, dt, k1)
+    return erk_step(vector_field, t, z, dt, DIFFRAX_SOLVERS[solver].tableau, k1)

@@ -1,12 +1,16 @@
 """Observed orders of convergence of the fixed-step solvers on a smooth closed loop, and the
-agreement of the fused rk4, diffrax's rk4 tableau and the adaptive reference run."""
+agreement of the fused rk4, diffrax's rk4 tableau and the adaptive reference run, and of the
+tableau-stepped solvers with diffrax's own."""
 
 from concurrent.futures import ThreadPoolExecutor
 
+import diffrax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import smcjax as sj
+from smcjax._solvers import DIFFRAX_SOLVERS, TABLEAU_SOLVERS, erk_step
 
 T1 = 1.0
 # Step sizes are powers of two so that every grid is exact in binary and nests in the
@@ -102,3 +106,44 @@ def test_rk4_matches_adaptive_at_every_grid_point(references):
     1e-8 along the whole trace, not only at t1."""
     assert references["rk4"].shape == (2**10 + 1, 2)
     np.testing.assert_allclose(references["rk4"], references["adaptive"], rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("solver", TABLEAU_SOLVERS)
+def test_tableau_step_equals_diffrax_step(solver):
+    """erk_step (stage sums written out, unused stages skipped) is diffrax's step of the same
+    solver to rounding, on a nonlinear, time-dependent field."""
+
+    def field(t, z):
+        return jnp.stack([z[1], -jnp.sin(z[0]) + jnp.cos(3.0 * t) * z[1]])
+
+    diffrax_solver = DIFFRAX_SOLVERS[solver]()
+    terms = diffrax.ODETerm(lambda t, z, args: field(t, z))
+    z, t, dt = jnp.array([0.7, -0.3]), 0.25, 0.05
+    state = diffrax_solver.init(terms, t, t + dt, z, None)
+    expected, _, _, _, _ = diffrax_solver.step(terms, t, t + dt, z, None, state, False)
+    fused = erk_step(field, t, z, dt, DIFFRAX_SOLVERS[solver].tableau, field(t, z))
+    np.testing.assert_allclose(fused, expected, rtol=1e-14, atol=1e-15)
+
+
+@pytest.mark.parametrize("solver", ["heun", "tsit5"])
+def test_tableau_rollout_equals_diffeqsolve(solver, loop):
+    """A continuous rollout stepped from the tableau equals diffrax's diffeqsolve of the same
+    closed-loop field with that solver at the same constant step, along the whole trace."""
+    gains, system, params, x0 = loop
+    dt = 2.0**-6
+    sol = sj.simulate(system, gains, params, x0, sj.SimulationConfig(t1=T1, dt=dt, solver=solver))
+    gains = {k: jnp.asarray(v, dtype=float) for k, v in gains.items()}
+    z0 = jnp.concatenate([jnp.asarray(x0, dtype=float), jnp.zeros(1)])
+    ts = jnp.arange(int(T1 / dt) + 1) * dt
+    reference = diffrax.diffeqsolve(
+        diffrax.ODETerm(lambda t, z, args: system.vector_field(t, z, gains, params)),
+        DIFFRAX_SOLVERS[solver](),
+        0.0,
+        T1,
+        dt,
+        z0,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.ConstantStepSize(),
+    ).ys
+    trace = np.concatenate([np.asarray(sol.states), np.asarray(sol.integral)[:, None]], axis=1)
+    np.testing.assert_allclose(trace, reference, rtol=1e-12, atol=1e-13)

@@ -87,3 +87,13 @@ def test_rollout_loops_are_compiled_whole(example):
     # The swarm's vmapped rollout, and its gradient (forward and reverse scans).
     assert _hoisted_loops(jax.jit(jax.vmap(cost)).lower(vectors)) == 1
     assert _hoisted_loops(jax.jit(jax.grad(cost)).lower(vectors[0])) == 2
+
+
+@pytest.mark.skipif(jax.default_backend() != "cpu", reason="an XLA:CPU compilation pass")
+@pytest.mark.parametrize("mode", ["continuous", "sampled"])
+def test_tableau_solver_loops_are_compiled_whole(mode):
+    """Tsit5 stepped from its tableau (no dot over the stages) stays one function."""
+    scenario = sj.load_scenario(ROOT / "examples" / "van_der_pol_tracking.toml")
+    cost = sj.make_cost(scenario.replace(solver="tsit5", mode=mode, t1=1.0))
+    vectors = jnp.ones((50, len(scenario.tuning.names)))
+    assert _hoisted_loops(jax.jit(jax.vmap(cost)).lower(vectors)) == 1
