@@ -305,6 +305,41 @@ def bench_case(sj, label: str, path: Path, vary, repeats: int) -> dict:
     }
 
 
+NOTES = """Reading the table:
+
+- The tank's ratio above 1 does not mean smcjax beats the compiled limit: the kernel's cube
+  root is libm's `cbrt` (Numba has no other; a scalar call of about 18 ns, five per step, the
+  minimum of the volume formulation: the law's level and one per RK4 stage), while XLA
+  evaluates its `cbrt` inline and vectorised over the particles.
+- The pendulum and cart-pole loops are dominated by float64 sin and cos, which XLA:CPU (like
+  the kernel) evaluates as libm calls per element: a `perf` profile of the cart-pole swarm
+  puts about four fifths of the warm run in libm's `sincos`/`cos`. The kernel evaluates
+  4 sin/cos pairs per step (the law and the first stage share one). XLA, although it
+  merges the identical sin and cos of the law, of the input gain G and of the first stage into
+  one operation, then copies it into each of the three fusions that consume it: the loop
+  body's count above (the time-only sines of the disturbance are scalars) is about 5 sine and
+  6 cosine evaluations per particle-step, the remaining gap to the kernel. An optimisation
+  barrier around sin and cos did not stop the copies (measured: one more of each).
+- Van der Pol's trigonometry is time-only (reference, disturbance), so its loop is mostly
+  arithmetic, and both reach about the same speed.
+"""
+
+
+def _cpu_share(results: dict) -> float:
+    import statistics
+
+    return statistics.median(
+        r[engine]["cpu_over_wall_median"] for r in results["cases"] for engine in ("jax", "numba")
+    )
+
+
+def _target(row: dict) -> str:
+    """Whether the ratio reaches the target by each of the three measures."""
+    ratios = (row["ratio_best"], row["ratio_median"], row["ratio_cpu_median"])
+    met = sum(r >= TARGET_RATIO for r in ratios)
+    return {3: "met", 0: "not met"}.get(met, f"met by {met} of 3")
+
+
 def _fmt(x: float) -> str:
     return f"{x:.3g}"
 
@@ -319,11 +354,14 @@ def write_markdown(results: dict, path: Path) -> None:
         f"{m['load_average_at_start']}, at end {results['load_average_at_end']} (shared machine: "
         "JAX and Numba timed round-robin in one process, "
         f"{results['repeats']} warm calls each; ratios = Numba time / JAX time, >= 1 means JAX "
-        "is as fast as the kernel).",
+        "is as fast as the kernel). This process had a median "
+        f"{_cpu_share(results):.0%} of its CPU (process CPU time / wall time of a call): where "
+        "that is low, other processes shared the core and the CPU-time ratio, which they do "
+        "not inflate, is the most reliable of the three.",
         "",
         "| example | mode | steps | JAX best [particle-steps/s] | Numba best | JAX / Numba (best) "
-        "| (median) | (CPU time) | target >= 0.5 | costs agree (well-conditioned, max rel) "
-        "| JAX compile [s] |",
+        "| (median) | (CPU time) | target >= 0.5 (best, median, CPU) "
+        "| costs agree (well-conditioned, max rel) | JAX compile [s] |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results["cases"]:
@@ -336,7 +374,7 @@ def write_markdown(results: dict, path: Path) -> None:
             f"| {r['label']} | {r['mode']} | {r['steps']} | {_fmt(r['jax']['throughput_best'])} "
             f"| {_fmt(r['numba']['throughput_best'])} | {r['ratio_best']:.2f} "
             f"| {r['ratio_median']:.2f} | {r['ratio_cpu_median']:.2f} "
-            f"| {'met' if r['ratio_best'] >= TARGET_RATIO else 'not met'} | {agree} "
+            f"| {_target(r)} | {agree} "
             f"| {r['jax_compile_s']:.2f} |"
         )
     lines += [
@@ -402,6 +440,7 @@ def main(argv=None) -> int:
             f"  agree {agree['ok']} ({agree['max_rel_well_conditioned']:.1e})",
             flush=True,
         )
+    results["notes"] = NOTES
     results["load_average_at_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
     results["wall_time_s"] = time.perf_counter() - start
     if not args.only:

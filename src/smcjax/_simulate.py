@@ -282,7 +282,14 @@ def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
             carry = _advance(carry, z_new, t + dt, n, record, ctx, config)
             return (carry, solver_state), out
 
-        (carry, _), out = jax.lax.scan(substep, (carry, solver_state), jnp.arange(m))
+        if m == 1:
+            # One substep per sample (every example scenario): without an inner loop the law,
+            # the record and the first RK stage read one state, so XLA evaluates their shared
+            # terms (the pendulum's sin and cos, the tank's cube root) once.
+            (carry, _), out = substep((carry, solver_state), 0)
+            out = None if out is None else jax.tree.map(lambda a: a[None], out)
+        else:
+            (carry, _), out = jax.lax.scan(substep, (carry, solver_state), jnp.arange(m))
         # Forward-Euler integral update at the sample (gated by the anti-windup rule).
         z = carry.z.at[-1].add(jnp.where(carry.alive, ts_sample * integral_rate, 0.0))
         return carry._replace(z=z), out

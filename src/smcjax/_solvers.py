@@ -17,6 +17,8 @@ classic tableau driven through diffrax's ``solver.step``, for cross-checking) dr
 """
 
 import diffrax
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ._errors import ConfigError
@@ -74,12 +76,40 @@ def check_solver(name: str) -> str:
 
 
 def rk4_step(vector_field, t, z, dt, k1):
-    """One classic RK4 step given the first stage k1 = f(t, z)."""
+    """One classic RK4 step given the first stage k1 = f(t, z) (arrays or pytrees of them)."""
     half = 0.5 * dt
-    k2 = vector_field(t + half, z + half * k1)
-    k3 = vector_field(t + half, z + half * k2)
-    k4 = vector_field(t + dt, z + dt * k3)
-    return z + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    k2 = vector_field(t + half, _axpy(z, half, k1))
+    k3 = vector_field(t + half, _axpy(z, half, k2))
+    k4 = vector_field(t + dt, _axpy(z, dt, k3))
+    return jax.tree.map(
+        lambda zi, a, b, c, d: zi + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + d), z, k1, k2, k3, k4
+    )
+
+
+def _axpy(z, a, k):
+    return jax.tree.map(lambda zi, ki: zi + a * ki, z, k)
+
+
+def componentwise(vector_field):
+    """``vector_field(t, z)`` on an (n,) state as a field on the tuple of its n components.
+
+    Stepping the tuple forms every stage's state component by component. Under ``jax.vmap``
+    each component is then one contiguous (P,) array, where the (P, n) state would make
+    every stage's combination a strided (P, n) operation and every component read by the
+    plant a slice of it; the plant's ``x[i]`` of the stacked tuple is the component itself
+    (XLA folds the slice of a concatenate), so the arithmetic is unchanged.
+    """
+
+    def field(t, components):
+        rate = vector_field(t, jnp.stack(components))
+        return tuple(rate[i] for i in range(len(components)))
+
+    return field
+
+
+def split(z):
+    """The components of an (n,) state, for :func:`componentwise` fields."""
+    return tuple(z[i] for i in range(z.shape[0]))
 
 
 def _used_stages(tableau) -> list[bool]:
@@ -99,8 +129,8 @@ def _combination(coefficients, stages):
     total = None
     for a, k in zip(coefficients, stages, strict=False):
         if a != 0.0:
-            term = float(a) * k
-            total = term if total is None else total + term
+            term = jax.tree.map(lambda ki, a=float(a): a * ki, k)
+            total = term if total is None else jax.tree.map(jnp.add, total, term)
     return total
 
 
@@ -117,12 +147,17 @@ def erk_step(vector_field, t, z, dt, tableau, k1):
         if not used[i]:
             stages.append(None)
             continue
-        stages.append(vector_field(t + float(c) * dt, z + dt * _combination(row, stages)))
-    return z + dt * _combination(tableau.b_sol, stages)
+        stages.append(vector_field(t + float(c) * dt, _axpy(z, dt, _combination(row, stages))))
+    return _axpy(z, dt, _combination(tableau.b_sol, stages))
 
 
 def fused_step(solver: str, vector_field, t, z, dt, k1):
-    """One step of a solver of :data:`FUSED_SOLVERS` given its first stage k1 = f(t, z)."""
+    """One step of a solver of :data:`FUSED_SOLVERS` on an (n,) state given its first stage
+    k1 = f(t, z), stepped component by component (:func:`componentwise`)."""
+    field = componentwise(vector_field)
     if solver == "rk4":
-        return rk4_step(vector_field, t, z, dt, k1)
-    return erk_step(vector_field, t, z, dt, DIFFRAX_SOLVERS[solver].tableau, k1)
+        new = rk4_step(field, t, split(z), dt, split(k1))
+    else:
+        tableau = DIFFRAX_SOLVERS[solver].tableau
+        new = erk_step(field, t, split(z), dt, tableau, split(k1))
+    return jnp.stack(new)
