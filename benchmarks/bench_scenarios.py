@@ -313,13 +313,15 @@ NOTES = """Reading the table:
   evaluates its `cbrt` inline and vectorised over the particles.
 - The pendulum and cart-pole loops are dominated by float64 sin and cos, which XLA:CPU (like
   the kernel) evaluates as libm calls per element: a `perf` profile of the cart-pole swarm
-  puts about four fifths of the warm run in libm's `sincos`/`cos`. The kernel evaluates
-  4 sin/cos pairs per step (the law and the first stage share one). XLA, although it
-  merges the identical sin and cos of the law, of the input gain G and of the first stage into
-  one operation, then copies it into each of the three fusions that consume it: the loop
-  body's count above (the time-only sines of the disturbance are scalars) is about 5 sine and
-  6 cosine evaluations per particle-step, the remaining gap to the kernel. An optimisation
-  barrier around sin and cos did not stop the copies (measured: one more of each).
+  puts about four fifths of the warm run in libm's `sincos`/`cos`. The kernel evaluates 4
+  sin/cos pairs per step (the law and the first RK4 stage share one). XLA merges the
+  identical sin and cos of the law, of the input gain G and of the first stage into one
+  operation, then copies it into each fusion that consumes it. The pendulum's dynamics are
+  therefore written as F + G u + d with the law's own F and G, which removed one copy (the
+  loop body's count above: 4 vector sines and 5 cosines per step, the scalar, time-only
+  sines of a sine disturbance apart); the cart-pole, whose cart acceleration needs its own
+  terms, keeps 6 of each, the remaining gap to the kernel. An optimisation barrier around
+  sin and cos did not stop the copies (measured: one more of each).
 - Van der Pol's trigonometry is time-only (reference, disturbance), so its loop is mostly
   arithmetic, and both reach about the same speed.
 """

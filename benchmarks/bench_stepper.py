@@ -9,7 +9,14 @@ for a vmapped swarm of 50 particles, all computing the ISE:
    the online metrics (smcjax's ``rk4_diffrax``);
 3. ``scan + fused rk4``: smcjax's ``rk4``, whose first stage is also the output evaluation.
 
-Writes benchmarks/results/stepper.json and stepper.md. Ratios are measured in one run.
+And the same for Tsit5 and Heun (diffrax's tableaus): ``diffeqsolve`` with diffrax's solver
+against smcjax's ``tsit5`` / ``heun``, which step the tableau in the scan body with the stage
+sums written out (``smcjax._solvers.erk_step``), so that the loop is compiled whole. Its time
+is also given against fused rk4 (Tsit5 evaluates 6 stages per step, Heun 2, RK4 4); the costs
+of each pair agree to rounding (the same method).
+
+Writes benchmarks/results/stepper.json and stepper.md. Ratios are measured in one run, the
+designs timed round-robin (median of 20 warm calls each).
 """
 
 import json
@@ -40,7 +47,7 @@ def gains_batch(scenario, particles, seed=0):
     return names, jnp.asarray(lo + (hi - lo) * rng.random((particles, len(names))))
 
 
-def diffeqsolve_cost(scenario, names):
+def diffeqsolve_cost(scenario, names, solver=ClassicRK4):
     system, params, x0, config = scenario.build()
     z0 = jnp.concatenate([jnp.asarray(x0), jnp.zeros(1)])
     ts = jnp.linspace(0.0, config.t1, config.num_steps + 1)
@@ -50,7 +57,7 @@ def diffeqsolve_cost(scenario, names):
         term = diffrax.ODETerm(lambda t, z, args: system.vector_field(t, z, gains, params))
         sol = diffrax.diffeqsolve(
             term,
-            ClassicRK4(),
+            solver(),
             0.0,
             config.t1,
             config.dt,
@@ -65,16 +72,11 @@ def diffeqsolve_cost(scenario, names):
     return jax.jit(jax.vmap(one))
 
 
-def timed(fn, arg):
+def timed_first(fn, arg):
+    """Seconds of the first call (compilation and one run)."""
     start = time.perf_counter()
     jax.block_until_ready(fn(arg))
-    compile_and_first = time.perf_counter() - start
-    times = []
-    for _ in range(REPEATS):
-        start = time.perf_counter()
-        jax.block_until_ready(fn(arg))
-        times.append(time.perf_counter() - start)
-    return compile_and_first, float(np.median(times)), float(np.min(times))
+    return time.perf_counter() - start
 
 
 def main():
@@ -84,16 +86,38 @@ def main():
         "diffeqsolve": diffeqsolve_cost(scenario, names),
         "scan + diffrax step": sj.swarm_cost(scenario.replace(solver="rk4_diffrax"), names),
         "scan + fused rk4": sj.swarm_cost(scenario, names),
+        "diffeqsolve, diffrax Tsit5": diffeqsolve_cost(scenario, names, diffrax.Tsit5),
+        "scan + tsit5 from its tableau": sj.swarm_cost(scenario.replace(solver="tsit5"), names),
+        "diffeqsolve, diffrax Heun": diffeqsolve_cost(scenario, names, diffrax.Heun),
+        "scan + heun from its tableau": sj.swarm_cost(scenario.replace(solver="heun"), names),
+    }
+    # Each row's cost is compared with the same method's other implementation.
+    pairs = {
+        "diffeqsolve": "scan + fused rk4",
+        "scan + diffrax step": "scan + fused rk4",
+        "scan + fused rk4": "scan + fused rk4",
+        "diffeqsolve, diffrax Tsit5": "scan + tsit5 from its tableau",
+        "scan + tsit5 from its tableau": "diffeqsolve, diffrax Tsit5",
+        "diffeqsolve, diffrax Heun": "scan + heun from its tableau",
+        "scan + heun from its tableau": "diffeqsolve, diffrax Heun",
     }
     steps = scenario.build()[3].num_steps
     rows, costs = {}, {}
+    first = {label: timed_first(fn, batch) for label, fn in variants.items()}
+    # Round-robin, so that the load of a shared machine hits every design alike.
+    times = {label: [] for label in variants}
+    for _ in range(REPEATS):
+        for label, fn in variants.items():
+            start = time.perf_counter()
+            jax.block_until_ready(fn(batch))
+            times[label].append(time.perf_counter() - start)
     for label, fn in variants.items():
-        first, median, best = timed(fn, batch)
         costs[label] = np.asarray(fn(batch))
+        median = float(np.median(times[label]))
         rows[label] = {
-            "first_call_s": first,
+            "first_call_s": first[label],
             "median_s": median,
-            "min_s": best,
+            "min_s": float(np.min(times[label])),
             "particle_steps_per_s": PARTICLES * steps / median,
         }
     reference = rows["scan + fused rk4"]["median_s"]
@@ -103,7 +127,7 @@ def main():
     # for RK4 at dt = 0.01 (oscillating against the actuator limit), where rounding differences
     # grow: hence the median and the maximum.
     relative = {
-        label: np.abs(costs[label] - costs["scan + fused rk4"]) / np.abs(costs["scan + fused rk4"])
+        label: np.abs(costs[label] - costs[pairs[label]]) / np.abs(costs[pairs[label]])
         for label in costs
     }
     agree = {
@@ -122,24 +146,31 @@ def main():
             "diffrax": diffrax.__version__,
         },
         "variants": rows,
-        "relative_cost_difference_vs_fused": agree,
+        "relative_cost_difference_vs_same_method": agree,
     }
     out = ROOT / "results"
     out.mkdir(exist_ok=True)
     (out / "stepper.json").write_text(json.dumps(result, indent=2) + "\n")
     lines = [
         "| design | median per swarm call [ms] | particle-steps/s | time vs fused rk4 | "
-        "first call (compile) [s] |",
-        "|---|---|---|---|---|",
+        "first call (compile) [s] | cost vs the same method's other design (median, max rel) |",
+        "|---|---|---|---|---|---|",
     ]
     for label, r in rows.items():
         lines.append(
             f"| {label} | {1e3 * r['median_s']:.2f} | {r['particle_steps_per_s']:.3g} | "
-            f"{r['time_vs_fused']:.2f} | {r['first_call_s']:.2f} |"
+            f"{r['time_vs_fused']:.2f} | {r['first_call_s']:.2f} | "
+            f"{agree[label]['median']:.1e}, {agree[label]['max']:.1e} |"
         )
+    lines += [
+        "",
+        "The median of the relative cost differences is the well-conditioned vectors' (a few "
+        "random gain vectors make the loop stiff at dt = 0.01 s, where rounding differences "
+        "grow: the maximum).",
+    ]
     (out / "stepper.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
-    print("max relative cost difference vs fused:", agree)
+    print("relative cost difference vs the same method:", agree)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from ._cart_pole_equations import accelerations, theta_affine_terms
+from ._cart_pole_equations import theta_affine_terms
 from .base import AbstractPlant
 
 
@@ -52,9 +52,13 @@ class InvertedPendulum(AbstractPlant):
         return (float(jnp.pi / 60), 0.0)
 
     def dynamics(self, t, x, u, params, d=0.0):
-        theta, omega = x[0], x[1]
-        _, th_acc = accelerations(0.0, theta, omega, u, params._replace(b=0.0))
-        return jnp.stack([omega, th_acc + d])
+        # theta'' = F + G u + d with the law's own affine terms: the first Runge-Kutta stage
+        # at a sample then shares the law's sin, cos and divides at that state (XLA otherwise
+        # evaluates sin and cos, libm calls per element and most of a step's time, once more
+        # for it; benchmarks/README.md, "Every example scenario"). The same theta'' as the
+        # cart-pole's (2.44) with b = 0 to rounding.
+        F, G = self.affine_terms(x, params)
+        return jnp.stack([x[1], F + G * u + d])
 
     def output(self, x, params):
         return x[0]
