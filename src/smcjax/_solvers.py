@@ -10,10 +10,11 @@ Butcher tableaus (:func:`erk_step`): the stage combinations are written out as s
 constant times stage, where diffrax's ``AbstractERK.step`` forms them with a dot product over
 the stacked stages. That dot is an op XLA:CPU cannot put inside a loop compiled as one
 function (``smcjax._xla_flags``), so a scan around ``solver.step`` runs one kernel per
-operation, about 8x slower (benchmarks/README.md, "Design of the hot path"). Stages that no
-later stage and no output uses are never evaluated (Tsit5's seventh, first-same-as-last stage
-exists for its error estimate only). ``euler`` (no stage combination) and ``rk4_diffrax`` (the
-classic tableau driven through diffrax's ``solver.step``, for cross-checking) drive diffrax.
+operation, about ten times slower (benchmarks/README.md, "Design of the hot path"). Stages
+that no later stage and no output uses are never evaluated (Tsit5's seventh,
+first-same-as-last stage exists for its error estimate only). ``euler`` (no stage
+combination) and ``rk4_diffrax`` (the classic tableau driven through diffrax's
+``solver.step``, for cross-checking) drive diffrax.
 """
 
 import diffrax
