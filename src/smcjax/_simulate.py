@@ -33,7 +33,7 @@ from ._metrics import MetricContext, StepRecord, finalize_metrics, init_metrics,
 from ._schema import MAX_STEPS as MAX_STEPS
 from ._schema import MODES as MODES
 from ._schema import check_time_grid
-from ._solvers import DIFFRAX_SOLVERS, rk4_step
+from ._solvers import DIFFRAX_SOLVERS, FUSED_SOLVERS, fused_step
 
 # Scans shorter than this run as one plain lax.scan; longer ones without a trace are cut
 # into checkpointed segments (see _scan).
@@ -222,7 +222,7 @@ def _continuous_scan(system, gains, params, z0, config, ctx, save_trace):
     def field(t, z):
         return system.vector_field(t, z, gains, params)
 
-    if config.solver == "rk4":
+    if config.solver in FUSED_SOLVERS:
         solver, terms, solver_state = None, None, None
     else:
         solver = DIFFRAX_SOLVERS[config.solver]()
@@ -235,7 +235,7 @@ def _continuous_scan(system, gains, params, z0, config, ctx, save_trace):
         record = system.record(t, carry.z, u, integral_rate, gains, params)
         if solver is None:
             k1 = jnp.concatenate([system.plant_rate(t, carry.z, u, params), integral_rate[None]])
-            z_new = rk4_step(field, t, carry.z, dt, k1)
+            z_new = fused_step(config.solver, field, t, carry.z, dt, k1)
             new_state = None
         else:
             z_new, _, _, new_state, _ = solver.step(
@@ -257,7 +257,7 @@ def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
     dt, m = config.dt, config.substeps
     ts_sample = config.sample_time
 
-    if config.solver == "rk4":
+    if config.solver in FUSED_SOLVERS:
         solver, terms = None, None
     else:
         solver = DIFFRAX_SOLVERS[config.solver]()
@@ -278,7 +278,7 @@ def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
                 def held(tt, zz):
                     return system.held_vector_field(tt, zz, u, params)
 
-                z_new = rk4_step(held, t, carry.z, dt, held(t, carry.z))
+                z_new = fused_step(config.solver, held, t, carry.z, dt, held(t, carry.z))
             else:
                 z_new, _, _, solver_state, _ = solver.step(
                     terms, t, t + dt, carry.z, u, solver_state, False
@@ -287,7 +287,14 @@ def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
             carry = _advance(carry, z_new, t + dt, n, record, ctx, config)
             return (carry, solver_state), out
 
-        (carry, _), out = jax.lax.scan(substep, (carry, solver_state), jnp.arange(m))
+        if m == 1:
+            # One substep per sample (every example scenario): without an inner loop the law,
+            # the record and the first RK stage read one state, so XLA evaluates their shared
+            # terms (the pendulum's sin and cos, the tank's cube root) once.
+            (carry, _), out = substep((carry, solver_state), 0)
+            out = None if out is None else jax.tree.map(lambda a: a[None], out)
+        else:
+            (carry, _), out = jax.lax.scan(substep, (carry, solver_state), jnp.arange(m))
         # Forward-Euler integral update at the sample (gated by the anti-windup rule).
         z = carry.z.at[-1].add(jnp.where(carry.alive, ts_sample * integral_rate, 0.0))
         return carry._replace(z=z), out
