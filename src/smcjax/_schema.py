@@ -616,8 +616,8 @@ def parse_tuning(table: dict, controller: ControllerSpec) -> TuningSpec:
         inside_lo, inside_hi = info.gain_intervals.get(name, (-math.inf, math.inf))
         if not inside_lo < lo < hi < inside_hi:
             raise ConfigError(
-                f"tuning.bounds.{name}: gain {name} of {info.name} must stay inside "
-                f"({inside_lo:g}, {inside_hi:g}), bounds [{lo:g}, {hi:g}]"
+                f"tuning.bounds.{name}: gain {name} of {info.name} must be in "
+                f"({inside_lo:g}, {inside_hi:g}); the bounds [{lo:g}, {hi:g}] leave it"
             )
         parsed[name] = (lo, hi)
     objective = choice(table.get("objective", "ise"), OBJECTIVES, "objective")

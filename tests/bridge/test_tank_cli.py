@@ -146,14 +146,16 @@ def _error_lines(stderr: str) -> list[str]:
     ["speed", "dt"],
 )
 def test_a_loop_that_cannot_keep_its_period_says_so_and_stops(case, gains_file, tmp_path):
-    # --speed 1e7, or a rig dt of 1e-7 s: the simulated rig can never integrate as fast as
+    # --speed 1e7, or a rig dt of 1e-6 s: the simulated rig can never integrate as fast as
     # the clock runs, and each step has more process time to integrate than the last. The
-    # run must end by itself (exit 4, one line) with the valve commanded closed.
+    # run must end by itself (exit 4, one line) with the valve commanded closed. (A dt so
+    # small that the scenario exceeds the step limit is refused at load, exit 2: the schema
+    # tests cover that; t1 = 5 s keeps this one inside it.)
     if case == "speed":
         gains, extra = gains_file(), ["--speed", "1e7"]
     else:
         document = gains_document()
-        document["scenario"]["simulation"].update(dt=1e-7)
+        document["scenario"]["simulation"].update(dt=1e-6, t1=5.0)
         gains, extra = gains_file(document=document), []
     log = tmp_path / "run.csv"
     start = time.monotonic()

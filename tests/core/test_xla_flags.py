@@ -77,6 +77,18 @@ def _hoisted_loops(lowered) -> int:
     return lowered.compile().as_text().count('xla_cpu_small_call="true"')
 
 
+def _every_loop_hoisted(lowered) -> bool:
+    """Every while loop of the compiled program runs inside a function compiled whole.
+
+    A long rollout without a trace is a scan of checkpointed segments, each a scan
+    (``_simulate._scan``): two loops for the forward rollout, more for its gradient; each
+    must be hoisted, none left to XLA's per-operation runtime.
+    """
+    text = lowered.compile().as_text()
+    loops = text.count(" while(")
+    return loops > 0 and loops == text.count('xla_cpu_small_call="true"')
+
+
 @pytest.mark.skipif(jax.default_backend() != "cpu", reason="an XLA:CPU compilation pass")
 @pytest.mark.parametrize(
     "example", ["van_der_pol_tracking", "conical_tank_leak", "super_twisting_van_der_pol"]
@@ -87,8 +99,8 @@ def test_rollout_loops_are_compiled_whole(example):
     cost = sj.make_cost(scenario)
     vectors = jnp.ones((50, len(scenario.tuning.names)))
     # The swarm's vmapped rollout, and its gradient (forward and reverse scans).
-    assert _hoisted_loops(jax.jit(jax.vmap(cost)).lower(vectors)) == 1
-    assert _hoisted_loops(jax.jit(jax.grad(cost)).lower(vectors[0])) == 2
+    assert _every_loop_hoisted(jax.jit(jax.vmap(cost)).lower(vectors))
+    assert _every_loop_hoisted(jax.jit(jax.grad(cost)).lower(vectors[0]))
 
 
 @pytest.mark.skipif(jax.default_backend() != "cpu", reason="an XLA:CPU compilation pass")
