@@ -96,6 +96,6 @@ def run(ctx: Context) -> Section:
         f"(median), PSO after {pso['iterations_to_1pct_median']:.0f}. The thesis reports no "
         "convergence numbers; its claim is quicker optimisation by concentrating the swarm "
         "around the global best, which the growing C2 does (and, beyond iteration 29, only the "
-        "velocity limit and the box keep it stable: THESIS-NOTES 14).",
+        "velocity limit and the box keep it stable: docs/derivations.md, section MPSO).",
     )
     return section

@@ -33,10 +33,10 @@ class PI2SMC(AbstractController):
     """s'' = -k1 s' - k2 s - eps1 |s|^alpha sw(s) - eps2 |s|^alpha sw(s') on s = Kp e + Ki int e.
 
     The PI surface has relative degree 2 on a second-order plant, so the law is imposed on s''.
-    (4.6) is mis-parenthesised in print, read with one bracket it is minus the law (4.5) gives,
-    and it uses sign|s'| (always +1 or 0); the derivation above uses sign(s') (THESIS-NOTES 2).
-    Chapter 4's gains Kp = 2, Ki = 125, K1 = 125, K2 = 95, eta = 5 are read as k1, k2 and
-    eps1 = eps2 = eta.
+    (4.6) is mis-parenthesised in print, read with one bracket it is minus the law (4.5) gives, and
+    it uses sign|s'| (always +1 or 0); the derivation above uses sign(s') (docs/derivations.md,
+    "Switching functions and reaching laws"). Chapter 4's gains Kp = 2, Ki = 125, K1 = 125, K2 =
+    95, eta = 5 are read as k1, k2 and eps1 = eps2 = eta.
     """
 
     (

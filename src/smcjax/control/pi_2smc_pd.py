@@ -11,10 +11,11 @@ from .pi_2smc import pi_2smc_target
 class PI2SMCWithPD(AbstractController):
     """A blend of the PI-2SMC and PD-SMC demands on y''.
 
-    The thesis describes the structure only in words (THESIS-NOTES 3). smcjax's precise reading:
-    the PD-SMC on s_pd = c e + e' (4.7) with the law (4.13), s_pd' = -k1 s_pd - eps1 |s_pd|^alpha
-    sw(s_pd), demands y''_pd = y_d'' + c e' + k1 s_pd + eps1 |s_pd|^alpha sw(s_pd) ((4.9)-(4.10),
-    (4.10) read with one bracket); the PI-2SMC demands y''_pi (4.5). The combined law applies
+    The thesis describes the structure only in words (docs/derivations.md, "The laws"). smcjax's
+    precise reading: the PD-SMC on s_pd = c e + e' (4.7) with the law (4.13), s_pd' = -k1 s_pd -
+    eps1 |s_pd|^alpha sw(s_pd), demands y''_pd = y_d'' + c e' + k1 s_pd + eps1 |s_pd|^alpha
+    sw(s_pd) ((4.9)-(4.10), (4.10) read with one bracket); the PI-2SMC demands y''_pi (4.5). The
+    combined law applies
 
         y''* = (1 - blend) y''_pi + blend y''_pd,
 

@@ -15,8 +15,8 @@ class PISMC(AbstractController):
         u = (Kp G)^-1 [Ki e + Kp (y_d' - F) + k s + ksc |s|^alpha sw(s)]
 
     (5.9) in the convention e = y_d - y. The thesis's chapter 5 writes e = h - h_d and a PID
-    surface, but divides by Kp g, which only fits this PI surface: a Kd e' term would put u
-    inside s (THESIS-NOTES 4). The thesis's Kd = 0.8 for the tank therefore has no role.
+    surface, but divides by Kp g, which only fits this PI surface: a Kd e' term would put u inside
+    s (docs/derivations.md, "The laws"). The thesis's Kd = 0.8 for the tank therefore has no role.
     """
 
     (

@@ -14,7 +14,7 @@ class PIDSMC(AbstractController):
 
         u = (Kd G)^-1 [Ki e + Kp e' + Kd (y_d'' - F) + k s + ksc |s|^alpha sw(s)]
 
-    without the leading minus printed in (3.19), (3.32), (3.33) (THESIS-NOTES 1).
+    without the leading minus printed in (3.19), (3.32), (3.33) (docs/derivations.md, "The laws").
     """
 
     (

@@ -13,7 +13,7 @@ class PIDSMCEquivalent(AbstractController):
     s' = Ki e + Kp e' + Kd (y_d'' - F - G u - d) (3.13). u_eq makes s' = 0 (3.14) and the
     switching part adds the constant-rate law (2.22), s' = -eps sw(s); together
     y''* = y_d'' + (Ki e + Kp e' + eps sw(s)) / Kd. The thesis's (3.14) carries a leading minus
-    that contradicts its own (3.13) (THESIS-NOTES 1); (3.31) uses eps = 1.
+    that contradicts its own (3.13) (docs/derivations.md, "The laws"); (3.31) uses eps = 1.
     """
 
     (

@@ -1,8 +1,8 @@
 """Equations of motion of the cart-pole, shared by the full and the reduced model.
 
-Conventions (THESIS-NOTES 8): x cart position and u force, both positive to the right; theta
-from upright, positive leaning right; the pendulum's centre of mass at (x + l sin th, l cos th).
-Lagrange's equations with cart friction b:
+Conventions (docs/derivations.md, "Pendulum"): x cart position and u force, both positive to the
+right; theta from upright, positive leaning right; the pendulum's centre of mass at (x + l sin th,
+l cos th). Lagrange's equations with cart friction b:
 
     (M + m) x'' + b x' + m l th'' cos th - m l th'^2 sin th = u              (2.42)
     (I + m l^2) th'' + m l x'' cos th - m g l sin th = 0                       (2.44, corrected)
@@ -12,7 +12,7 @@ Solving this 2x2 system for (x'', th'') gives, with D = (M+m)(I+ml^2) - m^2 l^2 
     x''  = [(I + m l^2)(u - b x' + m l th'^2 sin th) - m^2 l^2 g sin th cos th] / D
     th'' = [(M + m) m g l sin th - m l cos th (u - b x' + m l th'^2 sin th)] / D
 
-For b = 0 the second line is THESIS-NOTES 7's theta-subsystem: the thesis's (2.45) has the
+For b = 0 the second line is the reduced model's theta-subsystem: the thesis's (2.45) has the
 opposite sign in its denominator, which makes theta = 0 the hanging equilibrium
 (docs/derivations.md, section "Pendulum").
 """

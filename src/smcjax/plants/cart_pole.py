@@ -12,7 +12,7 @@ from .base import AbstractPlant
 class CartPole(AbstractPlant):
     """Cart-pole with states ``x`` [m], ``v`` [m/s], ``theta`` [rad], ``omega`` [rad/s].
 
-    The controlled output is theta. Conventions of THESIS-NOTES 8 (see
+    The controlled output is theta. Conventions of docs/derivations.md, "Pendulum" (see
     ``_cart_pole_equations``). With u = 0, b = 0 and d = 0 the energy
     E = (M+m) v^2/2 + m l cos(th) v omega + (I + m l^2) omega^2/2 + m g l cos(th) and the
     horizontal momentum (M+m) v + m l cos(th) omega are conserved. Default x0 = (0, 0, pi/60, 0).

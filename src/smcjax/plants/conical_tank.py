@@ -34,8 +34,8 @@ class ConicalTank(AbstractPlant):
         V' = F_in - discharge sqrt(h) - [t >= leak_start] leak sqrt(h) + A(h) d(t),
 
     which is regular at an empty tank, whereas (5.7), h' = (F_in - k sqrt h) / A(h), is singular
-    there (THESIS-NOTES 10). The level rate is h' = V'/A(h), so y' = F + G u with
-    F = -(outflow)/A and G = 1/A. The inflow u is limited to [0, F_in_max] by the plant
+    there (docs/derivations.md, "Conical tank"). The level rate is h' = V'/A(h), so y' = F + G u
+    with F = -(outflow)/A and G = 1/A. The inflow u is limited to [0, F_in_max] by the plant
     itself. Default x0 = (10,) cm.
 
     The law's inverse (5.9), u = A(h) y'* + discharge sqrt(h), evaluates its model terms at

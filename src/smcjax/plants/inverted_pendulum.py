@@ -14,10 +14,10 @@ class InvertedPendulum(AbstractPlant):
     theta'' = [(M+m) m g l sin th - m^2 l^2 th'^2 sin th cos th - m l cos th u]
               / [(M+m)(I+m l^2) - m^2 l^2 cos^2 th] + d(t)
 
-    exact for the cart-pole with b = 0, whatever the cart does (THESIS-NOTES 7). u is the cart
-    force [N]. G = -m l cos(theta)/D vanishes at theta = +-pi/2: every swing-up from hanging
-    (theta = pi) crosses it; that is the "singularity" of Table 4.1. Default x0 = (pi/60, 0),
-    the stabilisation case (3 degrees from upright).
+    exact for the cart-pole with b = 0, whatever the cart does (docs/derivations.md, "Pendulum"). u
+    is the cart force [N]. G = -m l cos(theta)/D vanishes at theta = +-pi/2: every swing-up from
+    hanging (theta = pi) crosses it; that is the "singularity" of Table 4.1. Default x0 = (pi/60,
+    0), the stabilisation case (3 degrees from upright).
     """
 
     name, state_names, relative_degree, input_sign = PLANTS["inverted_pendulum"].class_attributes()

@@ -36,7 +36,7 @@ class PulseDisturbance(AbstractDisturbance):
 
     This is how smcjax reads the thesis's impulse d = 1000 delta(10 t): an impulse of stated
     area, start and width, so that its effect does not depend on the step size
-    (THESIS-NOTES 12; docs/derivations.md).
+    (docs/derivations.md, "Disturbances").
     """
 
     area: float = 1.0

@@ -1,9 +1,9 @@
 """Reaching laws: the prescribed dynamics s' (or s'') of the sliding variable.
 
 Each returns the right-hand side of the law. ``sw`` is the switching function already applied
-(sign(s), sat(s/phi) or tanh(s/phi)), so each law is written once for every chattering
-treatment. |s|^alpha with alpha in [0, 2] is accepted as the thesis allows (3.16); only
-alpha < 1 gives finite-time reaching (THESIS-NOTES 5).
+(sign(s), sat(s/phi) or tanh(s/phi)), so each law is written once for every chattering treatment.
+|s|^alpha with alpha in [0, 2] is accepted as the thesis allows (3.16); only alpha < 1 gives
+finite-time reaching (docs/derivations.md, "Switching functions and reaching laws").
 """
 
 import jax.numpy as jnp
@@ -58,7 +58,7 @@ def second_order(s, ds, sw_s, sw_ds, k1, k2, eps1, eps2, alpha):
     """s'' = -k1 s' - k2 s - eps1 |s|^alpha sw(s) - eps2 |s|^alpha sw(s') (4.12).
 
     The printed law has ``sign|s'|``, which is always +1 or 0; the twisting-type term meant is
-    sign(s') (THESIS-NOTES 2), used here.
+    sign(s') (docs/derivations.md, "Switching functions and reaching laws"), used here.
     """
     power = _abs_pow(s, alpha)
     return -k1 * ds - k2 * s - eps1 * power * sw_s - eps2 * power * sw_ds
