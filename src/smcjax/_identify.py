@@ -35,8 +35,6 @@ Uncertainty
 import csv
 import dataclasses
 import math
-import os
-import tempfile
 import time
 import tomllib
 from pathlib import Path
@@ -48,6 +46,7 @@ import numpy as np
 import optimistix as optx
 
 from . import _jax_setup  # noqa: F401  (float64 before any array)
+from ._atomic import write_text
 from ._errors import ConfigError
 from ._solvers import rk4_step
 
@@ -437,7 +436,7 @@ class IdentifyResult:
 
         data = self.fitted_document(document)
         scenario_from_dict(data)  # what is written must load
-        return write_atomic(path, tomli_w.dumps(data))
+        return write_text(path, tomli_w.dumps(data))
 
 
 def _drop_none(value):
@@ -465,20 +464,6 @@ def fitted_document(document: dict, values: dict) -> dict:
     else:
         plant.pop("scale", None)
     return data
-
-
-def write_atomic(path, text: str) -> Path:
-    """Write ``text`` to a temporary file beside ``path``, then rename it over ``path``."""
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
-            stream.write(text)
-        os.replace(tmp, path)
-    except OSError as err:
-        raise ConfigError(f"cannot write {str(path)!r}: {err.strerror or err}") from None
-    return path
 
 
 def _parse_names(fit) -> tuple:

@@ -105,9 +105,12 @@ def run(args: argparse.Namespace) -> int:
 
     if args.max_steps < 1:
         raise ConfigError(f"--max-steps must be at least 1, got {args.max_steps}")
+    from ._output import FIGURE_FORMATS, check_distinct, check_output_file
+
+    check_output_file(args.out, "--out")
+    check_output_file(args.plot, "--plot", formats=FIGURE_FORMATS)
+    check_distinct(**{"--out": args.out, "--plot": args.plot})
     out = Path(args.out)
-    if out.is_dir():
-        raise ConfigError(f"--out {args.out!r} is a folder; give the FITTED.toml file to write")
     bounds = parse_bounds(args.bounds)
     scenario = load_scenario(args.scenario)
 
