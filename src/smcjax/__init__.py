@@ -4,7 +4,8 @@ The public surface is re-exported here. It is loaded lazily (PEP 562) so that th
 real-time runtime, ``smcjax.bridge``, can be imported on a lab PC without importing JAX.
 Importing any of the names below enables float64 in JAX (the default for simulation
 accuracy; see docs/precision.md). ``import smcjax`` itself, before JAX starts, lets XLA:CPU
-compile each rollout loop as one function (``_xla_flags``; docs/scaling.md).
+compile each rollout loop as one function and show one device per core (``_xla_flags``;
+docs/scaling.md).
 """
 
 import importlib
@@ -14,7 +15,7 @@ from . import _xla_flags
 from ._errors import ConfigError as ConfigError
 from ._version import __version__ as __version__
 
-_xla_flags.compile_small_loops_whole()
+_xla_flags.set_xla_flags()
 
 _LAZY = {
     "ClosedLoop": "._closed_loop",

@@ -1,13 +1,27 @@
-"""Tuning objectives and the batched swarm cost: the tuner's hot path."""
+"""Tuning objectives and the batched swarm cost: the tuner's hot path.
+
+Compile once
+    A cost is a pytree (:class:`ScenarioCost`, an ``eqx.Module``), not a closure: the plant
+    parameters, x0 and the objective's weights are its leaves (data), while the closed loop
+    (plant, controller, reference, disturbance and their settings), the untuned gains, the
+    tuned gains' names, the objective and the simulation settings are static (structure).
+    Module-level jitted functions that take it as an argument (:func:`swarm_cost` here,
+    ``smcjax.tune``'s chunks) therefore compile once per structure and process: another seed,
+    other tuned gains, bounds or plant parameter values reuse the compiled program. The
+    closed loop's own numbers stay constants on purpose: XLA folds them (a constant exponent
+    ``|s|^alpha`` becomes a square root, a constant ``1/phi`` a product), and the same
+    Van der Pol swarm ran 5x slower with them as data (measured, docs/scaling.md).
+"""
 
 from collections.abc import Callable, Sequence
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
 from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._errors import ConfigError
-from ._simulate import rollout
+from ._simulate import SimulationConfig, rollout
 
 OBJECTIVES = ("ise", "iae", "itae")
 # Optional penalty terms (THESIS-NOTES 17): weight * metric is added to the objective.
@@ -43,26 +57,87 @@ def gains_from_vector(vector, names: Sequence[str], fixed: dict) -> dict:
     return gains
 
 
+def as_data(tree):
+    """``tree`` with its Python numbers as float64 arrays: traced values, never constants.
+
+    A jitted function folds a closed-over number into its program and treats a Python number
+    argument by its type (an int ``10`` and a float ``10.0`` compile apart); arrays are data.
+    """
+    return jax.tree.map(
+        lambda leaf: (
+            jnp.asarray(leaf, dtype=float)
+            if isinstance(leaf, (int, float)) and not isinstance(leaf, bool)
+            else leaf
+        ),
+        tree,
+    )
+
+
+class ScenarioCost(eqx.Module):
+    """The cost of one gain vector under one scenario: ``cost(vector, params=None)``.
+
+    A pytree: :func:`make_cost` fills it from a scenario. Two scenarios of the same structure
+    (plant, controller and signal kinds, tuned names, objective, weights' names, simulation
+    settings) give costs of the same tree structure, which share compiled programs.
+    """
+
+    params: object
+    x0: jax.Array
+    weights: dict
+    config: SimulationConfig
+    system: object = eqx.field(static=True)
+    fixed: tuple = eqx.field(static=True)
+    names: tuple = eqx.field(static=True)
+    objective: str = eqx.field(static=True)
+
+    def __hash__(self) -> int:
+        # By identity, so that ``jax.jit(cost)`` works; its arrays are not hashable.
+        return id(self)
+
+    @property
+    def rollouts(self) -> int:
+        """Rollouts per evaluation (one; a robust grid's cost has one per scenario)."""
+        return 1
+
+    def __call__(self, vector, params=None):
+        params = self.params if params is None else params
+        gains = gains_from_vector(vector, self.names, dict(self.fixed))
+        sol = rollout(self.system, gains, params, self.x0, self.config, save_trace=False)
+        return objective_value(sol.metrics, self.objective, self.weights, self.config.t1)
+
+
 def make_cost(scenario, names: Sequence[str] | None = None, objective: str | None = None):
     """The cost of one gain vector: ``f(vector, params) -> scalar`` (not jitted).
 
     ``names`` defaults to the scenario's tuned gains (its ``[tuning].bounds``), ``objective``
     to the scenario's objective. ``params`` defaults to the scenario's plant parameters, so
-    the same function serves the robust grid (vmapped over parameters).
+    the same function serves the robust grid (vmapped over parameters). The function is a
+    :class:`ScenarioCost` pytree: pass it to a jitted function as an argument to reuse its
+    compiled program across scenarios of the same structure.
     """
     system, params0, x0, config = scenario.build()
     tuning = scenario.tuning
-    names = tuple(names if names is not None else tuning.names)
-    objective = check_objective(objective or tuning.objective)
-    weights = dict(tuning.weights)
-    fixed = dict(scenario.controller.gains)
+    return ScenarioCost(
+        params=as_data(params0),
+        x0=jnp.asarray(x0, dtype=float),
+        system=system,
+        fixed=tuple(sorted((k, float(v)) for k, v in scenario.controller.gains.items())),
+        weights=as_data(dict(tuning.weights)),
+        config=config,
+        names=tuple(names if names is not None else tuning.names),
+        objective=check_objective(objective or tuning.objective),
+    )
 
-    def cost(vector, params=params0):
-        gains = gains_from_vector(vector, names, fixed)
-        sol = rollout(system, gains, params, x0, config, save_trace=False)
-        return objective_value(sol.metrics, objective, weights, config.t1)
 
-    return cost
+@jax.jit
+def evaluate_cost(cost, vector):
+    """``cost(vector)``, jitted, with ``cost`` a pytree (compiled once per structure)."""
+    return cost(vector)
+
+
+@jax.jit
+def _batched_cost(cost, vectors):
+    return jax.vmap(cost)(vectors)
 
 
 def swarm_cost(
@@ -70,16 +145,16 @@ def swarm_cost(
 ) -> Callable[[jax.Array], jax.Array]:
     """One jitted call that evaluates a whole swarm: ``(P, D) gains -> (P,) costs``.
 
-    ``jax.vmap`` over particles of the fixed-step rollout, no trajectories stored.
+    ``jax.vmap`` over particles of the fixed-step rollout, no trajectories stored. The
+    compiled program is shared by every ``swarm_cost`` of a scenario of the same structure
+    and swarm size in the process.
     """
-    # Plain jax.jit: the closed loop is closed over, the vectors are the only argument, and
-    # its dispatch is a tenth of a 50-particle swarm call cheaper than equinox's filter_jit.
-    batched = jax.jit(jax.vmap(make_cost(scenario, names, objective)))
+    cost = make_cost(scenario, names, objective)
 
     def evaluate(vectors):
         # An array made before smcjax enabled float64 would silently run in float32.
         if not (isinstance(vectors, jax.Array) and vectors.dtype == jnp.float64):
             vectors = jnp.asarray(vectors, dtype=jnp.float64)
-        return batched(vectors)
+        return _batched_cost(cost, vectors)
 
     return evaluate

@@ -48,6 +48,7 @@ import optax
 from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._cost import make_cost
 from ._errors import ConfigError
+from ._jax_setup import compile_events
 from ._scenario import Scenario, scenario_from_dict
 from ._tune import GAINS_SCHEMA, search_bounds
 from ._version import __version__
@@ -376,14 +377,15 @@ def refine(
         costs = jax.lax.map(real_cost, jnp.stack([start_vector, best_vector]))
         return best_vector, best["index"], costs, history, grad_norms
 
-    begin = time.perf_counter()
-    compiled = jax.jit(run).lower(z_start, start_vector).compile()
-    compile_s = time.perf_counter() - begin
-    begin = time.perf_counter()
-    best_vector, best_step, costs, history, grad_norms = jax.block_until_ready(
-        compiled(z_start, start_vector)
-    )
-    run_s = time.perf_counter() - begin
+    with compile_events() as events:
+        begin = time.perf_counter()
+        compiled = jax.jit(run).lower(z_start, start_vector).compile()
+        compile_s = time.perf_counter() - begin
+        begin = time.perf_counter()
+        best_vector, best_step, costs, history, grad_norms = jax.block_until_ready(
+            compiled(z_start, start_vector)
+        )
+        run_s = time.perf_counter() - begin
 
     start_cost, final_cost = map(float, costs)
     if not math.isfinite(start_cost):
@@ -412,6 +414,11 @@ def refine(
         clip_norm=clip_norm,
         gradient=gradient,
         surrogate=surrogate,
-        timing={"compile_s": compile_s, "run_s": run_s},
+        timing={
+            "compile_s": compile_s,
+            "compilations": events.compilations,
+            "cache_hits": events.cache_hits,
+            "run_s": run_s,
+        },
         document=document,
     )

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _jax_setup  # noqa: F401  (float64 before any array)
-from ._cost import gains_from_vector, objective_value
+from ._cost import as_data, evaluate_cost, gains_from_vector, objective_value
 from ._errors import ConfigError
 from ._scenario import (
     DISTURBANCE_FIELDS,
@@ -43,7 +43,7 @@ from ._scenario import (
     _parse_signal,
     scenario_from_dict,
 )
-from ._sharding import shard_batch
+from ._sharding import resolve_devices, shard_batch
 from ._simulate import rollout
 from .plants.base import AbstractPlant
 
@@ -331,18 +331,70 @@ def aggregate_costs(costs, aggregate: str = "worst", cvar_level: float = 0.9):
     return jnp.where(jnp.all(jnp.isfinite(costs)), value, jnp.inf)
 
 
-def grid_costs(scenario, names=None, *, devices: int = 1):
+class GridCosts(eqx.Module):
+    """``f(vector) -> (D, V)`` costs of one gain vector on every scenario of a robust grid.
+
+    A pytree (like :class:`smcjax._cost.ScenarioCost`): the parameter variants, the stacked
+    disturbance variants and x0 are data, the closed loop and the grid's layout structure,
+    so grids of the same shape share compiled programs.
+    """
+
+    params: object
+    disturbances: list
+    x0: jax.Array
+    weights: dict
+    config: object
+    system: object = eqx.field(static=True)
+    fixed: tuple = eqx.field(static=True)
+    names: tuple = eqx.field(static=True)
+    objective: str = eqx.field(static=True)
+    groups: tuple = eqx.field(static=True)
+    num_params: int = eqx.field(static=True)
+    devices: int = eqx.field(static=True)
+
+    def __hash__(self) -> int:
+        # By identity, so that ``jax.jit(cost)`` works; its arrays are not hashable.
+        return id(self)
+
+    @property
+    def rollouts(self) -> int:
+        """Rollouts per evaluation: the grid's size."""
+        return self.num_params * sum(len(indices) for indices in self.groups)
+
+    def _one(self, vector, params, disturbance):
+        gains = gains_from_vector(vector, self.names, dict(self.fixed))
+        loop = eqx.tree_at(lambda s: s.disturbance, self.system, disturbance)
+        sol = rollout(loop, gains, params, self.x0, self.config, save_trace=False)
+        return objective_value(sol.metrics, self.objective, self.weights, self.config.t1)
+
+    def __call__(self, vector):
+        over_params = shard_batch(
+            jax.vmap(self._one, in_axes=(None, 0, None)),
+            self.devices,
+            self.num_params,
+            "robust parameter variants",
+            batched_argnums=(1,),
+        )
+        rows = [
+            jax.vmap(over_params, in_axes=(None, None, 0), axis_size=len(indices))(
+                vector, self.params, stacked
+            )
+            for indices, stacked in zip(self.groups, self.disturbances, strict=True)
+        ]
+        order = np.argsort(np.concatenate(self.groups))
+        return jnp.concatenate(rows)[order]
+
+
+def grid_costs(scenario, names=None, *, devices: int | str = 1) -> GridCosts:
     """``f(vector) -> (D, V)`` costs of one gain vector on every scenario of the grid.
 
     Row i is the i-th disturbance variant, column j the j-th parameter variant
     (:class:`RobustGrid`). The function is pure and traceable; ``devices > 1`` shards the V
-    parameter variants over that many devices (V must be a multiple of it).
+    parameter variants over that many devices (V must be a multiple of it), ``"auto"`` over
+    as many as pay off (:func:`smcjax._sharding.auto_devices`).
     """
     grid = robust_grid(scenario)
     tuning = scenario.tuning
-    names = tuple(names if names is not None else tuning.names)
-    objective, weights = tuning.objective, dict(tuning.weights)
-    fixed = dict(scenario.controller.gains)
     system, nominal, x0, config = scenario.build()
     system = eqx.tree_at(
         lambda s: s.plant,
@@ -354,53 +406,66 @@ def grid_costs(scenario, names=None, *, devices: int = 1):
         scenario_from_dict({**data, "disturbance": spec}).build()[0].disturbance
         for spec in grid.disturbances
     ]
-
-    def cost(vector, params, disturbance):
-        gains = gains_from_vector(vector, names, fixed)
-        loop = eqx.tree_at(lambda s: s.disturbance, system, disturbance)
-        sol = rollout(loop, gains, params, x0, config, save_trace=False)
-        return objective_value(sol.metrics, objective, weights, config.t1)
-
-    over_params = shard_batch(
-        jax.vmap(cost, in_axes=(None, 0, None)),
-        devices,
-        len(grid.factors),
-        "robust parameter variants",
-        batched_argnums=(1,),
-    )
-    # Disturbance variants of one kind share a pytree structure: stack them and vmap.
+    # Disturbance variants of one kind share a pytree structure: stack them and vmap. The
+    # closed loop's own disturbance is a placeholder (each group brings its own).
     groups: dict = {}
     for index, disturbance in enumerate(built):
         groups.setdefault(jax.tree.structure(disturbance), []).append(index)
-    blocks = [
-        (
-            indices,
-            jax.tree.map(lambda *leaves: jnp.asarray(leaves), *[built[i] for i in indices]),
-        )
-        for indices in groups.values()
+    stacked = [
+        jax.tree.map(lambda *leaves: jnp.asarray(leaves), *[built[i] for i in ix])
+        for ix in groups.values()
     ]
-    order = np.argsort(np.concatenate([indices for indices, _ in blocks]))
+    num_params = len(grid.factors)
+    rollouts = num_params * len(built)
+    return GridCosts(
+        params=grid.params,
+        disturbances=stacked,
+        x0=jnp.asarray(x0, dtype=float),
+        weights=as_data(dict(tuning.weights)),
+        config=config,
+        system=system,
+        fixed=tuple(sorted((k, float(v)) for k, v in scenario.controller.gains.items())),
+        names=tuple(names if names is not None else tuning.names),
+        objective=tuning.objective,
+        groups=tuple(tuple(ix) for ix in groups.values()),
+        num_params=num_params,
+        devices=resolve_devices(
+            devices,
+            num_params,
+            config.num_steps * rollouts // num_params,
+            "robust parameter variants",
+        ),
+    )
 
-    def costs(vector):
-        rows = [
-            jax.vmap(over_params, in_axes=(None, None, 0), axis_size=len(indices))(
-                vector, grid.params, stacked
-            )
-            for indices, stacked in blocks
-        ]
-        return jnp.concatenate(rows)[order]
 
-    return costs
+class RobustCost(eqx.Module):
+    """``f(vector) -> scalar``: the ``[robust]`` aggregate of a :class:`GridCosts` (a pytree)."""
+
+    costs: GridCosts
+    aggregate: str = eqx.field(static=True)
+    cvar_level: float = eqx.field(static=True)
+
+    def __hash__(self) -> int:
+        # By identity, so that ``jax.jit(cost)`` works; its arrays are not hashable.
+        return id(self)
+
+    @property
+    def rollouts(self) -> int:
+        return self.costs.rollouts
+
+    def __call__(self, vector):
+        return aggregate_costs(self.costs(vector), self.aggregate, self.cvar_level)
 
 
-def robust_cost(scenario, names=None, *, devices: int = 1):
+def robust_cost(scenario, names=None, *, devices: int | str = 1) -> RobustCost:
     """``f(vector) -> scalar``: the ``[robust]`` aggregate of :func:`grid_costs`.
 
     Pass it as ``cost_fn`` to :func:`smcjax.tune` or :func:`smcjax.refine`.
     """
     grid = robust_grid(scenario)
-    costs = grid_costs(scenario, names, devices=devices)
-    return lambda vector: aggregate_costs(costs(vector), grid.aggregate, grid.cvar_level)
+    return RobustCost(
+        grid_costs(scenario, names, devices=devices), grid.aggregate, grid.cvar_level
+    )
 
 
 def robust_report(scenario, gains: dict) -> dict:
@@ -409,7 +474,7 @@ def robust_report(scenario, gains: dict) -> dict:
     grid = robust_grid(scenario)
     names = scenario.tuning.names
     vector = jnp.asarray([scenario.controller.gains[n] for n in names])
-    costs = np.asarray(jax.jit(grid_costs(scenario, names))(vector))
+    costs = np.asarray(evaluate_cost(grid_costs(scenario, names), vector))
     nominal = scenario.plant.parameters()
     entries = [
         {

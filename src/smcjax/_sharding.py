@@ -12,6 +12,13 @@ padded: the batch size must be a multiple of the device count (a one-line
 Each device computes exactly what a single device computes for the same elements, so the
 sharded result equals the single-device one (``tests/sharding`` checks it bit for bit on
 forced host devices). ``docs/scaling.md`` describes multi-host runs and GPUs.
+
+``devices="auto"`` (:func:`auto_devices`) picks how many: ``import smcjax`` shows one CPU
+device per core (``smcjax._xla_flags``), and a batch is spread over as many of them as keep
+at least :data:`MIN_STEPS_PER_DEVICE` rollout steps per device and call, so that the
+per-call cost of several devices (starting their threads, gathering the costs, about a
+millisecond per tuner iteration on CPU) stays small against the work; a small swarm stays on
+one device.
 """
 
 from collections.abc import Callable, Sequence
@@ -22,6 +29,58 @@ from jax.sharding import Mesh, PartitionSpec
 from ._errors import ConfigError
 
 BATCH_AXIS = "batch"
+# Rollout steps per device and call below which one more device does not pay off: about
+# 5 ms of rollouts on one CPU core (benchmarks/results/sharding.md measures the crossover).
+MIN_STEPS_PER_DEVICE = 250_000
+
+
+def parse_devices(value) -> int | str:
+    """``"auto"`` or a whole number >= 1, from a CLI string or a Python value.
+
+    Raises
+    ------
+    ConfigError
+        Anything else, naming the valid choices.
+    """
+    if value == "auto":
+        return value
+    if isinstance(value, str) and value.strip().isdigit():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError(f"devices must be 'auto' or a positive whole number, got {value!r}")
+    return value
+
+
+def auto_devices(size: int, steps_per_element: int) -> int:
+    """How many devices pay off for a batch of ``size`` elements of ``steps_per_element``.
+
+    The largest count up to ``jax.device_count()`` that divides ``size`` and leaves every
+    device at least :data:`MIN_STEPS_PER_DEVICE` rollout steps per call; 1 if none does.
+    """
+    work = size * steps_per_element
+    for count in range(jax.device_count(), 1, -1):
+        if size % count == 0 and work >= count * MIN_STEPS_PER_DEVICE:
+            return count
+    return 1
+
+
+def resolve_devices(devices, size: int, steps_per_element: int, what: str = "batch") -> int:
+    """The device count for ``devices`` (``"auto"`` or a number), checked against the batch.
+
+    Raises
+    ------
+    ConfigError
+        A bad value, more devices than JAX sees, or a batch that does not divide over them.
+    """
+    devices = parse_devices(devices)
+    if devices == "auto":
+        return auto_devices(size, steps_per_element)
+    device_mesh(devices)
+    if size % devices:
+        raise ConfigError(
+            f"{size} {what} do not divide over {devices} devices; use a multiple of {devices}"
+        )
+    return devices
 
 
 def device_mesh(devices: int) -> Mesh:
@@ -34,10 +93,11 @@ def device_mesh(devices: int) -> Mesh:
     """
     available = jax.devices()
     if isinstance(devices, bool) or not isinstance(devices, int) or devices < 1:
-        raise ConfigError(f"devices must be a positive whole number, got {devices!r}")
+        raise ConfigError(f"devices must be 'auto' or a positive whole number, got {devices!r}")
     if devices > len(available):
         hint = (
-            "; on CPU set XLA_FLAGS=--xla_force_host_platform_device_count=N before JAX starts"
+            "; on CPU set SMCJAX_HOST_DEVICES=N (or "
+            "XLA_FLAGS=--xla_force_host_platform_device_count=N) before JAX starts"
             if available[0].platform == "cpu"
             else ""
         )

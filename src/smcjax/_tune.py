@@ -7,9 +7,16 @@ Python loop around it only drives the progress line and the checkpoints, and com
 measured apart from run time. Iteration i uses the key ``fold_in(iteration_key, i)``, so a
 chunked, interrupted or resumed run gives the same gains, bit for bit, as one uninterrupted run
 on the same machine.
+
+The chunk is one module-level jitted function of the optimiser, the cost (both pytrees,
+``smcjax._cost``), the key and the state: a second ``tune`` in the process on a scenario of
+the same structure, with another seed, bounds, iteration count or parameter values, reuses
+its compiled program. Chunks are ``checkpoint_every`` long; a shorter remainder runs as
+single iterations, so any iteration count needs at most two programs.
 """
 
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -18,14 +25,16 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from . import _jax_setup  # noqa: F401  (float64 before any array)
-from ._cost import make_cost
+from ._cost import evaluate_cost, make_cost
 from ._errors import ConfigError
-from ._sharding import shard_batch
+from ._jax_setup import compile_events
+from ._sharding import resolve_devices, shard_batch
 from ._version import __version__
 from .optim import MPSO, PSO, Bounds, state_from_dict, state_to_dict
 
@@ -47,7 +56,10 @@ class TuneResult:
     history : list of float
         Best cost after each iteration.
     timing : dict
-        ``compile_s``, ``run_s`` (without compilation), ``rollouts``, ``steps_per_rollout``.
+        ``compile_s`` (tracing, lowering and compiling, or loading from the persistent
+        cache), ``compilations`` (programs XLA compiled), ``cache_hits`` (programs loaded
+        from the persistent cache), ``run_s`` (without compilation), ``rollouts``,
+        ``steps_per_rollout``, ``devices``.
     """
 
     scenario: object
@@ -159,6 +171,22 @@ def _load_checkpoint(path: Path, fingerprint):
     return state, list(data["history"])
 
 
+@functools.partial(jax.jit, static_argnames=("length", "devices"))
+def _run_chunk(optimizer, cost, key, state, *, length, devices):
+    """``length`` iterations from ``state`` (``optimizer.run``), the swarm over ``devices``."""
+    batch_cost = shard_batch(jax.vmap(cost), devices, optimizer.num_particles, "particles")
+    return optimizer.run(key, batch_cost, length, state)
+
+
+def _rollouts_per_evaluation(cost_fn) -> int:
+    return int(getattr(cost_fn, "rollouts", 1))
+
+
+def compile_counts(timing: dict) -> str:
+    """``"2 compiled, 1 from the cache"``: the CLI summary's account of the programs."""
+    return f"{timing['compilations']} compiled, {timing['cache_hits']} from the cache"
+
+
 class ProgressLine:
     """A dependency-free progress bar on stderr: iteration, best cost, rollouts per second."""
 
@@ -191,7 +219,7 @@ def tune(
     checkpoint_every: int = 10,
     progress: Callable[[int, float, float], None] | None = None,
     cost_fn=None,
-    devices: int = 1,
+    devices: int | str = "auto",
 ) -> TuneResult:
     """Tune the scenario's ``[tuning]`` gains with MPSO (2.33)-(2.35) or PSO (2.31)-(2.32).
 
@@ -213,10 +241,14 @@ def tune(
         Called as ``progress(iteration, best_cost, rollouts_per_second)`` after each chunk.
     cost_fn : callable, optional
         ``f(vector) -> cost`` replacing the scenario's nominal cost (robust tuning passes an
-        aggregate over a scenario grid here).
-    devices : int
+        aggregate over a scenario grid here). A pytree cost (``make_cost``,
+        ``smcjax.robust_cost``) compiles once per structure; a plain function is traced
+        into a new program on every call.
+    devices : int or "auto"
         Shard the swarm's rollouts over this many JAX devices (``particles`` must be a
         multiple of it); the result equals the single-device one (``smcjax._sharding``).
+        ``"auto"`` (default) uses as many as pay off for the batch
+        (:func:`smcjax._sharding.auto_devices`): one for a small swarm.
 
     Raises
     ------
@@ -226,15 +258,16 @@ def tune(
     names, bounds = search_bounds(scenario)
     optimizer = make_optimizer(algorithm, bounds, particles, subswarms, iterations, random_factors)
     cost_fn = cost_fn or make_cost(scenario, names)
-    batch_cost = shard_batch(jax.vmap(cost_fn), devices, particles, "particles")
-    key_init, key_iterations = jax.random.split(jax.random.PRNGKey(seed))
-
-    def run_chunk(state, length):
-        return optimizer.run(key_iterations_as_run_key, batch_cost, length, state)
-
-    # ``optimizer.run`` splits its key into (init, iteration) keys; pass the key whose split
-    # gives ``key_iterations`` back so every chunk uses the iteration keys of one long run.
-    key_iterations_as_run_key = jax.random.PRNGKey(seed)
+    if not isinstance(cost_fn, eqx.Module):
+        cost_fn = jax.tree_util.Partial(cost_fn)
+    steps = scenario.build()[3].num_steps
+    devices = resolve_devices(
+        devices, particles, _rollouts_per_evaluation(cost_fn) * steps, "particles"
+    )
+    key_init, _ = jax.random.split(jax.random.PRNGKey(seed))
+    # ``optimizer.run`` splits its key into (init, iteration) keys; passing the seed's key
+    # makes every chunk use the iteration keys of one long run.
+    run_key = jax.random.PRNGKey(seed)
 
     fingerprint = _fingerprint(
         scenario, algorithm, particles, subswarms, iterations, seed, random_factors
@@ -250,33 +283,34 @@ def tune(
         state, history = optimizer.init(key_init), []
 
     compiled = {}
-    compile_s = 0.0
     run_s = 0.0
     done = int(state.iteration)
-    while done < iterations:
-        length = min(checkpoint_every, iterations - done)
-        if length not in compiled:
+    with compile_events() as events:
+        while done < iterations:
+            length = min(checkpoint_every, iterations - done)
+            # A remainder runs as single iterations: no program per remainder length.
+            pieces = [length] if length == checkpoint_every else [1] * length
             start = time.perf_counter()
-            compiled[length] = jax.jit(run_chunk, static_argnums=1).lower(state, length).compile()
-            compile_s += time.perf_counter() - start
-        start = time.perf_counter()
-        new_state, chunk_history = compiled[length](state)
-        chunk_history = np.asarray(jax.block_until_ready(chunk_history))
-        elapsed = time.perf_counter() - start
-        run_s += elapsed
-        state = new_state
-        history.extend(float(v) for v in chunk_history)
-        done += length
-        if checkpoint is not None:
-            _save_checkpoint(checkpoint, state, history, fingerprint)
-        if progress is not None:
-            progress(done, history[-1], length * particles / max(elapsed, 1e-12))
-
-    best = np.asarray(state.best_position)
+            for piece in pieces:
+                if piece not in compiled:
+                    begin = time.perf_counter()
+                    compiled[piece] = _run_chunk.lower(
+                        optimizer, cost_fn, run_key, state, length=piece, devices=devices
+                    ).compile()
+                    start += time.perf_counter() - begin
+                state, chunk_history = compiled[piece](optimizer, cost_fn, run_key, state)
+                history.extend(float(v) for v in np.asarray(chunk_history))
+            elapsed = time.perf_counter() - start
+            run_s += elapsed
+            done += length
+            if checkpoint is not None:
+                _save_checkpoint(checkpoint, state, history, fingerprint)
+            if progress is not None:
+                progress(done, history[-1], length * particles / max(elapsed, 1e-12))
+        best = np.asarray(state.best_position)
+        cost = float(evaluate_cost(cost_fn, jnp.asarray(best)))
     gains = dict(scenario.controller.gains)
     gains.update({name: float(best[i]) for i, name in enumerate(names)})
-    cost = float(jax.jit(cost_fn)(jnp.asarray(best)))
-    config = scenario.build()[3]
     return TuneResult(
         scenario=scenario,
         names=names,
@@ -290,9 +324,10 @@ def tune(
         subswarms=subswarms,
         iterations=iterations,
         timing={
-            "compile_s": compile_s,
+            **events.summary(),
             "run_s": run_s,
             "rollouts": particles * iterations,
-            "steps_per_rollout": config.num_steps,
+            "steps_per_rollout": steps,
+            "devices": devices,
         },
     )

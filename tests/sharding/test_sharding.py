@@ -12,10 +12,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
 import smcjax as sj
+import smcjax._sharding as smcjax_sharding
 from smcjax._cli.main import main
 from smcjax._tune import tune
 
@@ -35,6 +37,7 @@ TWO_DEVICES = """
 import contextlib, io, json, sys
 import jax, jax.numpy as jnp, numpy as np
 import smcjax as sj
+import smcjax._sharding as smcjax_sharding
 from smcjax._cli.main import main
 from smcjax._robust import grid_costs
 from smcjax._tune import tune
@@ -42,6 +45,10 @@ from smcjax._tune import tune
 scenario = sj.scenario_from_dict(json.loads(sys.argv[1]))
 swarm = dict(particles=8, subswarms=2, iterations=3, checkpoint_every=3, seed=5)
 one, two = (tune(scenario, devices=n, **swarm) for n in (1, 2))
+small = tune(scenario, devices="auto", **swarm)  # too little work: stays on one device
+smcjax_sharding.MIN_STEPS_PER_DEVICE = 1  # as if the batch were large
+large = tune(scenario, devices="auto", **swarm)
+robust = sj.robust_cost(scenario, devices="auto")
 vector = jnp.asarray([scenario.controller.gains[n] for n in scenario.tuning.names])
 grids = [np.asarray(jax.jit(grid_costs(scenario, devices=n))(vector)).tolist() for n in (1, 2)]
 errors = []
@@ -55,8 +62,10 @@ with contextlib.redirect_stderr(stderr):
     status = main(["tune", sys.argv[2], "--devices", "4", "--out", "G.json"])
 print(json.dumps({
     "devices": jax.device_count(),
-    "gains": [one.gains, two.gains],
-    "history": [one.history, two.history],
+    "gains": [one.gains, two.gains, large.gains],
+    "history": [one.history, two.history, large.history],
+    "auto": [small.timing["devices"], large.timing["devices"], robust.costs.devices],
+    "small": [small.gains, small.history],
     "grids": grids,
     "errors": errors,
     "cli": [status, stderr.getvalue()],
@@ -88,11 +97,39 @@ def test_two_devices_tune_to_the_single_device_gains(two_devices):
     """Bit for bit on the machines tried; the test allows the last bits (1e-12) that a
     different vectorisation of the per-device batch could change."""
     assert two_devices["devices"] == 2
-    one, two = two_devices["gains"]
-    assert one.keys() == two.keys()
-    for name in one:
-        assert two[name] == pytest.approx(one[name], rel=1e-12, abs=0.0), name
-    np.testing.assert_allclose(*two_devices["history"], rtol=1e-12, atol=0.0)
+    one, *sharded = two_devices["gains"]
+    for gains in sharded:
+        assert one.keys() == gains.keys()
+        for name in one:
+            assert gains[name] == pytest.approx(one[name], rel=1e-12, abs=0.0), name
+    reference, *histories = two_devices["history"]
+    for history in histories:
+        np.testing.assert_allclose(history, reference, rtol=1e-12, atol=0.0)
+
+
+def test_auto_devices_choose_by_the_work(two_devices):
+    """``devices="auto"``: one device for a small batch (the very same run as devices=1),
+    both for a large one (its result is compared above), the robust grid's 4 variants too."""
+    assert two_devices["auto"] == [1, 2, 2]
+    one_gains, one_history = two_devices["gains"][0], two_devices["history"][0]
+    assert two_devices["small"] == [one_gains, one_history]
+
+
+@pytest.mark.parametrize(
+    ("size", "steps", "devices", "expected"),
+    [
+        (50, 1000, 16, 1),  # 50 particles x 1000 steps: too little for even two devices
+        (256, 1000, 2, 1),
+        (512, 1000, 2, 2),
+        (10_000, 1000, 16, 16),
+        (10_000, 1000, 3, 2),  # 3 does not divide 10,000
+        (64, 16 * 10_000, 16, 16),  # a robust grid of 16 x 10,000 steps per particle
+        (7, 10**9, 4, 1),
+    ],
+)
+def test_auto_devices_rule(monkeypatch, size, steps, devices, expected):
+    monkeypatch.setattr(smcjax_sharding.jax, "device_count", lambda: devices)
+    assert smcjax_sharding.auto_devices(size, steps) == expected
 
 
 def test_a_sharded_robust_grid_equals_the_single_device_one(two_devices):
@@ -110,9 +147,11 @@ def test_refusals(two_devices):
     assert stderr.startswith("smcjax: error: --devices 4 asks for more devices than the 2")
 
 
-def test_one_device_refuses_two(tmp_path, capsys):
+def test_more_devices_than_jax_sees_are_refused(tmp_path, capsys):
     scenario = sj.load_scenario(VDP)
+    many = jax.device_count() + 1
     with pytest.raises(sj.ConfigError, match="XLA_FLAGS=--xla_force_host_platform_device_count"):
-        tune(scenario, devices=2, particles=4, subswarms=2, iterations=1)
-    assert main(["tune", str(VDP), "--devices", "2", "--out", str(tmp_path / "G.json")]) == 2
-    assert capsys.readouterr().err.startswith("smcjax: error: --devices 2 asks for more devices")
+        tune(scenario, devices=many, particles=4 * many, subswarms=2, iterations=1)
+    out = str(tmp_path / "G.json")
+    assert main(["tune", str(VDP), "--devices", str(many), "--out", out]) == 2
+    assert capsys.readouterr().err.startswith(f"smcjax: error: --devices {many} asks for more")

@@ -33,9 +33,9 @@ def register(sub) -> None:
     )
     p.add_argument(
         "--devices",
-        type=int,
-        default=1,
-        help="shard the --robust grid's parameter variants over N JAX devices",
+        default="auto",
+        help="shard the --robust grid's parameter variants over N JAX devices; auto "
+        "(default): as many as pay off for the grid, 1: one device",
     )
     p.set_defaults(func=run)
 
@@ -45,26 +45,29 @@ def run(args: argparse.Namespace) -> int:
     from .._refine import refine, surrogate_scenario
     from .._robust import format_robust_report, robust_cost, robust_report
     from .._scenario import scenario_from_dict
-    from .._sharding import device_mesh
+    from .._sharding import device_mesh, parse_devices
+    from .._tune import compile_counts
     from ._output import dump_json
     from .simulate import load_gains_file
 
     document = load_gains_file(args.gains)
-    if args.devices > 1 and not args.robust:
+    devices = parse_devices(args.devices)
+    if devices != "auto" and devices > 1 and not args.robust:
         raise ConfigError(
             "--devices shards the --robust grid; a nominal refinement has one rollout per "
             "step (use --devices 1)"
         )
-    device_mesh(args.devices)
+    if devices != "auto":
+        device_mesh(devices)
     cost_fn = surrogate_fn = None
     if args.robust:
         if not isinstance(document.get("scenario"), dict):
             raise ConfigError(f"gains file {args.gains!r} has no 'scenario' to refine on")
         scenario = scenario_from_dict(document["scenario"]).replace(gains=document["gains"])
-        cost_fn = robust_cost(scenario, devices=args.devices)
+        cost_fn = robust_cost(scenario, devices=devices)
         smooth = surrogate_scenario(scenario)
         if smooth is not None:
-            surrogate_fn = robust_cost(smooth, devices=args.devices)
+            surrogate_fn = robust_cost(smooth, devices=devices)
     result = refine(
         document,
         steps=args.steps,
@@ -108,7 +111,11 @@ def run(args: argparse.Namespace) -> int:
     if not result.improved:
         print("  no step improved on the start: the start gains are kept")
     t = result.timing
-    print(f"  compile {t['compile_s']:.2f} s, run {t['run_s']:.2f} s")
+    devices = cost_fn.costs.devices if args.robust else 1
+    print(
+        f"  compile {t['compile_s']:.2f} s ({compile_counts(t)}), run {t['run_s']:.2f} s on "
+        f"{devices} device{'s' if devices > 1 else ''}"
+    )
     if args.robust:
         print(format_robust_report(out["robust"]))
     print(f"wrote {args.out}")

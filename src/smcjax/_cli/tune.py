@@ -32,14 +32,19 @@ def register(sub) -> None:
     p.add_argument(
         "--robust", action="store_true", help="tune the [robust] aggregate of the scenario"
     )
-    p.add_argument("--devices", type=int, default=1, help="shard the swarm over N JAX devices")
+    p.add_argument(
+        "--devices",
+        default="auto",
+        help="shard the swarm over N JAX devices; auto (default): as many as pay off for the "
+        "batch (one per CPU core for a large one), 1: one device",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from .._errors import ConfigError
     from .._scenario import load_scenario
-    from .._tune import ProgressLine, tune
+    from .._tune import ProgressLine, compile_counts, tune
     from ._output import dump_json
 
     if args.checkpoint_every < 1:
@@ -49,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     if args.robust:
         from .._robust import format_robust_report, robust_cost, robust_report
 
-        cost_fn = robust_cost(scenario)
+        cost_fn = robust_cost(scenario)  # its grid runs whole on each of tune's devices
     progress = None if args.quiet else ProgressLine(args.iterations)
     try:
         result = tune(
@@ -104,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
         print(format_robust_report(document["robust"]))
     t = result.timing
     print(
-        f"  compile {t['compile_s']:.2f} s, run {t['run_s']:.2f} s, "
+        f"  compile {t['compile_s']:.2f} s ({compile_counts(t)}), run {t['run_s']:.2f} s on "
+        f"{t['devices']} device{'s' if t['devices'] > 1 else ''}, "
         f"{t['rollouts'] / max(t['run_s'], 1e-12):,.0f} rollouts/s"
     )
     print(f"wrote {args.out}")

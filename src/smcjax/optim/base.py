@@ -287,7 +287,9 @@ class SwarmOptimiser(eqx.Module):
     """
 
     num_particles: int = eqx.field(static=True)
-    num_iterations: int = eqx.field(static=True)
+    # Data, not structure: a jitted function taking the optimiser as an argument serves any
+    # horizon of the coefficient schedule with one compiled program (pass ``run`` a length).
+    num_iterations: int
     bounds: Bounds
     num_subswarms: int = eqx.field(static=True, default=1)
     regroup_every: int = eqx.field(static=True, default=10)
