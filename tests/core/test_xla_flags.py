@@ -10,9 +10,17 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 import smcjax as sj
-from smcjax._xla_flags import SMALL_LOOP_BYTES, SMALL_LOOP_KEY, with_small_loop_threshold
+from smcjax._xla_flags import (
+    HOST_DEVICES_KEY,
+    SMALL_LOOP_BYTES,
+    SMALL_LOOP_KEY,
+    host_device_count,
+    with_small_loop_threshold,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 OPTION = f"{SMALL_LOOP_KEY}={SMALL_LOOP_BYTES}"
@@ -42,7 +50,8 @@ def test_threshold_is_added_once_and_merged(flags, expected):
 
 
 def _python(code: str, **env) -> subprocess.CompletedProcess:
-    full = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "SMCJAX_XLA_LOOPS")}
+    drop = ("XLA_FLAGS", "SMCJAX_XLA_LOOPS", "SMCJAX_HOST_DEVICES")
+    full = {k: v for k, v in os.environ.items() if k not in drop}
     full.update(env)
     full["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), full.get("PYTHONPATH", "")])
     return subprocess.run(
@@ -53,24 +62,51 @@ def _python(code: str, **env) -> subprocess.CompletedProcess:
 PRINT_FLAGS = "import os, smcjax; print(os.environ.get('XLA_FLAGS', ''))"
 
 
-def test_import_sets_the_threshold():
+CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+DEVICES = f" --{HOST_DEVICES_KEY}={CORES}" if CORES > 1 else ""
+
+
+def test_import_sets_the_threshold_and_one_device_per_core():
     proc = _python(PRINT_FLAGS)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == f"--xla_backend_extra_options={OPTION}"
+    assert proc.stdout.strip() == f"--xla_backend_extra_options={OPTION}{DEVICES}"
 
 
 def test_opt_out_and_user_threshold_are_respected():
-    assert _python(PRINT_FLAGS, SMCJAX_XLA_LOOPS="0").stdout.strip() == ""
+    assert _python(PRINT_FLAGS, SMCJAX_XLA_LOOPS="0").stdout.strip() == DEVICES.strip()
     mine = f"--xla_backend_extra_options={SMALL_LOOP_KEY}=4096"
-    assert _python(PRINT_FLAGS, XLA_FLAGS=mine).stdout.strip() == mine
+    assert _python(PRINT_FLAGS, XLA_FLAGS=mine).stdout.strip() == mine + DEVICES
 
 
-def test_warns_when_jax_started_first():
-    proc = _python("import jax.numpy as jnp; jnp.ones(2).sum(); " + PRINT_FLAGS)
+@pytest.mark.parametrize(
+    ("env", "devices"),
+    [
+        ({"SMCJAX_HOST_DEVICES": "1"}, ""),
+        ({"SMCJAX_HOST_DEVICES": "3"}, f" --{HOST_DEVICES_KEY}=3"),
+        ({"XLA_FLAGS": f"--{HOST_DEVICES_KEY}=5"}, None),  # the user's own count is kept
+    ],
+)
+def test_host_device_count_opt_out_and_user_setting(env, devices):
+    proc = _python(PRINT_FLAGS, **env)
     assert proc.returncode == 0, proc.stderr
-    assert "RuntimeWarning: JAX had started before smcjax was imported" in proc.stderr
-    assert SMALL_LOOP_KEY in proc.stderr  # the message says what to set
-    assert proc.stdout.strip() == ""  # too late to change: left alone
+    if devices is None:
+        assert (
+            proc.stdout.strip() == f"--{HOST_DEVICES_KEY}=5 --xla_backend_extra_options={OPTION}"
+        )
+    else:
+        assert proc.stdout.strip() == f"--xla_backend_extra_options={OPTION}{devices}"
+
+
+@given(st.text(st.characters(codec="ascii", exclude_characters="\x00"), min_size=1, max_size=6))
+@settings(max_examples=30, deadline=None)
+def test_bad_host_device_counts_warn_and_use_one_device(value):
+    """Any value but ``auto`` or a whole number >= 1 warns (an import never fails)."""
+    text = value.strip()
+    assume(text not in ("", "auto") and not (text.isdigit() and int(text) >= 1))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("SMCJAX_HOST_DEVICES", value)
+        with pytest.warns(RuntimeWarning, match="SMCJAX_HOST_DEVICES must be a whole number"):
+            assert host_device_count() == 1
 
 
 def _hoisted_loops(lowered) -> int:

@@ -84,11 +84,9 @@ def test_a_bad_optimizer_exits_2_in_a_process(gains_file, tmp_path):
         (["--steps", "0"], "steps must be a whole number >= 1"),
         (["--steps", "-3"], "steps must be a whole number >= 1"),
         (["--gradient", "sideways"], "unknown gradient mode 'sideways'"),
-        (
-            ["--robust", "--devices", "64"],
-            "--devices 64 asks for more devices than the 1 cpu device",
-        ),
-        (["--devices", "0"], "devices must be a positive whole number"),
+        (["--robust", "--devices", "640"], "--devices 640 asks for more devices than the"),
+        (["--devices", "0"], "devices must be 'auto' or a positive whole number, got 0"),
+        (["--devices", "two"], "devices must be 'auto' or a positive whole number, got 'two'"),
         (["--robust"], "the scenario has no [robust] table"),
     ],
 )

@@ -15,6 +15,8 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
+from hypothesis import assume, given
+from hypothesis import strategies as st
 
 import smcjax as sj
 import smcjax._sharding as smcjax_sharding
@@ -155,3 +157,15 @@ def test_more_devices_than_jax_sees_are_refused(tmp_path, capsys):
     out = str(tmp_path / "G.json")
     assert main(["tune", str(VDP), "--devices", str(many), "--out", out]) == 2
     assert capsys.readouterr().err.startswith(f"smcjax: error: --devices {many} asks for more")
+
+
+@given(st.one_of(st.text(max_size=5), st.integers(max_value=0), st.floats(), st.booleans()))
+def test_bad_device_counts_are_refused_in_one_line(value):
+    assume(value != "auto" and not (isinstance(value, str) and value.strip().isdigit()))
+    with pytest.raises(sj.ConfigError, match="devices must be 'auto' or a positive whole number"):
+        smcjax_sharding.parse_devices(value)
+
+
+@pytest.mark.parametrize(("value", "expected"), [("auto", "auto"), ("3", 3), (" 2 ", 2), (4, 4)])
+def test_good_device_counts(value, expected):
+    assert smcjax_sharding.parse_devices(value) == expected
