@@ -1,19 +1,19 @@
-"""Tuning throughput with the swarm sharded over 1 and 2 devices.
+"""Every core by default: tuning speed-up against devices, swarm sizes 50 to 10,000 and a
+robust grid, in one run.
 
-The tuner (``smcjax.tune(..., devices=N)``) on the Van der Pol scenario (examples/
-van_der_pol_tracking.toml, 1000 RK4 steps per rollout) with a 256-particle MPSO swarm. JAX
-fixes its devices when it starts, so each measurement runs in a fresh process:
+``import smcjax`` shows one CPU device per core (``smcjax._xla_flags``), so one process
+measures every device count: for each batch the same tune (MPSO, the Van der Pol scenario of
+examples/van_der_pol_tracking.toml, 1000 RK4 steps per rollout) runs warm with
+``devices=1``, ``2``, ... up to the device count and ``"auto"``; the speed-up is the
+one-device run time over the N-device one, and every run's gains and history are compared
+with the one-device run (bit for bit). A second process started with
+``SMCJAX_HOST_DEVICES=1`` (JAX's single CPU device) runs the one-device tunes again: the
+ratio says whether the extra devices slow the one-device path.
 
-- ``python benchmarks/bench_sharding.py`` (default): CPU, with N = 1 and N = 2 host devices
-  forced by ``XLA_FLAGS=--xla_force_host_platform_device_count=N``; results to
-  benchmarks/results/sharding.json and sharding.md.
+- ``python benchmarks/bench_sharding.py``: CPU; results to benchmarks/results/sharding.json
+  and sharding.md.
 - ``python benchmarks/bench_sharding.py --backend default``: the default backend (e.g. the
-  GPUs of the machine) with N = 1, 2, 4 ... up to its device count; results to
-  benchmarks/results/sharding_<platform>.json and .md.
-
-Two throughputs per device count: the whole tune (MPSO; the devices synchronise once per
-iteration to gather the swarm's costs) and one sharded swarm evaluation alone. Each run also
-checks that its gains equal the one-device gains, bit for bit.
+  GPUs of the machine), to sharding_<platform>.json and .md.
 """
 
 import argparse
@@ -22,133 +22,147 @@ import os
 import platform
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
 SCENARIO = ROOT.parent / "examples" / "van_der_pol_tracking.toml"
-SWARM = dict(particles=256, subswarms=4, iterations=10, seed=0, checkpoint_every=10)
+# (label, particles, iterations, robust): iterations shrink as the batch grows, so that each
+# row measures a few hundred milliseconds of one-device work.
+CASES = (
+    ("50 particles", 50, 30, False),
+    ("256 particles", 256, 10, False),
+    ("1,000 particles", 1000, 5, False),
+    ("10,000 particles", 10_000, 3, False),
+    ("robust grid: 256 particles x 16 scenarios", 256, 3, True),
+)
+# The grid: mu, b, a each +-10 % (8 corners) under 2 disturbances.
+ROBUST = {
+    "vary": {"mu": 0.1, "b": 0.1, "a": 0.1},
+    "disturbances": [
+        {"kind": "sine", "amplitude": 10.0, "omega": 1.0},
+        {"kind": "sine", "amplitude": 12.0, "omega": 1.5},
+    ],
+}
 
 
-def swarm_call_time(scenario, devices: int, repeats: int = 10) -> float:
-    """Median time of one sharded swarm evaluation (the tuner's batch, no optimiser)."""
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
-
-    from smcjax._cost import make_cost
-    from smcjax._sharding import shard_batch
-
-    particles = SWARM["particles"]
-    batch = jax.jit(shard_batch(jax.vmap(make_cost(scenario)), devices, particles))
-    gains = jnp.asarray([scenario.controller.gains[n] for n in scenario.tuning.names])
-    swarm = gains * (1.0 + 0.1 * jnp.linspace(-1.0, 1.0, particles))[:, None]
-    jax.block_until_ready(batch(swarm))
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(batch(swarm))
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
-
-
-def worker(devices: int) -> dict:
-    """One measurement in this process: tune on ``devices`` devices (and on one, to compare)."""
-    import jax
-
+def scenario_of(robust: bool):
     import smcjax as sj
 
     scenario = sj.load_scenario(SCENARIO)
-    reference = sj.tune(scenario, devices=1, **SWARM) if devices > 1 else None
-    result = sj.tune(scenario, devices=devices, **SWARM)
-    device = jax.devices()[0]
-    rollouts = result.timing["rollouts"]
-    steps = result.timing["steps_per_rollout"]
-    call = swarm_call_time(scenario, devices)
-    return {
-        "devices": devices,
-        "device": f"{device.device_kind} ({device.platform})",
-        "compile_s": result.timing["compile_s"],
-        "run_s": result.timing["run_s"],
-        "rollouts_per_s": rollouts / result.timing["run_s"],
-        "rollout_steps_per_s": rollouts * steps / result.timing["run_s"],
-        "swarm_call_s": call,
-        "swarm_call_rollouts_per_s": SWARM["particles"] / call,
-        "equal_to_one_device": reference is None
-        or (reference.gains == result.gains and reference.history == result.history),
-    }
+    if not robust:
+        return scenario
+    return sj.scenario_from_dict({**scenario.to_dict(), "robust": ROBUST})
 
 
-def run_worker(devices: int, backend: str) -> dict:
-    env = dict(os.environ)
-    if backend == "cpu":
-        env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
-        env["JAX_PLATFORMS"] = "cpu"
-    done = subprocess.run(
-        [sys.executable, __file__, "--worker", str(devices)],
-        env=env,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    return json.loads(done.stdout.strip().splitlines()[-1])
+def timed_tune(particles, iterations, robust, devices):
+    """Warm run time of one tune (compiled by a first run with another seed)."""
+    import smcjax as sj
+
+    scenario = scenario_of(robust)
+    cost_fn = sj.robust_cost(scenario) if robust else None
+    swarm = dict(particles=particles, subswarms=2, iterations=iterations, cost_fn=cost_fn)
+    sj.tune(scenario, seed=1, devices=devices, **swarm)
+    return sj.tune(scenario, seed=0, devices=devices, **swarm)
 
 
-def device_counts(backend: str) -> list[int]:
-    if backend == "cpu":
-        return [1, 2]
-    import jax
-
-    counts, n = [], 1
-    while n <= jax.device_count() and SWARM["particles"] % n == 0:
-        counts.append(n)
-        n *= 2
-    return counts
+def one_device_worker() -> list:
+    return [timed_tune(p, i, r, 1).timing["run_s"] for _, p, i, r in CASES]
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--backend", choices=("cpu", "default"), default="cpu")
-    parser.add_argument("--worker", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--one-device-worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    if args.worker:
-        print(json.dumps(worker(args.worker)))
+    if args.one_device_worker:
+        print(json.dumps(one_device_worker()))
         return
-    rows = [run_worker(n, args.backend) for n in device_counts(args.backend)]
-    for key in ("rollouts_per_s", "swarm_call_rollouts_per_s"):
-        for row in rows:
-            row[key.replace("rollouts_per_s", "speedup")] = row[key] / rows[0][key]
-    print(f"device: {rows[0]['device']}")
+    if args.backend == "cpu":
+        os.environ["JAX_PLATFORMS"] = "cpu"
+    import jax
+
+    import smcjax  # noqa: F401  (its XLA flags before JAX starts)
+
+    count = jax.device_count()
+    counts = sorted({1, *[n for n in (2, 4, 8, 16, 32, 64) if n <= count], count})
+    load_before = os.getloadavg()[0]
+    rows = []
+    for label, particles, iterations, robust in CASES:
+        reference = timed_tune(particles, iterations, robust, 1)
+        row = {"case": label, "particles": particles, "iterations": iterations, "runs": {}}
+        rollouts = reference.timing["rollouts"] * (16 if robust else 1)
+        row["rollout_steps"] = rollouts * reference.timing["steps_per_rollout"]
+        for devices in [*counts, "auto"]:
+            result = (
+                reference if devices == 1 else timed_tune(particles, iterations, robust, devices)
+            )
+            row["runs"][str(devices)] = {
+                "devices": result.timing["devices"],
+                "run_s": result.timing["run_s"],
+                "speedup": reference.timing["run_s"] / result.timing["run_s"],
+                "same_result": result.gains == reference.gains
+                and result.history == reference.history,
+            }
+        rows.append(row)
+        print(label, {k: round(v["speedup"], 2) for k, v in row["runs"].items()}, flush=True)
+    one_device = None
+    if args.backend == "cpu":
+        env = {**os.environ, "SMCJAX_HOST_DEVICES": "1"}
+        env.pop("XLA_FLAGS", None)
+        done = subprocess.run(
+            [sys.executable, __file__, "--one-device-worker"],
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        one_device = json.loads(done.stdout.strip().splitlines()[-1])
+        for row, run_s in zip(rows, one_device, strict=True):
+            row["one_device_process_run_s"] = run_s
+            row["one_device_slowdown"] = row["runs"]["1"]["run_s"] / run_s
+    device = jax.devices()[0]
     result = {
         "scenario": "examples/van_der_pol_tracking.toml",
-        "swarm": SWARM,
+        "robust": ROBUST,
         "machine": {
+            "device": f"{device.device_kind} ({device.platform})",
+            "devices": count,
             "processor": platform.processor(),
             "cpu_count": os.cpu_count(),
-            "load_average_1min": os.getloadavg()[0],
+            "load_average_1min": [load_before, os.getloadavg()[0]],
             "python": platform.python_version(),
             "xla_flags": os.environ.get("XLA_FLAGS", ""),
         },
-        "runs": rows,
+        "cases": rows,
     }
-    suffix = "" if args.backend == "cpu" else f"_{rows[0]['device'].split('(')[-1][:-1]}"
+    suffix = "" if args.backend == "cpu" else f"_{device.platform}"
     out = ROOT / "results"
     out.mkdir(exist_ok=True)
     (out / f"sharding{suffix}.json").write_text(json.dumps(result, indent=2) + "\n")
+    header = " | ".join(f"{n} device{'s' if n > 1 else ''}" for n in counts)
     lines = [
-        f"Device: {rows[0]['device']}; {os.cpu_count()} cores, 1-minute load average "
-        f"{result['machine']['load_average_1min']:.1f}. MPSO, {SWARM['particles']} particles "
-        f"x {SWARM['iterations']} iterations, 1000 RK4 steps per rollout.",
+        f"Device: {result['machine']['device']}, {count} devices; {os.cpu_count()} cores, "
+        f"1-minute load average {load_before:.1f} before and {os.getloadavg()[0]:.1f} after "
+        "(the machine was shared). MPSO tune of the Van der Pol scenario, 1000 RK4 steps per "
+        "rollout; speed-up = one-device run time / N-device run time, warm (compilation "
+        "excluded); `auto` shows the count it chose. *Same* = gains and history equal to the "
+        "one-device run's bit for bit. *1-device process* = the one-device run time here over "
+        "that of a process with a single CPU device (`SMCJAX_HOST_DEVICES=1`): above 1, the "
+        "extra devices slow the one-device path.",
         "",
-        "| devices | tune: rollouts/s | speedup | one swarm call: rollouts/s | speedup | "
-        "tune compile [s] | gains equal to 1 device |",
-        "|---|---|---|---|---|---|---|",
+        f"| batch | rollout steps | one device [s] | {header} | auto | same | 1-device process |",
+        "|---|---|---|" + "---|" * len(counts) + "---|---|---|",
     ]
-    for r in rows:
+    for row in rows:
+        runs = row["runs"]
+        cells = " | ".join(f"{runs[str(n)]['speedup']:.2f}" for n in counts)
+        auto = runs["auto"]
+        same = all(r["same_result"] for r in runs.values())
+        slowdown = row.get("one_device_slowdown")
         lines.append(
-            f"| {r['devices']} | {r['rollouts_per_s']:,.0f} | {r['speedup']:.2f} | "
-            f"{r['swarm_call_rollouts_per_s']:,.0f} | {r['swarm_call_speedup']:.2f} | "
-            f"{r['compile_s']:.2f} | {r['equal_to_one_device']} |"
+            f"| {row['case']} | {row['rollout_steps']:.2g} | {runs['1']['run_s']:.3f} | "
+            f"{cells} | {auto['speedup']:.2f} ({auto['devices']}) | {same} | "
+            f"{'' if slowdown is None else f'{slowdown:.2f}'} |"
         )
     (out / f"sharding{suffix}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -40,7 +40,8 @@ def whole_tune(scenario, repeats=3):
     return {
         "runs": runs,
         "median_run_s": float(np.median([r["run_s"] for r in runs])),
-        "median_compile_s": float(np.median([r["compile_s"] for r in runs])),
+        # The later seeds reuse the first run's programs (docs/scaling.md, "Compile once").
+        "first_compile_s": runs[0]["compile_s"],
     }
 
 
@@ -146,8 +147,8 @@ def main():
     (out / "tune.json").write_text(json.dumps(result, indent=2) + "\n")
     lines = [
         f"Whole 50 x 90 MPSO tune: run {timing['median_run_s']:.3f} s (target < 1 s), compile "
-        f"{timing['median_compile_s']:.2f} s (target < 3 s), median of "
-        f"{len(timing['runs'])} runs.",
+        f"{timing['first_compile_s']:.2f} s (target < 3 s; the first run, the others reuse its "
+        f"programs), run time the median of {len(timing['runs'])} runs.",
         "",
         f"| optimiser | final best ISE, median | min | max | (thesis gains: {thesis:.4g}) |",
         "|---|---|---|---|---|",

@@ -33,7 +33,8 @@ SECTIONS = (
     ),
     ("Optimisers on analytic functions", "`bench_optimisers.py`", "optimisers.md"),
     ("Gradient refinement", "`bench_refine.py`", "refine.md"),
-    ("Sharding over devices", "`bench_sharding.py`", "sharding.md"),
+    ("Every core: speed-up against devices", "`bench_sharding.py`", "sharding.md"),
+    ("Time to result: compile once", "`bench_time_to_result.py`", "time_to_result.md"),
     ("The NumPy bridge and the real-time loop", "`bench_bridge.py`", "bridge.md"),
 )
 

@@ -12,6 +12,7 @@ SCRIPTS = (
     "bench_optimisers.py",
     "bench_refine.py",
     "bench_sharding.py",
+    "bench_time_to_result.py",
     "bench_bridge.py",
 )
 

@@ -1,0 +1,139 @@
+"""Time to result: the first tune, a second one in the same process, a second process.
+
+The thesis's Van der Pol tune (examples/van_der_pol_tracking.toml, MPSO 50 x 90, 1000 RK4
+steps) as a user meets it, measured in one run, each part in a fresh process:
+
+1. ``smcjax tune`` twice with a new, empty ``SMCJAX_CACHE_DIR``: the first process compiles
+   and fills the persistent cache, the second loads its programs from it (target: <= 0.6x
+   the first's wall time). Each command's summary line reports compile time and cache hits.
+2. In one Python process without the persistent cache (``SMCJAX_CACHE_DIR=""``): import,
+   ``smcjax.tune`` with seed 0, then ``smcjax.tune`` with seed 1 (target: the second call
+   at most 2x its own run time + 0.2 s; it compiles nothing).
+
+Writes benchmarks/results/time_to_result.json and .md.
+"""
+
+import json
+import os
+import platform
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+SCENARIO = ROOT.parent / "examples" / "van_der_pol_tracking.toml"
+IN_PROCESS = """
+import json, time
+start = time.perf_counter()
+import smcjax as sj
+scenario = sj.load_scenario({scenario!r})
+imported = time.perf_counter()
+first = sj.tune(scenario, seed=0)
+after_first = time.perf_counter()
+second = sj.tune(scenario, seed=1)
+after_second = time.perf_counter()
+print(json.dumps({{
+    "import_s": imported - start,
+    "first_s": after_first - imported,
+    "first_timing": first.timing,
+    "second_s": after_second - after_first,
+    "second_timing": second.timing,
+}}))
+"""
+
+
+def _env(cache: str) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+    env["SMCJAX_CACHE_DIR"] = cache
+    env["JAX_PLATFORMS"] = env.get("JAX_PLATFORMS", "cpu")
+    return env
+
+
+def cli_tune(cache: str, out: Path) -> dict:
+    command = [sys.executable, "-m", "smcjax", "tune", str(SCENARIO), "--out", str(out)]
+    start = time.perf_counter()
+    done = subprocess.run(
+        [*command, "--quiet"], env=_env(cache), capture_output=True, text=True, check=True
+    )
+    wall = time.perf_counter() - start
+    summary = next(line for line in done.stdout.splitlines() if "compile" in line).strip()
+    counts = re.search(r"\((\d+) compiled, (\d+) from the cache\)", summary)
+    return {
+        "wall_s": wall,
+        "summary": summary,
+        "compiled": int(counts.group(1)),
+        "cache_hits": int(counts.group(2)),
+        "gains": json.loads(out.read_text())["gains"],
+    }
+
+
+def main():
+    load_before = os.getloadavg()[0]
+    with tempfile.TemporaryDirectory(prefix="smcjax-ttr-") as scratch:
+        cache = str(Path(scratch) / "cache")
+        first = cli_tune(cache, Path(scratch) / "G1.json")
+        second = cli_tune(cache, Path(scratch) / "G2.json")
+        done = subprocess.run(
+            [sys.executable, "-c", IN_PROCESS.format(scenario=str(SCENARIO))],
+            env=_env(""),
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+    in_process = json.loads(done.stdout.strip().splitlines()[-1])
+    second_run = in_process["second_timing"]["run_s"]
+    result = {
+        "scenario": "examples/van_der_pol_tracking.toml",
+        "swarm": "MPSO 50 x 90 (the CLI's defaults)",
+        "machine": {
+            "processor": platform.processor(),
+            "cpu_count": os.cpu_count(),
+            "load_average_1min": [load_before, os.getloadavg()[0]],
+            "python": platform.python_version(),
+        },
+        "cli": {"first_process": first, "second_process": second},
+        "second_process_ratio": second["wall_s"] / first["wall_s"],
+        "same_gains": first["gains"] == second["gains"],
+        "in_process": in_process,
+        "second_call_budget_s": 2.0 * second_run + 0.2,
+    }
+    out = ROOT / "results"
+    out.mkdir(exist_ok=True)
+    (out / "time_to_result.json").write_text(json.dumps(result, indent=2) + "\n")
+    t1, t2 = in_process["first_timing"], in_process["second_timing"]
+    lines = [
+        f"{result['swarm']} on the Van der Pol scenario, {os.cpu_count()} cores, 1-minute load "
+        f"average {load_before:.1f} before and {os.getloadavg()[0]:.1f} after (the machine was "
+        "shared: wall times are noisy, the ratios were measured minutes apart).",
+        "",
+        "| call | wall [s] | of which compile [s] | compiled | from the cache | target |",
+        "|---|---|---|---|---|---|",
+        f"| `smcjax tune`, first process (empty cache) | {first['wall_s']:.2f} | "
+        f"{_compile_of(first)} | {first['compiled']} | {first['cache_hits']} | |",
+        f"| `smcjax tune`, second process | {second['wall_s']:.2f} | {_compile_of(second)} | "
+        f"{second['compiled']} | {second['cache_hits']} | "
+        f"{result['second_process_ratio']:.2f}x the first (<= 0.6x) |",
+        f"| `import smcjax` (Python, no persistent cache) | {in_process['import_s']:.2f} "
+        "| | | | |",
+        f"| `smcjax.tune`, first call | {in_process['first_s']:.2f} | {t1['compile_s']:.2f} | "
+        f"{t1['compilations']} | {t1['cache_hits']} | |",
+        f"| `smcjax.tune`, second call (seed 1) | {in_process['second_s']:.2f} | "
+        f"{t2['compile_s']:.2f} | {t2['compilations']} | {t2['cache_hits']} | <= 2 x run "
+        f"({second_run:.2f} s) + 0.2 s = {result['second_call_budget_s']:.2f} s |",
+        "",
+        f"Both processes found the same gains: {result['same_gains']}.",
+    ]
+    (out / "time_to_result.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+def _compile_of(run: dict) -> str:
+    match = re.search(r"compile ([0-9.]+) s", run["summary"])
+    return match.group(1) if match else ""
+
+
+if __name__ == "__main__":
+    main()
