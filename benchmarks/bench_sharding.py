@@ -65,6 +65,16 @@ def timed_tune(particles, iterations, robust, devices):
     return sj.tune(scenario, seed=0, devices=devices, **swarm)
 
 
+def _relative_difference(result, reference) -> float:
+    """Largest relative difference of the gains and the history from the reference's."""
+    import numpy as np
+
+    pairs = [(result.gains[k], reference.gains[k]) for k in reference.gains]
+    pairs += list(zip(result.history, reference.history, strict=True))
+    a, b = np.asarray(pairs).T
+    return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300)))
+
+
 def one_device_worker() -> list:
     return [timed_tune(p, i, r, 1).timing["run_s"] for _, p, i, r in CASES]
 
@@ -102,6 +112,7 @@ def main():
                 "speedup": reference.timing["run_s"] / result.timing["run_s"],
                 "same_result": result.gains == reference.gains
                 and result.history == reference.history,
+                "max_relative_difference": _relative_difference(result, reference),
             }
         rows.append(row)
         print(label, {k: round(v["speedup"], 2) for k, v in row["runs"].items()}, flush=True)
@@ -146,7 +157,8 @@ def main():
         "(the machine was shared). MPSO tune of the Van der Pol scenario, 1000 RK4 steps per "
         "rollout; speed-up = one-device run time / N-device run time, warm (compilation "
         "excluded); `auto` shows the count it chose. *Same* = gains and history equal to the "
-        "one-device run's bit for bit. *1-device process* = the one-device run time here over "
+        "one-device run's bit for bit, else their largest relative difference. "
+        "*1-device process* = the one-device run time here over "
         "that of a process with a single CPU device (`SMCJAX_HOST_DEVICES=1`): above 1, the "
         "extra devices slow the one-device path.",
         "",
@@ -157,7 +169,8 @@ def main():
         runs = row["runs"]
         cells = " | ".join(f"{runs[str(n)]['speedup']:.2f}" for n in counts)
         auto = runs["auto"]
-        same = all(r["same_result"] for r in runs.values())
+        worst = max(r["max_relative_difference"] for r in runs.values())
+        same = "True" if all(r["same_result"] for r in runs.values()) else f"{worst:.1e}"
         slowdown = row.get("one_device_slowdown")
         lines.append(
             f"| {row['case']} | {row['rollout_steps']:.2g} | {runs['1']['run_s']:.3f} | "
