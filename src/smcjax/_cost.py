@@ -90,9 +90,13 @@ class ScenarioCost(eqx.Module):
     names: tuple = eqx.field(static=True)
     objective: str = eqx.field(static=True)
 
+    # By identity, so that ``jax.jit(cost)`` works: JAX keys its caches on the function, and
+    # the arrays are neither hashable nor comparable to a bool inside a trace.
     def __hash__(self) -> int:
-        # By identity, so that ``jax.jit(cost)`` works; its arrays are not hashable.
         return id(self)
+
+    def __eq__(self, other) -> bool:
+        return self is other
 
     @property
     def rollouts(self) -> int:

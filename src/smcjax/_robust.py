@@ -352,9 +352,13 @@ class GridCosts(eqx.Module):
     num_params: int = eqx.field(static=True)
     devices: int = eqx.field(static=True)
 
+    # By identity, so that ``jax.jit(cost)`` works: JAX keys its caches on the function, and
+    # the arrays are neither hashable nor comparable to a bool inside a trace.
     def __hash__(self) -> int:
-        # By identity, so that ``jax.jit(cost)`` works; its arrays are not hashable.
         return id(self)
+
+    def __eq__(self, other) -> bool:
+        return self is other
 
     @property
     def rollouts(self) -> int:
@@ -445,9 +449,13 @@ class RobustCost(eqx.Module):
     aggregate: str = eqx.field(static=True)
     cvar_level: float = eqx.field(static=True)
 
+    # By identity, so that ``jax.jit(cost)`` works: JAX keys its caches on the function, and
+    # the arrays are neither hashable nor comparable to a bool inside a trace.
     def __hash__(self) -> int:
-        # By identity, so that ``jax.jit(cost)`` works; its arrays are not hashable.
         return id(self)
+
+    def __eq__(self, other) -> bool:
+        return self is other
 
     @property
     def rollouts(self) -> int:

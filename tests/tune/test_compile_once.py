@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -58,6 +59,12 @@ def test_a_second_robust_tune_compiles_nothing():
         for seed, s in ((0, sj.scenario_from_dict(SCENARIO)), (1, _variant()))
     ]
     assert robust[1].timing["compilations"] == 0
+    # A cost jitted by the caller is still a function tune can call inside its own program.
+    scenario = sj.scenario_from_dict(SCENARIO)
+    jitted = tune(
+        scenario, seed=0, iterations=4, cost_fn=jax.jit(sj.robust_cost(scenario)), **SWARM
+    )
+    assert jitted.history == robust[0].history
 
 
 def test_another_structure_compiles_again():
