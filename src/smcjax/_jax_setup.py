@@ -24,8 +24,10 @@ from jax._src import dispatch
 if os.environ.get("SMCJAX_X64", "1") != "0":
     jax.config.update("jax_enable_x64", True)
 
-# Programs that compile faster than this are not worth a file (eager operations, small jits).
-CACHE_MIN_COMPILE_S = 0.1
+# Every program is kept, the eager operations' too: a second `smcjax tune` process spent a
+# tenth of its wall time compiling programs under 0.1 s each (benchmarks/results/
+# time_to_result.md: 0.70x the first process with a 0.1 s threshold, 0.60x with none).
+CACHE_MIN_COMPILE_S = 0.0
 
 
 def cache_dir() -> Path | None:
