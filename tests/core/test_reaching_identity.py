@@ -7,6 +7,9 @@ limited by the solver (rk4, dt = 1e-3) and by the O(dt^2) differencing, so it is
 relative to the size of the terms, away from the kinks of |s|^alpha and sat at s = 0.
 """
 
+import importlib.util
+from pathlib import Path
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -25,7 +28,23 @@ PLANTS = {
         "x0": [0.2, 0.0],
         "ref": {"kind": "sine", "amplitude": 0.1, "omega": 1.0},
     },
+    # A user's plant: examples/dc_motor.py, written with ControlAffine, registered below.
+    "dc_motor": {
+        "x0": [1.2, -2.0],
+        "ref": {"kind": "sine", "amplitude": 0.5, "omega": 1.0},
+    },
 }
+
+
+def _register_user_plant():
+    path = Path(__file__).resolve().parents[2] / "examples" / "dc_motor.py"
+    spec = importlib.util.spec_from_file_location("dc_motor_example", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    sj.register_plant(module.plant)
+
+
+_register_user_plant()
 
 # Gains chosen so that s stays away from 0 for a while (the kinks) yet converges.
 FIRST_ORDER = {
