@@ -8,7 +8,7 @@ OUT ?= out
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet --upgrade pip "setuptools>=77"  # the wheel test builds offline
 	$(PY) -m pip install --quiet -e ".[test,hardware,benchmarks,docs]"
 	touch $@
 
