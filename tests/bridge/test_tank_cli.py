@@ -285,3 +285,11 @@ def test_a_served_rig_that_cannot_keep_up_says_so_and_stops(gains_file):
     assert "Traceback" not in done.stderr
     errors = _error_lines(done.stderr)
     assert len(errors) == 1 and "cannot keep up" in errors[0]
+
+
+def test_the_earlier_no_bumpless_flag_means_start_cold():
+    from smcjax._cli.main import build_parser
+
+    base = ["tank", "run", "--gains", "G.json", "--log", "run.csv"]
+    assert build_parser().parse_args(base).start == "auto"
+    assert build_parser().parse_args([*base, "--no-bumpless"]).start == "cold"

@@ -125,6 +125,14 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         "simulate` does; bumpless always starts from the valve's command; cold always at 0. "
         "After a fault auto and cold resume from the integral held through it",
     )
+    # The flag of earlier releases, kept so that existing scripts run: it meant a start at 0.
+    run.add_argument(
+        "--no-bumpless",
+        dest="start",
+        action="store_const",
+        const="cold",
+        help="the same as --start cold (kept for earlier scripts)",
+    )
     run.add_argument(
         "--high-high",
         type=float,
