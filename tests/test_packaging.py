@@ -18,7 +18,9 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_the_wheel_ships_every_example_scenario(installed_smcjax):
     names = zipfile.ZipFile(installed_smcjax.wheel).namelist()
     shipped = sorted(Path(n).name for n in names if n.startswith("smcjax/examples/"))
-    assert shipped == sorted(p.name for p in (ROOT / "examples").glob("*.toml"))
+    # The scenarios, and the user-plant modules that some of them name (module:attribute).
+    expected = [p.name for p in (ROOT / "examples").iterdir() if p.suffix in (".toml", ".py")]
+    assert shipped == sorted(expected)
     assert not any(n.endswith(".pyc") for n in names)
 
 

@@ -32,8 +32,14 @@ def _scenario(example):
     return scenario, record
 
 
+# The examples added after the recording (the laws beyond the thesis, a user's plant) have no
+# values from before the reformulation to compare with; every earlier one is recorded.
+LATER_EXAMPLES = {"dc_motor_position", "super_twisting_van_der_pol", "terminal_van_der_pol"}
+
+
 def test_every_example_is_recorded():
-    assert sorted(RECORDED) == sorted(p.stem for p in (ROOT / "examples").glob("*.toml"))
+    examples = {p.stem for p in (ROOT / "examples").glob("*.toml")}
+    assert set(RECORDED) == examples - LATER_EXAMPLES
 
 
 @pytest.mark.parametrize("example", sorted(RECORDED))

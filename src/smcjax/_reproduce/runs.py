@@ -405,9 +405,8 @@ def max_abs_error(run: Run, start: float) -> float:
 
 
 @eqx.filter_jit
-def _input_gains(plant, states):
-    """G of the controller's model along a trace of display states."""
-    model = plant.model_params(None)
+def _input_gains(plant, model, states):
+    """G of the controller's model ``model`` along a trace of display states."""
 
     def gain(display):
         return plant.affine_terms(plant.to_state(display, model), model)[1]
@@ -424,8 +423,9 @@ def singular_crossing(run: Run, system, u_limit: float) -> dict:
     a grid point with |G| < g_min), and ``max_abs_u_near`` (max |u| there; NaN if none).
     """
     plant = system.plant
-    model = plant.model_params(None)
-    g = np.asarray(_input_gains(plant, jnp.asarray(run.states)))
+    # The loops of the reproduction pin the model at the nominal parameters (closed_loop).
+    model = system.model_params(None)
+    g = np.asarray(_input_gains(plant, model, jnp.asarray(run.states)))
     threshold = float(plant.singularity_threshold(model))
     near = np.abs(g) < threshold
     finite = np.isfinite(g)
