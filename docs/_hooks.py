@@ -6,7 +6,8 @@
   each. A page's link to them is written as in the repository (``../examples/x.toml`` from
   ``docs/``, which works when reading the sources too) and pointed at the site's copy.
 - Equations written as ``$...$`` or ``$$...$$`` (``pymdownx.arithmatex``) are converted to
-  MathML at build time, which browsers draw without JavaScript, web fonts or network.
+  MathML at build time, which browsers draw without JavaScript, web fonts or network. A
+  display equation's ``\\tag{...}`` is its number at the right margin.
 """
 
 import html
@@ -67,10 +68,62 @@ def on_page_markdown(markdown, page, config, files):
     return _LINK.sub(retarget, markdown)
 
 
+# An equation number, \tag{3.16} (shown as "(3.16)") or \tag*{(3.5), (3.8)} (shown as written).
+_TAG = re.compile(r"\\tag(\*?)\{([^{}]*)\}")
+
+
+# A named operator or function (\operatorname{sw}, \max, \sin): latex2mathml writes <mo>sw</mo>,
+# which a browser spaces like a relation, "ε sw (s)", or <mi>sin</mi>, set against its
+# argument, "sint". TeX's spacing instead: a thin space before the name, none between it and
+# its parenthesis (a thin one before anything else).
+_NAMED_OPERATOR = re.compile(
+    r"<(mo|mi)>([A-Za-z]{2,})</\1>(?=(<mo[^>]*>(?:[(\[]|&#x00028;|&#x0005B;)</mo>)?)"
+)
+
+
+def _operator_spacing(match: re.Match) -> str:
+    after = "0" if match[3] else "0.1667em"
+    return f'<mo lspace="0.1667em" rspace="{after}">{match[2]}</mo>'
+
+
+# A name of several letters (\mathrm{raw}, \mathit{blend}): latex2mathml writes one <mi> a
+# letter, which a browser sets apart like a product of variables, "b l e n d". One <mi>.
+_LETTERS = re.compile(r'<mrow>((?:<mi mathvariant="(?:normal|italic)">[A-Za-z]</mi>){2,})</mrow>')
+_LETTER = re.compile(r'<mi mathvariant="(normal|italic)">([A-Za-z])</mi>')
+
+
+def _one_identifier(match: re.Match) -> str:
+    letters = _LETTER.findall(match[1])
+    if len({variant for variant, _ in letters}) > 1:
+        return match[0]
+    name = "".join(letter for _, letter in letters)
+    # A multi-letter <mi> is upright by default (MathML Core); \mathit asks for italic.
+    style = ' style="font-style: italic"' if letters[0][0] == "italic" else ""
+    return f"<mi{style}>{name}</mi>"
+
+
 def _mathml(latex: str, display: str) -> str:
-    return latex2mathml.converter.convert(html.unescape(latex.strip()), display=display)
+    mathml = latex2mathml.converter.convert(html.unescape(latex.strip()), display=display)
+    mathml = _NAMED_OPERATOR.sub(_operator_spacing, mathml)  # before the names join
+    return _LETTERS.sub(_one_identifier, mathml)
+
+
+def _display_mathml(latex: str) -> str:
+    """A display equation; its \\tag, which latex2mathml would glue to the end of the
+    equation as text, is set at the right margin beside it, as in print (and as GitHub's
+    MathJax draws the same source)."""
+    tag = _TAG.search(latex)
+    if tag is None:
+        return _mathml(latex, "block")
+    number = html.unescape(tag[2]) if tag[1] else f"({html.unescape(tag[2])})"
+    equation = _mathml(_TAG.sub("", latex, count=1), "block")
+    return (
+        '<div class="equation" style="display: flex; align-items: center">'
+        f'<div style="flex: 1; min-width: 0; overflow-x: auto">{equation}</div>'
+        f'<span class="equation-number">{html.escape(number)}</span></div>'
+    )
 
 
 def on_page_content(content, page, config, files):
-    content = _DISPLAY.sub(lambda m: _mathml(m.group(1), "block"), content)
+    content = _DISPLAY.sub(lambda m: _display_mathml(m.group(1)), content)
     return _INLINE.sub(lambda m: _mathml(m.group(1), "inline"), content)

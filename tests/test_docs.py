@@ -9,6 +9,7 @@ them twice would double the suite's slowest part; ``make docs`` runs them.
 
 import ast
 import importlib
+import importlib.util
 import os
 import re
 import subprocess
@@ -120,3 +121,49 @@ def test_links_to_repository_files_reach_the_sites_copy(site):
     assert 'href="examples/van_der_pol_tracking.toml"' in page
     copy = site / "examples" / "van_der_pol_tracking.toml"
     assert copy.read_text() == (ROOT / "examples" / "van_der_pol_tracking.toml").read_text()
+
+
+def load_hooks():
+    spec = importlib.util.spec_from_file_location("docs_hooks", ROOT / "docs" / "_hooks.py")
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    return hooks
+
+
+def test_an_equation_number_is_set_beside_its_equation():
+    hooks = load_hooks()
+    numbered = hooks._display_mathml(r"y^{(r)} = F + G u \tag{3.4}")
+    assert '<span class="equation-number">(3.4)</span>' in numbered
+    equation = re.search(r"<math.*</math>", numbered).group(0)
+    assert "3.4" not in equation and "<mtext>" not in equation
+    several = hooks._display_mathml(r"e = y_d - y \tag*{(3.5), (3.8)}")
+    assert '<span class="equation-number">(3.5), (3.8)</span>' in several
+    assert "equation-number" not in hooks._display_mathml(r"u = (\ddot y^* - F)/G")
+
+
+def test_names_are_one_identifier_and_named_operators_are_spaced_as_in_tex():
+    hooks = load_hooks()
+    mathml = hooks._mathml(
+        r"(1 - \mathit{blend}) u_{\mathrm{raw}} + \operatorname{sw}(s) + \min {\lvert G\rvert}"
+        r" + 10 \sin t",
+        "inline",
+    )
+    assert '<mi style="font-style: italic">blend</mi>' in mathml
+    assert "<mi>raw</mi>" in mathml and 'mathvariant="normal"' not in mathml
+    # before its parenthesis no space; before anything else a thin one
+    assert '<mo lspace="0.1667em" rspace="0">sw</mo>' in mathml
+    assert '<mo lspace="0.1667em" rspace="0.1667em">min</mo>' in mathml
+    assert '<mo lspace="0.1667em" rspace="0.1667em">sin</mo><mi>t</mi>' in mathml
+
+
+def test_every_equation_of_the_derivations_renders(site):
+    # docs/derivations.md is all equations: each one MathML, none left as $...$ or as a
+    # LaTeX command latex2mathml did not know (it writes those out as <mi>\name</mi>)
+    page = (site / "derivations.html").read_text()
+    article = page[page.index("<article") : page.index("</article>")]
+    assert article.count("<math") > 200 and "arithmatex" not in article
+    assert not re.search(r"<m[io][^>]*>\\", article)
+    prose = re.sub(r"<math.*?</math>|<code.*?</code>", "", article, flags=re.DOTALL)
+    assert "$" not in re.sub(r"<[^>]+>", "", prose)
+    numbers = re.findall(r'<span class="equation-number">([^<]*)</span>', article)
+    assert numbers == ["(3.5), (3.8), (3.9)", "(3.4)", "(2.42)", "(2.44)"]
