@@ -120,7 +120,8 @@ def _display_mathml(latex: str) -> str:
     return (
         '<div class="equation" style="display: flex; align-items: center">'
         f'<div style="flex: 1; min-width: 0; overflow-x: auto">{equation}</div>'
-        f'<span class="equation-number">{html.escape(number)}</span></div>'
+        '<span class="equation-number" style="flex: none; margin-left: 1em">'
+        f"{html.escape(number)}</span></div>"
     )
 
 

@@ -133,11 +133,12 @@ def load_hooks():
 def test_an_equation_number_is_set_beside_its_equation():
     hooks = load_hooks()
     numbered = hooks._display_mathml(r"y^{(r)} = F + G u \tag{3.4}")
-    assert '<span class="equation-number">(3.4)</span>' in numbered
+    number = re.compile(r'<span class="equation-number"[^>]*>([^<]*)</span>')
+    assert number.findall(numbered) == ["(3.4)"]
     equation = re.search(r"<math.*</math>", numbered).group(0)
     assert "3.4" not in equation and "<mtext>" not in equation
     several = hooks._display_mathml(r"e = y_d - y \tag*{(3.5), (3.8)}")
-    assert '<span class="equation-number">(3.5), (3.8)</span>' in several
+    assert number.findall(several) == ["(3.5), (3.8)"]
     assert "equation-number" not in hooks._display_mathml(r"u = (\ddot y^* - F)/G")
 
 
@@ -165,5 +166,5 @@ def test_every_equation_of_the_derivations_renders(site):
     assert not re.search(r"<m[io][^>]*>\\", article)
     prose = re.sub(r"<math.*?</math>|<code.*?</code>", "", article, flags=re.DOTALL)
     assert "$" not in re.sub(r"<[^>]+>", "", prose)
-    numbers = re.findall(r'<span class="equation-number">([^<]*)</span>', article)
+    numbers = re.findall(r'<span class="equation-number"[^>]*>([^<]*)</span>', article)
     assert numbers == ["(3.5), (3.8), (3.9)", "(3.4)", "(2.42)", "(2.44)"]
