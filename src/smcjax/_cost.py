@@ -55,6 +55,18 @@ def gains_from_vector(vector, names: Sequence[str], fixed: dict) -> dict:
     return gains
 
 
+def untuned_gains(scenario, names: Sequence[str]) -> tuple:
+    """The gains not in ``names``, as sorted ``(name, value)`` pairs: a cost's static part.
+
+    The tuned gains come from the vector, so their start values are left out: a refinement
+    from other start gains (or a tune of a scenario that differs only in them) reuses the
+    compiled program.
+    """
+    return tuple(
+        sorted((k, float(v)) for k, v in scenario.controller.gains.items() if k not in names)
+    )
+
+
 def as_data(tree):
     """``tree`` with its Python numbers as float64 arrays: traced values, never constants.
 
@@ -119,14 +131,15 @@ def make_cost(scenario, names: Sequence[str] | None = None, objective: str | Non
     """
     system, params0, x0, config = scenario.build()
     tuning = scenario.tuning
+    names = tuple(names if names is not None else tuning.names)
     return ScenarioCost(
         params=as_data(params0),
         x0=jnp.asarray(x0, dtype=float),
         system=system,
-        fixed=tuple(sorted((k, float(v)) for k, v in scenario.controller.gains.items())),
+        fixed=untuned_gains(scenario, names),
         weights=as_data(dict(tuning.weights)),
         config=config,
-        names=tuple(names if names is not None else tuning.names),
+        names=names,
         objective=check_objective(objective or tuning.objective),
     )
 

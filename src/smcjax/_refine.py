@@ -37,16 +37,18 @@ Scaling
 """
 
 import dataclasses
+import functools
 import math
 import time
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 
 from . import _jax_setup  # noqa: F401  (float64 before any array)
-from ._cost import make_cost
+from ._cost import as_data, make_cost
 from ._errors import ConfigError
 from ._jax_setup import compile_events
 from ._registry import quoted
@@ -240,6 +242,75 @@ def _check_settings(steps, optimizer, lr, clip_norm, gradient):
             raise ConfigError(f"the {name} must be a positive number, got {value}")
 
 
+@functools.partial(jax.jit, static_argnames=("steps", "optimizer", "gradient"))
+def _run(
+    real_cost, surrogate_cost, bounds, settings, z0, start_vector, *, steps, optimizer, gradient
+):
+    """The whole refinement: ``steps + 1`` gradient evaluations and the two final costs.
+
+    One module-level jitted function of the costs (pytrees, ``smcjax._cost``), the bounds,
+    the learning rate and clip norm, and the start: a second ``refine`` of a scenario of the
+    same structure, with other start gains, bounds, parameter values or learning rate, reuses
+    its compiled program. ``steps`` (the history's length), the optimiser's kind and the
+    gradient mode are structure. ``surrogate_cost`` None means the real cost's gradient.
+    """
+    same_cost = surrogate_cost is None
+    surrogate_cost = real_cost if same_cost else surrogate_cost
+    transformation = make_gradient_transformation(optimizer, settings["lr"], settings["clip_norm"])
+    width = bounds.search_upper - bounds.search_lower
+
+    def to_gains(z):
+        return bounds.to_real_space(bounds.search_lower + width * jax.nn.sigmoid(z))
+
+    def objective(z):
+        return surrogate_cost(to_gains(z))
+
+    value_and_grad = jax.value_and_grad(
+        forward_mode(objective) if gradient == "forward" else objective
+    )
+
+    def step(carry, index):
+        z, state, step_scale, scale, best = carry
+        value, grad = value_and_grad(z)
+        real = value if same_cost else real_cost(to_gains(z))
+        # The optimiser sees the cost over its value at the start (iterate 0).
+        usable = jnp.isfinite(value) & (value > 0)
+        scale = jnp.where(index == 0, jnp.where(usable, value, 1.0), scale)
+        grad = grad / scale
+        grad_norm = optax.tree.norm(grad)
+        ok = jnp.isfinite(value) & jnp.isfinite(real) & jnp.isfinite(grad_norm)
+        real = jnp.where(ok, real, jnp.inf)
+        # Iterate 0 is the start point itself (up to the round trip through z).
+        better = (index > 0) & (real < best["cost"])
+        candidate = {"z": z, "cost": real, "index": index}
+        best = jax.tree.map(lambda new, old: jnp.where(better, new, old), candidate, best)
+        updates, new_state = transformation.update(
+            grad,
+            state,
+            z,
+            value=value / scale,
+            grad=grad,
+            value_fn=lambda w: objective(w) / scale,
+        )
+        # A rejected step returns to the best point with half the step, moments reset.
+        z_next = jnp.where(ok, z + step_scale * updates, best["z"])
+        new_state = jax.tree.map(
+            lambda a, b: jnp.where(ok, a, b), new_state, transformation.init(best["z"])
+        )
+        step_scale = jnp.where(ok, step_scale, 0.5 * step_scale)
+        return (z_next, new_state, step_scale, scale, best), (real, grad_norm)
+
+    best = {"z": z0, "cost": jnp.asarray(jnp.inf), "index": jnp.asarray(0)}
+    carry = (z0, transformation.init(z0), jnp.asarray(1.0), jnp.asarray(1.0), best)
+    # steps + 1 evaluations: the iterates before each step and the last one (whose own
+    # update is never used).
+    (*_, best), (history, grad_norms) = jax.lax.scan(step, carry, jnp.arange(steps + 1))
+    # Start and returned gains are both judged by one plain evaluation of the real cost.
+    best_vector = to_gains(best["z"])
+    costs = jax.lax.map(real_cost, jnp.stack([start_vector, best_vector]))
+    return best_vector, best["index"], costs, history, grad_norms
+
+
 def refine(
     scenario_or_gains_doc,
     gains: dict | None = None,
@@ -326,67 +397,21 @@ def refine(
 
     start_vector = jnp.asarray([start[n] for n in names])
     width = bounds.search_upper - bounds.search_lower
-
-    def to_gains(z):
-        return bounds.to_real_space(bounds.search_lower + width * jax.nn.sigmoid(z))
-
     fraction = (bounds.to_search_space(start_vector) - bounds.search_lower) / width
     z_start = jax.scipy.special.logit(jnp.clip(fraction, _EDGE, 1.0 - _EDGE))
-
-    def objective(z):
-        return surrogate_fn(to_gains(z))
-
-    value_and_grad = jax.value_and_grad(
-        forward_mode(objective) if gradient == "forward" else objective
+    # Plain functions become pytrees too (traced into a new program on every call).
+    real_cost, surrogate_fn = (
+        f if f is None or isinstance(f, eqx.Module) else jax.tree_util.Partial(f)
+        for f in (real_cost, None if surrogate_fn is real_cost else surrogate_fn)
     )
-    transformation = make_gradient_transformation(optimizer, lr, clip_norm)
-    same_cost = surrogate_fn is real_cost
-
-    def run(z0, start_vector):
-        def step(carry, index):
-            z, state, step_scale, scale, best = carry
-            value, grad = value_and_grad(z)
-            real = value if same_cost else real_cost(to_gains(z))
-            # The optimiser sees the cost over its value at the start (iterate 0).
-            usable = jnp.isfinite(value) & (value > 0)
-            scale = jnp.where(index == 0, jnp.where(usable, value, 1.0), scale)
-            grad = grad / scale
-            grad_norm = optax.tree.norm(grad)
-            ok = jnp.isfinite(value) & jnp.isfinite(real) & jnp.isfinite(grad_norm)
-            real = jnp.where(ok, real, jnp.inf)
-            # Iterate 0 is the start point itself (up to the round trip through z).
-            better = (index > 0) & (real < best["cost"])
-            candidate = {"z": z, "cost": real, "index": index}
-            best = jax.tree.map(lambda new, old: jnp.where(better, new, old), candidate, best)
-            updates, new_state = transformation.update(
-                grad,
-                state,
-                z,
-                value=value / scale,
-                grad=grad,
-                value_fn=lambda w: objective(w) / scale,
-            )
-            # A rejected step returns to the best point with half the step, moments reset.
-            z_next = jnp.where(ok, z + step_scale * updates, best["z"])
-            new_state = jax.tree.map(
-                lambda a, b: jnp.where(ok, a, b), new_state, transformation.init(best["z"])
-            )
-            step_scale = jnp.where(ok, step_scale, 0.5 * step_scale)
-            return (z_next, new_state, step_scale, scale, best), (real, grad_norm)
-
-        best = {"z": z0, "cost": jnp.asarray(jnp.inf), "index": jnp.asarray(0)}
-        carry = (z0, transformation.init(z0), jnp.asarray(1.0), jnp.asarray(1.0), best)
-        # steps + 1 evaluations: the iterates before each step and the last one (whose own
-        # update is never used).
-        (*_, best), (history, grad_norms) = jax.lax.scan(step, carry, jnp.arange(steps + 1))
-        # Start and returned gains are both judged by one plain evaluation of the real cost.
-        best_vector = to_gains(best["z"])
-        costs = jax.lax.map(real_cost, jnp.stack([start_vector, best_vector]))
-        return best_vector, best["index"], costs, history, grad_norms
+    # The learning rate and the clip norm are data; the optimiser's kind is structure.
+    settings = as_data({"lr": lr, "clip_norm": clip_norm})
+    arguments = (real_cost, surrogate_fn, bounds, settings, z_start, start_vector)
+    statics = dict(steps=steps, optimizer=optimizer, gradient=gradient)
 
     with compile_events() as events:
         begin = time.perf_counter()
-        compiled = jax.jit(run).lower(z_start, start_vector).compile()
+        compiled = _run.lower(*arguments, **statics).compile()
         compile_s = time.perf_counter() - begin
         check_compiled(
             compiled,
@@ -398,7 +423,7 @@ def refine(
         )
         begin = time.perf_counter()
         best_vector, best_step, costs, history, grad_norms = jax.block_until_ready(
-            compiled(z_start, start_vector)
+            compiled(*arguments)
         )
         run_s = time.perf_counter() - begin
 

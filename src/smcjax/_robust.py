@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _jax_setup  # noqa: F401  (float64 before any array)
-from ._cost import as_data, evaluate_cost, gains_from_vector, objective_value
+from ._cost import as_data, evaluate_cost, gains_from_vector, objective_value, untuned_gains
 from ._errors import ConfigError
 from ._resources import check_fits
 from ._scenario import build_disturbance
@@ -161,11 +161,14 @@ class GridCosts(eqx.Module):
 
     A pytree (like :class:`smcjax._cost.ScenarioCost`): the parameter variants, the stacked
     disturbance variants and x0 are data, the closed loop and the grid's layout structure,
-    so grids of the same shape share compiled programs.
+    so grids of the same shape share compiled programs. The controller's model (the nominal
+    parameters) is data too, taken out of the static closed loop: grids around other nominal
+    values share programs as well.
     """
 
     params: object
     disturbances: list
+    model: object
     x0: jax.Array
     weights: dict
     config: object
@@ -192,7 +195,12 @@ class GridCosts(eqx.Module):
 
     def _one(self, vector, params, disturbance):
         gains = gains_from_vector(vector, self.names, dict(self.fixed))
-        loop = eqx.tree_at(lambda s: s.disturbance, self.system, disturbance)
+        loop = eqx.tree_at(
+            lambda s: (s.disturbance, s.model),
+            self.system,
+            (disturbance, self.model),
+            is_leaf=lambda node: node is None,
+        )
         sol = rollout(loop, gains, params, self.x0, self.config, save_trace=False)
         return objective_value(sol.metrics, self.objective, self.weights, self.config.t1)
 
@@ -237,15 +245,19 @@ def grid_costs(scenario, names=None, *, devices: int | str = 1) -> GridCosts:
     ]
     num_params = len(grid.factors)
     rollouts = num_params * len(built)
+    names = tuple(names if names is not None else tuning.names)
+    model = as_data(system.model)
+    system = eqx.tree_at(lambda s: s.model, system, None)
     return GridCosts(
         params=grid.params,
         disturbances=stacked,
+        model=model,
         x0=jnp.asarray(x0, dtype=float),
         weights=as_data(dict(tuning.weights)),
         config=config,
         system=system,
-        fixed=tuple(sorted((k, float(v)) for k, v in scenario.controller.gains.items())),
-        names=tuple(names if names is not None else tuning.names),
+        fixed=untuned_gains(scenario, names),
+        names=names,
         objective=tuning.objective,
         groups=tuple(tuple(ix) for ix in groups.values()),
         num_params=num_params,

@@ -67,6 +67,39 @@ def test_a_second_robust_tune_compiles_nothing():
     assert jitted.history == robust[0].history
 
 
+def test_a_second_refine_of_the_same_structure_compiles_nothing():
+    first = sj.refine(sj.scenario_from_dict(SCENARIO), steps=4)
+    # Other start gains, learning rate, clip norm, bounds, parameters and x0.
+    start = {"Kp": 20.0, "Ki": 1.0, "Kd": 0.5}
+    second = sj.refine(_variant(), start, steps=4, lr=0.02, clip_norm=0.5)
+    assert second.timing["compilations"] == second.timing["cache_hits"] == 0
+    assert second.history != first.history
+    # A robust refinement (its grid cost a pytree too), and the surrogate of a sign law.
+    for scenario in (sj.scenario_from_dict(SCENARIO), _variant()):
+        robust = sj.refine(scenario, steps=3, cost_fn=sj.robust_cost(scenario))
+    assert robust.timing["compilations"] == robust.timing["cache_hits"] == 0
+    sliding = {
+        "controller": {
+            "name": "pid_smc",
+            "switching": "sign",
+            "gains": {"Kp": 10.0, "Ki": 2.0, "Kd": 1.0, "k": 5.0, "ksc": 1.0},
+        },
+        "tuning": {"bounds": {"Kp": [1.0, 100.0], "k": [0.5, 20.0]}},
+    }
+    for gains in ({"Kp": 10.0}, {"Kp": 30.0, "k": 8.0}):
+        sign = sj.refine(_variant(**sliding), gains, steps=3)
+    assert sign.surrogate is not None
+    assert sign.timing["compilations"] == sign.timing["cache_hits"] == 0
+
+
+def test_another_refine_structure_compiles_again():
+    """The counter can fail: another step count is another program."""
+    other = sj.refine(sj.scenario_from_dict(SCENARIO), steps=2, optimizer="sgd")
+    again = sj.refine(sj.scenario_from_dict(SCENARIO), steps=3, optimizer="sgd")
+    assert other.timing["compilations"] + other.timing["cache_hits"] >= 1
+    assert again.timing["compilations"] + again.timing["cache_hits"] >= 1
+
+
 def test_another_structure_compiles_again():
     """The counter can fail: another objective is another program."""
     other = _variant(tuning={"bounds": SCENARIO["tuning"]["bounds"], "objective": "itae"})
