@@ -54,15 +54,20 @@ def scenario_of(robust: bool):
     return sj.scenario_from_dict({**scenario.to_dict(), "robust": ROBUST})
 
 
+REPEATS = 3  # warm runs per measurement; the best one counts (the machine is shared)
+
+
 def timed_tune(particles, iterations, robust, devices):
-    """Warm run time of one tune (compiled by a first run with another seed)."""
+    """Best warm run of ``REPEATS`` identical tunes (compiled by a first run with another
+    seed); ``timing["run_s"]`` is the best run time."""
     import smcjax as sj
 
     scenario = scenario_of(robust)
     cost_fn = sj.robust_cost(scenario) if robust else None
     swarm = dict(particles=particles, subswarms=2, iterations=iterations, cost_fn=cost_fn)
     sj.tune(scenario, seed=1, devices=devices, **swarm)
-    return sj.tune(scenario, seed=0, devices=devices, **swarm)
+    runs = [sj.tune(scenario, seed=0, devices=devices, **swarm) for _ in range(REPEATS)]
+    return min(runs, key=lambda run: run.timing["run_s"])
 
 
 def _relative_difference(result, reference) -> float:
@@ -155,15 +160,18 @@ def main():
         f"Device: {result['machine']['device']}, {count} devices; {os.cpu_count()} cores, "
         f"1-minute load average {load_before:.1f} before and {os.getloadavg()[0]:.1f} after "
         "(the machine was shared). MPSO tune of the Van der Pol scenario, 1000 RK4 steps per "
-        "rollout; speed-up = one-device run time / N-device run time, warm (compilation "
-        "excluded); `auto` shows the count it chose. *Same* = gains and history equal to the "
-        "one-device run's bit for bit, else their largest relative difference. "
+        "rollout; speed-up = one-device run time / N-device run time, each the best of "
+        f"{REPEATS} warm runs (compilation excluded); `auto` (the default) shows the count it "
+        "chose. *Same* = every device count's gains and history equal to the one-device "
+        "run's bit for bit, else their largest relative difference; *auto same* = the same "
+        "for the default alone. "
         "*1-device process* = the one-device run time here over "
         "that of a process with a single CPU device (`SMCJAX_HOST_DEVICES=1`): above 1, the "
         "extra devices slow the one-device path.",
         "",
-        f"| batch | rollout steps | one device [s] | {header} | auto | same | 1-device process |",
-        "|---|---|---|" + "---|" * len(counts) + "---|---|---|",
+        f"| batch | rollout steps | one device [s] | {header} | auto | same | auto same "
+        "| 1-device process |",
+        "|---|---|---|" + "---|" * len(counts) + "---|---|---|---|",
     ]
     for row in rows:
         runs = row["runs"]
@@ -171,10 +179,11 @@ def main():
         auto = runs["auto"]
         worst = max(r["max_relative_difference"] for r in runs.values())
         same = "True" if all(r["same_result"] for r in runs.values()) else f"{worst:.1e}"
+        auto_same = "True" if auto["same_result"] else f"{auto['max_relative_difference']:.1e}"
         slowdown = row.get("one_device_slowdown")
         lines.append(
             f"| {row['case']} | {row['rollout_steps']:.2g} | {runs['1']['run_s']:.3f} | "
-            f"{cells} | {auto['speedup']:.2f} ({auto['devices']}) | {same} | "
+            f"{cells} | {auto['speedup']:.2f} ({auto['devices']}) | {same} | {auto_same} | "
             f"{'' if slowdown is None else f'{slowdown:.2f}'} |"
         )
     (out / f"sharding{suffix}.md").write_text("\n".join(lines) + "\n")

@@ -29,9 +29,12 @@ from jax.sharding import Mesh, PartitionSpec
 from ._errors import ConfigError
 
 BATCH_AXIS = "batch"
-# Rollout steps per device and call below which one more device does not pay off: about
-# 5 ms of rollouts on one CPU core (benchmarks/results/sharding.md measures the crossover).
-MIN_STEPS_PER_DEVICE = 250_000
+# Rollout steps per device and call below which one more device does not reliably pay off:
+# about 20 ms of rollouts on one CPU core. On the shared 2-core machine
+# (benchmarks/results/sharding.md, best of 3 warm runs), 10,000 particles (10 M steps per
+# call) ran 1.82x to 1.99x faster on 2 devices in every run, 1,000 particles (1 M) 0.94x to
+# 1.71x from run to run: a batch shards from 1 M steps per device on.
+MIN_STEPS_PER_DEVICE = 1_000_000
 
 
 def parse_devices(value) -> int | str:

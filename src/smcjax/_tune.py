@@ -302,7 +302,9 @@ def tune(
         Shard the swarm's rollouts over this many JAX devices (``particles`` must be a
         multiple of it); the result equals the single-device one (``smcjax._sharding``).
         ``"auto"`` (default) uses as many as pay off for the batch
-        (:func:`smcjax._sharding.auto_devices`): one for a small swarm.
+        (:func:`smcjax._sharding.auto_devices`): one for a small swarm, and one for a cost of
+        several rollouts per particle (a robust grid), whose sharded costs differ from the
+        one-device ones in the last bits (docs/scaling.md).
 
     Raises
     ------
@@ -315,9 +317,15 @@ def tune(
     if not isinstance(cost_fn, eqx.Module):
         cost_fn = jax.tree_util.Partial(cost_fn)
     steps = scenario.build()[3].num_steps
-    devices = resolve_devices(
-        devices, particles, _rollouts_per_evaluation(cost_fn) * steps, "particles"
-    )
+    rollouts = _rollouts_per_evaluation(cost_fn)
+    # A grid of several rollouts per particle (a robust cost) stays on one device by default:
+    # its sharded program computes the grid's costs to other last bits than the one-device
+    # program, and a tune amplified that to gains 3.5e-3 (relative) apart
+    # (benchmarks/results/sharding.md), while "auto" promises the one-device result. An
+    # explicit device count still shards it (1.81x on 2 devices there).
+    if devices == "auto" and rollouts > 1:
+        devices = 1
+    devices = resolve_devices(devices, particles, rollouts * steps, "particles")
     key_init, _ = jax.random.split(jax.random.PRNGKey(seed))
     # ``optimizer.run`` splits its key into (init, iteration) keys; passing the seed's key
     # makes every chunk use the iteration keys of one long run.

@@ -50,6 +50,9 @@ one, two = (tune(scenario, devices=n, **swarm) for n in (1, 2))
 small = tune(scenario, devices="auto", **swarm)  # too little work: stays on one device
 smcjax_sharding.MIN_STEPS_PER_DEVICE = 1  # as if the batch were large
 large = tune(scenario, devices="auto", **swarm)
+# A robust tune by default (devices="auto", a large batch as far as auto knows) and on one.
+robust_runs = [tune(scenario, cost_fn=sj.robust_cost(scenario), **swarm, **devices)
+               for devices in ({}, {"devices": 1})]
 robust = sj.robust_cost(scenario, devices="auto")
 vector = jnp.asarray([scenario.controller.gains[n] for n in scenario.tuning.names])
 grids = [np.asarray(jax.jit(grid_costs(scenario, devices=n))(vector)).tolist() for n in (1, 2)]
@@ -68,6 +71,7 @@ print(json.dumps({
     "history": [one.history, two.history, large.history],
     "auto": [small.timing["devices"], large.timing["devices"], robust.costs.devices],
     "small": [small.gains, small.history],
+    "robust": [[r.gains, r.history, r.timing["devices"]] for r in robust_runs],
     "grids": grids,
     "errors": errors,
     "cli": [status, stderr.getvalue()],
@@ -117,15 +121,24 @@ def test_auto_devices_choose_by_the_work(two_devices):
     assert two_devices["small"] == [one_gains, one_history]
 
 
+def test_the_default_robust_tune_is_the_one_device_one(two_devices):
+    """A robust tune with the default devices ("auto") stays on one device even where the
+    work would pay for two: the same gains and history bit for bit as ``devices=1``."""
+    default, one = two_devices["robust"]
+    assert default[2] == one[2] == 1
+    assert default == one
+
+
 @pytest.mark.parametrize(
     ("size", "steps", "devices", "expected"),
     [
         (50, 1000, 16, 1),  # 50 particles x 1000 steps: too little for even two devices
         (256, 1000, 2, 1),
-        (512, 1000, 2, 2),
-        (10_000, 1000, 16, 16),
+        (1000, 1000, 2, 1),  # 1 M steps: not reliably faster on 2 (sharding.md)
+        (2000, 1000, 2, 2),
+        (10_000, 1000, 16, 10),  # 1 M steps per device at least
         (10_000, 1000, 3, 2),  # 3 does not divide 10,000
-        (64, 16 * 10_000, 16, 16),  # a robust grid of 16 x 10,000 steps per particle
+        (64, 16 * 10_000, 16, 8),  # a grid of 16 x 10,000 steps per particle
         (7, 10**9, 4, 1),
     ],
 )
