@@ -8,7 +8,9 @@ steps) as a user meets it, measured in one run, each part in a fresh process:
    the first's wall time). Each command's summary line reports compile time and cache hits.
 2. In one Python process without the persistent cache (``SMCJAX_CACHE_DIR=""``): import,
    ``smcjax.tune`` with seed 0, then ``smcjax.tune`` with seed 1 (target: the second call
-   at most 2x its own run time + 0.2 s; it compiles nothing).
+   at most 2x its own run time + 0.2 s; it compiles nothing), then ``smcjax.refine`` from
+   the first tune's gains and from the second's (another learning rate): the second
+   refinement compiles nothing either.
 
 Writes benchmarks/results/time_to_result.json and .md.
 """
@@ -35,12 +37,22 @@ first = sj.tune(scenario, seed=0)
 after_first = time.perf_counter()
 second = sj.tune(scenario, seed=1)
 after_second = time.perf_counter()
+# Refinement (200 Adam steps) from the first tune's gains, then from the second's with
+# another learning rate: other start gains and settings, the same structure.
+refined = sj.refine(first.to_json())
+after_refine = time.perf_counter()
+again = sj.refine(second.to_json(), lr=0.02)
+after_again = time.perf_counter()
 print(json.dumps({{
     "import_s": imported - start,
     "first_s": after_first - imported,
     "first_timing": first.timing,
     "second_s": after_second - after_first,
     "second_timing": second.timing,
+    "refine_first_s": after_refine - after_second,
+    "refine_first_timing": refined.timing,
+    "refine_second_s": after_again - after_refine,
+    "refine_second_timing": again.timing,
 }}))
 """
 
@@ -99,11 +111,13 @@ def main():
         "same_gains": first["gains"] == second["gains"],
         "in_process": in_process,
         "second_call_budget_s": 2.0 * second_run + 0.2,
+        "second_refine_budget_s": 2.0 * in_process["refine_second_timing"]["run_s"] + 0.2,
     }
     out = ROOT / "results"
     out.mkdir(exist_ok=True)
     (out / "time_to_result.json").write_text(json.dumps(result, indent=2) + "\n")
     t1, t2 = in_process["first_timing"], in_process["second_timing"]
+    r1, r2 = in_process["refine_first_timing"], in_process["refine_second_timing"]
     lines = [
         f"{result['swarm']} on the Van der Pol scenario, {os.cpu_count()} cores, 1-minute load "
         f"average {load_before:.1f} before and {os.getloadavg()[0]:.1f} after (the machine was "
@@ -123,6 +137,11 @@ def main():
         f"| `smcjax.tune`, second call (seed 1) | {in_process['second_s']:.2f} | "
         f"{t2['compile_s']:.2f} | {t2['compilations']} | {t2['cache_hits']} | <= 2 x run "
         f"({second_run:.2f} s) + 0.2 s = {result['second_call_budget_s']:.2f} s |",
+        f"| `smcjax.refine`, first call | {in_process['refine_first_s']:.2f} | "
+        f"{r1['compile_s']:.2f} | {r1['compilations']} | {r1['cache_hits']} | |",
+        f"| `smcjax.refine`, second call (other start, lr) | {in_process['refine_second_s']:.2f}"
+        f" | {r2['compile_s']:.2f} | {r2['compilations']} | {r2['cache_hits']} | <= 2 x run "
+        f"({r2['run_s']:.2f} s) + 0.2 s = {result['second_refine_budget_s']:.2f} s |",
         "",
         f"Both processes found the same gains: {result['same_gains']}.",
     ]
