@@ -35,7 +35,7 @@ def register(sub) -> None:
         "--devices",
         default="auto",
         help="shard the --robust grid's parameter variants over N JAX devices; auto "
-        "(default): as many as pay off for the grid, 1: one device",
+        "(default) and 1: one device (a sharded grid's costs differ in the last bits)",
     )
     p.set_defaults(func=run)
 
@@ -61,11 +61,15 @@ def run(args: argparse.Namespace) -> int:
         device_mesh(devices)
     cost_fn = surrogate_fn = None
     if args.robust:
+        # As for tune: a robust grid sharded over several devices differs from the one-device
+        # costs in the last bits (docs/scaling.md), and "auto" promises the one-device result,
+        # so the grid is sharded only on an explicit --devices N.
+        grid_devices = 1 if devices == "auto" else devices
         scenario, _ = scenario_from_gains_document(document, str(args.gains))
-        cost_fn = robust_cost(scenario, devices=devices)
+        cost_fn = robust_cost(scenario, devices=grid_devices)
         smooth = surrogate_scenario(scenario)
         if smooth is not None:
-            surrogate_fn = robust_cost(smooth, devices=devices)
+            surrogate_fn = robust_cost(smooth, devices=grid_devices)
     result = refine(
         document,
         steps=args.steps,

@@ -66,7 +66,8 @@ def register(sub) -> None:
         "--devices",
         default="auto",
         help="shard the swarm over N JAX devices; auto (default): as many as pay off for the "
-        "batch (one per CPU core for a large one), 1: one device",
+        "batch (one per CPU core for a large swarm; one for a --robust grid, whose sharded "
+        "costs differ in the last bits), 1: one device",
     )
     p.set_defaults(func=run)
 
