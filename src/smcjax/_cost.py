@@ -13,6 +13,7 @@ Compile once
     Van der Pol swarm ran 5x slower with them as data (measured, docs/scaling.md).
 """
 
+import abc
 from collections.abc import Callable, Sequence
 
 import equinox as eqx
@@ -83,7 +84,28 @@ def as_data(tree):
     )
 
 
-class ScenarioCost(eqx.Module):
+class AbstractCost(eqx.Module):
+    """A cost of gain vectors as a pytree: its arrays are data, its static fields structure.
+
+    Compared and hashed by identity, so that ``jax.jit(cost)`` works: JAX keys its caches on
+    the function, and the arrays are neither hashable nor comparable to a bool inside a
+    trace. Programs are shared through the module-level jitted functions that take a cost as
+    an argument (its tree structure is the cache key), not through ``jax.jit(cost)``.
+    """
+
+    def __hash__(self) -> int:
+        return id(self)
+
+    def __eq__(self, other) -> bool:
+        return self is other
+
+    @property
+    @abc.abstractmethod
+    def rollouts(self) -> int:
+        """Rollouts per evaluation of one gain vector."""
+
+
+class ScenarioCost(AbstractCost):
     """The cost of one gain vector under one scenario: ``cost(vector, params=None)``.
 
     A pytree: :func:`make_cost` fills it from a scenario. Two scenarios of the same structure
@@ -99,14 +121,6 @@ class ScenarioCost(eqx.Module):
     fixed: tuple = eqx.field(static=True)
     names: tuple = eqx.field(static=True)
     objective: str = eqx.field(static=True)
-
-    # By identity, so that ``jax.jit(cost)`` works: JAX keys its caches on the function, and
-    # the arrays are neither hashable nor comparable to a bool inside a trace.
-    def __hash__(self) -> int:
-        return id(self)
-
-    def __eq__(self, other) -> bool:
-        return self is other
 
     @property
     def rollouts(self) -> int:

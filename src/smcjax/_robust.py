@@ -33,7 +33,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _jax_setup  # noqa: F401  (float64 before any array)
-from ._cost import as_data, evaluate_cost, gains_from_vector, objective_value, untuned_gains
+from ._cost import (
+    AbstractCost,
+    as_data,
+    evaluate_cost,
+    gains_from_vector,
+    objective_value,
+    untuned_gains,
+)
 from ._errors import ConfigError
 from ._resources import check_fits
 from ._scenario import build_disturbance
@@ -156,7 +163,7 @@ def aggregate_costs(costs, aggregate: str = "worst", cvar_level: float = 0.9):
     return jnp.where(jnp.all(jnp.isfinite(costs)), value, jnp.inf)
 
 
-class GridCosts(eqx.Module):
+class GridCosts(AbstractCost):
     """``f(vector) -> (D, V)`` costs of one gain vector on every scenario of a robust grid.
 
     A pytree (like :class:`smcjax._cost.ScenarioCost`): the parameter variants, the stacked
@@ -179,14 +186,6 @@ class GridCosts(eqx.Module):
     groups: tuple = eqx.field(static=True)
     num_params: int = eqx.field(static=True)
     devices: int = eqx.field(static=True)
-
-    # By identity, so that ``jax.jit(cost)`` works: JAX keys its caches on the function, and
-    # the arrays are neither hashable nor comparable to a bool inside a trace.
-    def __hash__(self) -> int:
-        return id(self)
-
-    def __eq__(self, other) -> bool:
-        return self is other
 
     @property
     def rollouts(self) -> int:
@@ -270,20 +269,12 @@ def grid_costs(scenario, names=None, *, devices: int | str = 1) -> GridCosts:
     )
 
 
-class RobustCost(eqx.Module):
+class RobustCost(AbstractCost):
     """``f(vector) -> scalar``: the ``[robust]`` aggregate of a :class:`GridCosts` (a pytree)."""
 
     costs: GridCosts
     aggregate: str = eqx.field(static=True)
     cvar_level: float = eqx.field(static=True)
-
-    # By identity, so that ``jax.jit(cost)`` works: JAX keys its caches on the function, and
-    # the arrays are neither hashable nor comparable to a bool inside a trace.
-    def __hash__(self) -> int:
-        return id(self)
-
-    def __eq__(self, other) -> bool:
-        return self is other
 
     @property
     def rollouts(self) -> int:
