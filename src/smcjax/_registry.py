@@ -216,6 +216,8 @@ PLANTS: dict[str, PlantInfo] = {
 """The built-in plants (one line each)."""
 
 _PID_GAINS = {"Kp": 105.0, "Ki": 4.0, "Kd": 0.8}
+# Chapter 4's "Kp = 2, Ki = 125, K1 = 125, K2 = 95, eta = 5" (docs/derivations.md, "The laws").
+_CHAPTER4_GAINS = {"Kp": 2.0, "Ki": 125.0, "k1": 125.0, "k2": 95.0, "eps1": 5.0, "eps2": 5.0}
 CONTROLLERS: dict[str, ControllerInfo] = {
     info.name: info
     for info in (
@@ -262,29 +264,14 @@ CONTROLLERS: dict[str, ControllerInfo] = {
             "pi_2smc",
             ("Kp", "Ki", "k1", "k2", "eps1", "eps2"),
             ("Kp",),
-            default_gains={
-                "Kp": 2.0,
-                "Ki": 125.0,
-                "k1": 125.0,
-                "k2": 95.0,
-                "eps1": 5.0,
-                "eps2": 5.0,
-            },
+            default_gains=_CHAPTER4_GAINS,
             target="smcjax.control.pi_2smc:PI2SMC",
         ),
         ControllerInfo(
             "pi_2smc_pd",
             ("Kp", "Ki", "k1", "k2", "eps1", "eps2", "c"),
             ("Kp",),
-            default_gains={
-                "Kp": 2.0,
-                "Ki": 125.0,
-                "k1": 125.0,
-                "k2": 95.0,
-                "eps1": 5.0,
-                "eps2": 5.0,
-                "c": 25.0,
-            },
+            default_gains={**_CHAPTER4_GAINS, "c": 25.0},
             settings=("blend",),
             target="smcjax.control.pi_2smc_pd:PI2SMCWithPD",
         ),
