@@ -7,8 +7,9 @@ loop is outer and the particle loop innermost over ``(P,)`` arrays, branch-free 
 can vectorise it; everything that depends only on time (reference, its derivatives, the
 disturbance at each RK4 stage, the tank's leak switch) is tabulated once per scenario.
 
-Closed loop of a ``sampled`` scenario (every example but Van der Pol, whose continuous loop
-is ``_baselines.numba_swarm_cost``), with ``sample_time = dt`` as in every example:
+Closed loop of a ``sampled`` scenario (the thesis's examples but Van der Pol, whose
+continuous PID-SMC loop is ``_baselines.numba_swarm_cost``), with ``sample_time = dt`` as in
+every sampled example:
 
 - at t_n the controller reads the state, computes ``u_raw`` and ``u = clip(u_raw, lo, hi)``
   and the integral rate ``e``, frozen to 0 while ``sign(G) e (u_raw - u) > 0``
@@ -29,6 +30,22 @@ Laws (docs/derivations.md; sat(v) = clip(v, -1, 1), |s|^0.5 a square root):
 
 Plants invert y^(r)* = F + G u (the pendulum's G regularised to +-g_min below g_min); the
 tank is integrated in its volume V and its level is h = cbrt(3 H^2 V / (pi R^2)).
+
+Closed loop of a ``continuous`` scenario on a plant in normal form x1' = x2, x2' = F + G u + d
+(Van der Pol (2.47), the DC motor of ``examples/dc_motor.py``): the control, its clip and the
+integral state's rate are evaluated at every RK4 stage from the stage's state and time, the
+integral state (I = int e, or the super-twisting law's v) is the third RK4 component, frozen
+by the same conditional integration, sign(du/dI) rate (u_raw - u) > 0, with du/dv = -1/G for
+the super-twisting law. Cost: the trapezoidal ISE of e over the grid. Laws (docs/derivations.md,
+"Beyond the thesis"; sw the scenario's switching function, sign, sat(s/phi) or tanh(s/phi)):
+
+- ``smc`` (2.7, 2.23): s = e' + lam e, y''* = r'' + lam e' + eps sw(s) + k s;
+- ``super_twisting``: s = e' + lam e, y''* = r'' + lam e' + k1 |s|^(1/2) sw(s) - v,
+  v' = -k2 sw(s);
+- ``terminal``: q = e'^2 + eps^2, s = e + e' q^((gamma-1)/2) / beta,
+  y''* = r'' + beta e' q^((3-gamma)/2) / (gamma e'^2 + eps^2) + k sw(s). Both powers come
+  from one libm ``pow``, q^((3-gamma)/2) = q / q^((gamma-1)/2) (the same value to a few ulps),
+  where smcjax evaluates two.
 """
 
 from __future__ import annotations
@@ -47,6 +64,9 @@ _JIT = {"fastmath": False, "error_model": "numpy", "cache": False}
 _INLINE = {"inline": "always", "fastmath": False, "error_model": "numpy"}
 
 PENDULUM_DEFAULTS = {"M": 1.0, "m": 0.1, "I": 0.006, "l": 0.3, "g": 9.8, "b": 0.0, "g_min": 0.05}
+VAN_DER_POL_DEFAULTS = {"a": 2.0, "mu": 3.0, "b": 1.0}
+# examples/dc_motor.py's MotorParams (the user plant's defaults; the scenario overrides none).
+DC_MOTOR_DEFAULTS = {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "mgl": 0.05}
 TANK_DEFAULTS = {
     "R": 17.5,
     "H": 70.0,
@@ -81,6 +101,8 @@ def _disturbance(spec: dict, t: np.ndarray) -> np.ndarray:
     kind = spec.get("kind", "none")
     if kind == "none":
         return np.zeros_like(t)
+    if kind == "constant":
+        return np.zeros_like(t) + float(spec.get("value", 0.0))
     if kind == "sine":
         return float(spec.get("amplitude", 1.0)) * np.sin(float(spec.get("omega", 1.0)) * t)
     if kind == "pulse":
@@ -138,6 +160,91 @@ def _pi_2smc_pd_law(blend: float):
         return (1.0 - blend) * target_pi + blend * target_pd
 
     return law
+
+
+# Laws of the continuous kernels: ``(y''*, integral rate, sign of du/dI over sign(G))`` from
+# (e, e', the integral state) and r''; ``sw`` the scenario's switching function.
+
+
+def _switch(kind: str):
+    if kind == "sign":
+
+        @njit(**_INLINE)
+        def sw(s, phi):
+            return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else s)
+
+    elif kind == "sat":
+
+        @njit(**_INLINE)
+        def sw(s, phi):
+            return _sat(s / phi)
+
+    elif kind == "tanh":
+
+        @njit(**_INLINE)
+        def sw(s, phi):
+            return math.tanh(s / phi)
+
+    else:
+        raise ValueError(f"switching {kind!r} is not modelled")
+    return sw
+
+
+def _smc_law(sw):
+    @njit(**_INLINE)
+    def law(g, p, e, de, integ, rdd, phi):
+        lam, kk, eps = g[0, p], g[1, p], g[2, p]
+        s = de + lam * e
+        reach = -eps * sw(s, phi) - kk * s
+        return rdd + lam * de - reach, e, 1.0
+
+    return law
+
+
+def _super_twisting_law(sw):
+    @njit(**_INLINE)
+    def law(g, p, e, de, v, rdd, phi):
+        lam, k1, k2 = g[0, p], g[1, p], g[2, p]
+        s = de + lam * e
+        a = abs(s)
+        switch = sw(s, phi)
+        reach = -k1 * (math.sqrt(a) if a > 0.0 else 0.0) * switch + v
+        # v' = -k2 sw(s); a larger v lowers y''*, so du/dv has the sign of -G.
+        return rdd + lam * de - reach, -k2 * switch, -1.0
+
+    return law
+
+
+def _terminal_law(sw):
+    @njit(**_INLINE)
+    def law(g, p, e, de, integ, rdd, phi):
+        beta, gamma, kk, eps = g[0, p], g[1, p], g[2, p], g[3, p]
+        q = de * de + eps * eps
+        power = q ** (0.5 * (gamma - 1.0)) if q > 0.0 else 0.0
+        s = e + de * power / beta
+        den = gamma * de * de + eps * eps
+        equivalent = de * (q / power) / den if den > 0.0 else 0.0
+        return rdd + beta * equivalent + kk * sw(s, phi), e, 1.0
+
+    return law
+
+
+_CONTINUOUS_LAWS = {
+    "smc": _smc_law,
+    "super_twisting": _super_twisting_law,
+    "terminal": _terminal_law,
+}
+
+
+@njit(**_INLINE)
+def _van_der_pol_terms(x1, x2, pm):
+    return -pm[0] * x1 + pm[1] * (1.0 - x1 * x1) * x2, pm[2]
+
+
+@njit(**_INLINE)
+def _dc_motor_terms(x1, x2, pm):
+    # pm = (b/J + K^2/(J R), mgl/J, K/(J R)), formed once as examples/dc_motor.py forms them.
+    return -pm[0] * x2 - pm[1] * math.sin(x1), pm[2]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -343,6 +450,118 @@ def _tank_kernel(law):
     return kernel
 
 
+def _continuous_kernel(law, terms):
+    """A normal-form plant x1' = x2, x2' = F + G u + d, ``terms(x1, x2, pm) -> (F, G)``, under
+    a law evaluated at every RK4 stage; ``pm[-1]`` is the plant's g_min (0: G never vanishes).
+    """
+
+    @njit(**_INLINE)
+    def field(g, p, x1, x2, integ, r, rd, rdd, d, pm, phi, u_lim):
+        e = r - x1
+        de = rd - x2
+        target, rate, flip = law(g, p, e, de, integ, rdd, phi)
+        f, gain = terms(x1, x2, pm)
+        g_min = pm[pm.shape[0] - 1]
+        reg = (g_min if gain >= 0.0 else -g_min) if abs(gain) < g_min else gain
+        u_raw = (target - f) / reg
+        u = -u_lim if u_raw < -u_lim else (u_lim if u_raw > u_lim else u_raw)
+        direction = flip if gain >= 0.0 else -flip
+        rate = 0.0 if direction * rate * (u_raw - u) > 0.0 else rate
+        return x2, f + gain * u + d, rate, e
+
+    @njit(**_JIT)
+    def kernel(g, x0, sig, stage_sig, dist, pm, dt, phi, u_lim, blowup):
+        n = g.shape[1]
+        x1 = np.full(n, x0[0])
+        x2 = np.full(n, x0[1])
+        integ = np.zeros(n)
+        ise = np.zeros(n)
+        alive = np.ones(n, dtype=np.bool_)
+        half = 0.5 * dt
+        dt6 = dt / 6.0
+        n_steps = dist.shape[0]
+        for step in range(n_steps):
+            ra, rda, rdda = sig[step, 0], sig[step, 1], sig[step, 2]
+            rb, rdb, rddb = stage_sig[step, 0], stage_sig[step, 1], stage_sig[step, 2]
+            rc, rdc, rddc = sig[step + 1, 0], sig[step + 1, 1], sig[step + 1, 2]
+            da, db, dc = dist[step, 0], dist[step, 1], dist[step, 2]
+            weight = 0.5 * dt if step == 0 else dt
+            for p in range(n):
+                y1, y2, yi = x1[p], x2[p], integ[p]
+                k1a, k1b, k1c, e = field(g, p, y1, y2, yi, ra, rda, rdda, da, pm, phi, u_lim)
+                k2a, k2b, k2c, _ = field(
+                    g, p, y1 + half * k1a, y2 + half * k1b, yi + half * k1c,
+                    rb, rdb, rddb, db, pm, phi, u_lim,
+                )  # fmt: skip
+                k3a, k3b, k3c, _ = field(
+                    g, p, y1 + half * k2a, y2 + half * k2b, yi + half * k2c,
+                    rb, rdb, rddb, db, pm, phi, u_lim,
+                )  # fmt: skip
+                k4a, k4b, k4c, _ = field(
+                    g, p, y1 + dt * k3a, y2 + dt * k3b, yi + dt * k3c,
+                    rc, rdc, rddc, dc, pm, phi, u_lim,
+                )  # fmt: skip
+                n1 = y1 + dt6 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
+                n2 = y2 + dt6 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
+                ni = yi + dt6 * (k1c + 2.0 * k2c + 2.0 * k3c + k4c)
+                ok_before = alive[p]
+                ise[p] += weight * e * e if ok_before else 0.0
+                ok = ok_before & (abs(n1) <= blowup) & (abs(n2) <= blowup) & (abs(ni) <= blowup)
+                alive[p] = ok
+                x1[p] = n1 if ok else y1
+                x2[p] = n2 if ok else y2
+                integ[p] = ni if ok else yi
+        costs = np.empty(n)
+        r = sig[n_steps, 0]
+        for p in range(n):
+            e = r - x1[p]
+            total = ise[p] + 0.5 * dt * e * e
+            costs[p] = total if (alive[p] and math.isfinite(total)) else np.inf
+        return costs
+
+    return kernel
+
+
+def _continuous_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
+    """The cost function of a continuous scenario on a normal-form plant."""
+    sim, ctl = doc["simulation"], doc["controller"]
+    plant = doc["plant"]["name"]
+    params = dict(doc["plant"].get("params", {}))
+    if plant == "van_der_pol":
+        p = {**VAN_DER_POL_DEFAULTS, **params}
+        pm = np.array([p["a"], p["mu"], p["b"], 0.0])
+        terms = _van_der_pol_terms
+    elif plant == "dc_motor:plant":
+        p = {**DC_MOTOR_DEFAULTS, **params}
+        damping = p["b"] / p["J"] + p["K"] ** 2 / (p["J"] * p["R"])
+        pm = np.array([damping, p["mgl"] / p["J"], p["K"] / (p["J"] * p["R"]), 0.0])
+        terms = _dc_motor_terms
+    else:
+        raise ValueError(f"no continuous kernel for plant {plant!r}")
+    if ctl["name"] not in _CONTINUOUS_LAWS:
+        raise ValueError(f"no continuous kernel for controller {ctl['name']!r}")
+    switching = ctl.get("switching", "sat")
+    kernel = _kernel(
+        ("continuous", plant, ctl["name"], switching),
+        lambda: _continuous_kernel(_CONTINUOUS_LAWS[ctl["name"]](_switch(switching)), terms),
+    )
+    grid = np.arange(n_steps + 1) * dt
+    stages = _stage_times(n_steps, dt)
+    sig = np.ascontiguousarray(_reference(doc.get("reference", {}), grid))
+    stage_sig = np.ascontiguousarray(_reference(doc.get("reference", {}), stages[:, 1]))
+    dist = np.ascontiguousarray(_disturbance(doc.get("disturbance", {}), stages))
+    x0 = np.asarray(sim["x0"], dtype=float)
+    phi = float(ctl.get("boundary", 0.05))
+    u_lim = float(ctl.get("u_limit", math.inf))
+
+    def cost(vectors):
+        # Gains as (D, P) rows: each gain's particles contiguous, for vector loads.
+        gains = np.ascontiguousarray(gains_matrix(vectors).T)
+        return kernel(gains, x0, sig, stage_sig, dist, pm, dt, phi, u_lim, BLOWUP)
+
+    return cost
+
+
 # ---------------------------------------------------------------------------------------------
 # Scenario files to kernels.
 # ---------------------------------------------------------------------------------------------
@@ -373,36 +592,20 @@ def gain_names(doc: dict) -> tuple:
 
 
 def scenario_kernel(doc: dict, robust_vary: dict | None = None):
-    """``f(gains (P, D)) -> (P,)`` costs of a sampled example scenario (``doc`` its TOML).
+    """``f(gains (P, D)) -> (P,)`` costs of an example scenario (``doc`` its TOML).
 
     ``robust_vary`` (the tank only): ``{parameter: fraction}``, the corners of the box the true
     plant's R, H, discharge and F_in_max take (the controller keeps the nominal values); the
     cost is then the worst over the corners, as ``[robust] aggregate = "worst"``.
     """
     sim, ctl = doc["simulation"], doc["controller"]
-    if sim.get("mode") != "sampled" or sim.get("solver", "rk4") != "rk4":
-        raise ValueError("only sampled RK4 scenarios have a kernel here")
+    if sim.get("solver", "rk4") != "rk4":
+        raise ValueError("only RK4 scenarios have a kernel here")
     dt, t1 = float(sim["dt"]), float(sim["t1"])
-    if float(sim["sample_time"]) != dt:
-        raise ValueError("the kernels hold u for one step (sample_time = dt)")
-    if ctl.get("switching", "sat") != "sat" or float(ctl.get("alpha", 0.5)) != 0.5:
-        raise ValueError("the kernels model sat switching with alpha = 0.5")
     n_steps = int(round(t1 / dt))
     names = gain_names(doc)
     fixed = dict(ctl.get("gains", {}))
     order = _law_gain_order(ctl["name"])
-    phi = float(ctl.get("boundary", 0.05))
-    w_tv = float(doc["tuning"].get("weights", {}).get("chattering", 0.0))
-    extra = set(doc["tuning"].get("weights", {})) - {"chattering"}
-    if doc["tuning"].get("objective", "ise") != "ise" or extra:
-        raise ValueError("the kernels compute ISE + chattering weight only")
-    grid = np.arange(n_steps + 1) * dt
-    sig = np.ascontiguousarray(_reference(doc.get("reference", {}), grid))
-    stages = _stage_times(n_steps, dt)
-    plant = doc["plant"]["name"]
-    params = dict(doc["plant"].get("params", {}))
-    law = _law(ctl)
-    x0 = np.asarray(sim["x0"], dtype=float)
 
     def gains_matrix(vectors):
         vectors = np.atleast_2d(np.asarray(vectors, dtype=float))
@@ -410,6 +613,27 @@ def scenario_kernel(doc: dict, robust_vary: dict | None = None):
         for j, name in enumerate(order):
             full[:, j] = vectors[:, names.index(name)] if name in names else fixed[name]
         return np.ascontiguousarray(full)
+
+    extra = set(doc["tuning"].get("weights", {})) - {"chattering"}
+    if doc["tuning"].get("objective", "ise") != "ise" or extra:
+        raise ValueError("the kernels compute ISE + chattering weight only")
+    if sim.get("mode", "continuous") == "continuous":
+        if robust_vary or doc["tuning"].get("weights"):
+            raise ValueError("the continuous kernels compute the nominal ISE only")
+        return _continuous_cost(doc, gains_matrix, n_steps, dt)
+    if float(sim["sample_time"]) != dt:
+        raise ValueError("the kernels hold u for one step (sample_time = dt)")
+    if ctl.get("switching", "sat") != "sat" or float(ctl.get("alpha", 0.5)) != 0.5:
+        raise ValueError("the kernels model sat switching with alpha = 0.5")
+    phi = float(ctl.get("boundary", 0.05))
+    w_tv = float(doc["tuning"].get("weights", {}).get("chattering", 0.0))
+    grid = np.arange(n_steps + 1) * dt
+    sig = np.ascontiguousarray(_reference(doc.get("reference", {}), grid))
+    stages = _stage_times(n_steps, dt)
+    plant = doc["plant"]["name"]
+    params = dict(doc["plant"].get("params", {}))
+    law = _law(ctl)
+    x0 = np.asarray(sim["x0"], dtype=float)
 
     if plant in ("inverted_pendulum", "cart_pole"):
         if robust_vary:
@@ -480,4 +704,7 @@ def _law_gain_order(controller: str) -> tuple:
         "pid_smc": ("Kp", "Ki", "Kd", "k", "ksc"),
         "pi_smc": ("Kp", "Ki", "k", "ksc"),
         "pi_2smc_pd": ("Kp", "Ki", "k1", "k2", "eps1", "eps2", "c"),
+        "smc": ("lam", "k", "eps"),
+        "super_twisting": ("lam", "k1", "k2"),
+        "terminal": ("beta", "gamma", "k", "eps"),
     }[controller]

@@ -4,7 +4,7 @@ For each ``examples/*.toml`` (and the conical tank under a robust grid of four t
 R and discharge +-10 % at the corners, worst case), ``smcjax.swarm_cost`` with 50 particles
 (log-uniform in the scenario's tuning box, the scenario's own gains first) is timed against
 the kernel of ``_scenario_kernels`` (``_baselines.numba_swarm_cost`` for the continuous Van der
-Pol loop), round-robin in one process pinned to one CPU, best and median of several warm
+Pol PID-SMC loop), round-robin in one process pinned to one CPU, best and median of several warm
 calls. The costs must agree: on every vector whose kernel cost moves by less than 1e-10
 relative under a one-ulp change of any gain or initial state (the others are chaotic discrete
 loops, where only bitwise-equal arithmetic agrees), to :data:`AGREEMENT_RTOL`; infinite
@@ -99,7 +99,8 @@ def _numba_cost(doc: dict, path: Path, vary, x0_component: int | None = None):
     if x0_component is not None:
         x0 = doc["simulation"]["x0"]
         x0[x0_component] = float(np.nextafter(x0[x0_component], np.inf))
-    if doc["simulation"].get("mode") == "continuous":
+    continuous = doc["simulation"].get("mode", "continuous") == "continuous"
+    if continuous and doc["controller"]["name"] == "pid_smc":
         setup = bl.VdpSetup.from_toml(path)
         setup = setup.replace(x0=tuple(float(v) for v in doc["simulation"]["x0"]))
         return lambda g: bl.numba_swarm_cost(g, setup)
@@ -287,7 +288,7 @@ def bench_case(sj, label: str, path: Path, vary, repeats: int) -> dict:
     return {
         "label": label,
         "example": path.name,
-        "mode": doc["simulation"]["mode"],
+        "mode": doc["simulation"].get("mode", "continuous"),
         "plant": doc["plant"]["name"],
         "controller": doc["controller"]["name"],
         "steps": n_steps,
