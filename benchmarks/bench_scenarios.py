@@ -325,6 +325,28 @@ NOTES = """Reading the table:
   sin and cos did not stop the copies (measured: one more of each).
 - Van der Pol's trigonometry is time-only (reference, disturbance), so its loop is mostly
   arithmetic, and both reach about the same speed.
+- The continuous loops beyond the thesis evaluate the law at every RK4 stage (four per step).
+  Super-twisting's only transcendental is the square root of |s|, vectorised in both; the
+  kernel keeps each gain's particles contiguous ((D, P) rows), without which its vector loop
+  gathers the gains and runs at about a third of the speed (measured while writing it).
+  The terminal law needs q^((gamma-1)/2) and q^((3-gamma)/2), q = e'^2 + eps^2, with gamma a
+  tuned (traced) gain: smcjax evaluates both, 8 `power` per step (the profile), where the
+  kernel takes the second from the first, q / q^((gamma-1)/2): 4 libm `pow` per step.
+- The DC motor (a user plant, tanh switching) is the slowest continuous loop relative to its
+  kernel. Both evaluate 4 `sine` (the gravity torque sin(theta), one per stage) and 4 `tanh`
+  per step (the loop body's counts; XLA's cost analysis says 16 transcendentals per
+  particle-step because its 2000 steps run as checkpointed segments plus a remainder, two
+  copies of the step). The work is in how they are emitted: XLA fuses the four RK4 stages of
+  a step into one loop fusion whose root is the concatenation of the new state's three
+  components (x1, x2, I), which XLA:CPU emits element by element of its (3, P) output, scalar
+  and, it appears, with the shared stage chain evaluated for each component it feeds. A
+  `perf` profile of the warm JAX run puts 25 % of it in libm's `sin` (about 42 ns of the
+  167 ns per particle-step, some 10 ns per sin of the body where the kernel's libm calls take
+  about 4 ns) and the rest in XLA's code, which includes its f64 `tanh` polynomial (about
+  0.5 ns an element vectorised in a plain loop; libm's, which the kernel calls, about 8 ns):
+  with `switching = "sat"` the same JAX rollout took 74 instead of 167 ns per particle-step
+  (both measured separately on this machine). The remedy would be in smcjax's rollout (the
+  step's state components kept out of one concatenating fusion), untried here.
 """
 
 
