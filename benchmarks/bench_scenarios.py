@@ -4,7 +4,7 @@ For each ``examples/*.toml`` (and the conical tank under a robust grid of four t
 R and discharge +-10 % at the corners, worst case), ``smcjax.swarm_cost`` with 50 particles
 (log-uniform in the scenario's tuning box, the scenario's own gains first) is timed against
 the kernel of ``_scenario_kernels`` (``_baselines.numba_swarm_cost`` for the continuous Van der
-Pol loop), round-robin in one process pinned to one CPU, best and median of several warm
+Pol PID-SMC loop), round-robin in one process pinned to one CPU, best and median of several warm
 calls. The costs must agree: on every vector whose kernel cost moves by less than 1e-10
 relative under a one-ulp change of any gain or initial state (the others are chaotic discrete
 loops, where only bitwise-equal arithmetic agrees), to :data:`AGREEMENT_RTOL`; infinite
@@ -99,7 +99,8 @@ def _numba_cost(doc: dict, path: Path, vary, x0_component: int | None = None):
     if x0_component is not None:
         x0 = doc["simulation"]["x0"]
         x0[x0_component] = float(np.nextafter(x0[x0_component], np.inf))
-    if doc["simulation"].get("mode") == "continuous":
+    continuous = doc["simulation"].get("mode", "continuous") == "continuous"
+    if continuous and doc["controller"]["name"] == "pid_smc":
         setup = bl.VdpSetup.from_toml(path)
         setup = setup.replace(x0=tuple(float(v) for v in doc["simulation"]["x0"]))
         return lambda g: bl.numba_swarm_cost(g, setup)
@@ -287,7 +288,7 @@ def bench_case(sj, label: str, path: Path, vary, repeats: int) -> dict:
     return {
         "label": label,
         "example": path.name,
-        "mode": doc["simulation"]["mode"],
+        "mode": doc["simulation"].get("mode", "continuous"),
         "plant": doc["plant"]["name"],
         "controller": doc["controller"]["name"],
         "steps": n_steps,
@@ -324,6 +325,28 @@ NOTES = """Reading the table:
   sin and cos did not stop the copies (measured: one more of each).
 - Van der Pol's trigonometry is time-only (reference, disturbance), so its loop is mostly
   arithmetic, and both reach about the same speed.
+- The continuous loops beyond the thesis evaluate the law at every RK4 stage (four per step).
+  Super-twisting's only transcendental is the square root of |s|, vectorised in both; the
+  kernel keeps each gain's particles contiguous ((D, P) rows), without which its vector loop
+  gathers the gains and runs at about a third of the speed (measured while writing it).
+  The terminal law needs q^((gamma-1)/2) and q^((3-gamma)/2), q = e'^2 + eps^2, with gamma a
+  tuned (traced) gain: smcjax evaluates both, 8 `power` per step (the profile), where the
+  kernel takes the second from the first, q / q^((gamma-1)/2): 4 libm `pow` per step.
+- The DC motor (a user plant, tanh switching) is the slowest continuous loop relative to its
+  kernel. Both evaluate 4 `sine` (the gravity torque sin(theta), one per stage) and 4 `tanh`
+  per step (the loop body's counts; XLA's cost analysis says 16 transcendentals per
+  particle-step because its 2000 steps run as checkpointed segments plus a remainder, two
+  copies of the step). The work is in how they are emitted: XLA fuses the four RK4 stages of
+  a step into one loop fusion whose root is the concatenation of the new state's three
+  components (x1, x2, I), which XLA:CPU emits element by element of its (3, P) output, scalar
+  and, it appears, with the shared stage chain evaluated for each component it feeds. A
+  `perf` profile of the warm JAX run puts 25 % of it in libm's `sin` (about 42 ns of the
+  167 ns per particle-step, some 10 ns per sin of the body where the kernel's libm calls take
+  about 4 ns) and the rest in XLA's code, which includes its f64 `tanh` polynomial (about
+  0.5 ns an element vectorised in a plain loop; libm's, which the kernel calls, about 8 ns):
+  with `switching = "sat"` the same JAX rollout took 74 instead of 167 ns per particle-step
+  (both measured separately on this machine). The remedy would be in smcjax's rollout (the
+  step's state components kept out of one concatenating fusion), untried here.
 """
 
 
