@@ -468,3 +468,11 @@ def test_subcommand_usage_errors(args, fragment, capsys):
     one argparse line naming the subcommand (``smcjax simulate: error: ...``)."""
     rc, _, err = run_main(args, capsys)
     assert_usage_error(rc, err, fragment, prefix="smcjax simulate: error:")
+
+
+def test_demo_takes_the_subswarm_count_that_divides_its_particles():
+    from smcjax._cli.main import build_parser
+
+    args = build_parser().parse_args(["demo", "--particles", "4", "--subswarms", "2"])
+    assert (args.particles, args.subswarms) == (4, 2)
+    assert build_parser().parse_args(["demo"]).subswarms == 5

@@ -35,6 +35,12 @@ def register(sub) -> None:
     p.add_argument("--out", default="out", help="output folder (default out/)")
     p.add_argument("--scenario", help="another scenario instead of the built-in default")
     p.add_argument("--particles", type=bounded_int(1, MAX_PARTICLES), default=50)
+    p.add_argument(
+        "--subswarms",
+        type=bounded_int(1, MAX_PARTICLES),
+        default=5,
+        help="subpopulations (default 5; they must divide --particles)",
+    )
     p.add_argument("--iterations", type=bounded_int(1, MAX_ITERATIONS), default=90)
     p.add_argument("--seed", type=bounded_int(0, MAX_SEED), default=0)
     p.set_defaults(func=run)
@@ -62,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
     result = tune(
         scenario,
         particles=args.particles,
+        subswarms=args.subswarms,
         iterations=args.iterations,
         seed=args.seed,
         checkpoint=out / "tune.ckpt.npz",
