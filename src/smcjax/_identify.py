@@ -36,7 +36,6 @@ import csv
 import dataclasses
 import math
 import time
-import tomllib
 from pathlib import Path
 
 import equinox as eqx
@@ -48,6 +47,7 @@ import optimistix as optx
 from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._atomic import write_text
 from ._errors import ConfigError
+from ._schema import parse_toml, read_text
 from ._solvers import rk4_step
 
 SINGULAR_TOLERANCE = 1e-10
@@ -449,7 +449,7 @@ def _drop_none(value):
 
 def _source_document(scenario) -> dict:
     if scenario.source and Path(scenario.source).is_file():
-        return tomllib.loads(Path(scenario.source).read_text())
+        return parse_toml(read_text(scenario.source, "scenario"), scenario.source)
     return _drop_none(scenario.to_dict())
 
 

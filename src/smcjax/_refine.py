@@ -410,9 +410,7 @@ def refine(
     statics = dict(steps=steps, optimizer=optimizer, gradient=gradient)
 
     with compile_events() as events:
-        begin = time.perf_counter()
         compiled = _run.lower(*arguments, **statics).compile()
-        compile_s = time.perf_counter() - begin
         check_compiled(
             compiled,
             f"refinement with the {gradient}-mode gradient",
@@ -454,11 +452,6 @@ def refine(
         clip_norm=clip_norm,
         gradient=gradient,
         surrogate=surrogate,
-        timing={
-            "compile_s": compile_s,
-            "compilations": events.compilations,
-            "cache_hits": events.cache_hits,
-            "run_s": run_s,
-        },
+        timing={**events.summary(), "run_s": run_s},
         document=document,
     )
