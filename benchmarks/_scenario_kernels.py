@@ -29,7 +29,8 @@ Laws (docs/derivations.md; sat(v) = clip(v, -1, 1), |s|^0.5 a square root):
 - ``pi_2smc_pd`` (4.6, 4.10, 4.12): the blend of the PI-2SMC and PD-SMC demands on y''.
 
 Plants invert y^(r)* = F + G u (the pendulum's G regularised to +-g_min below g_min); the
-tank is integrated in its volume V and its level is h = cbrt(3 H^2 V / (pi R^2)).
+tank is integrated in its volume V and its level is h = cbrt(3 H^2 V / (pi R^2)), the cube
+root written out inline (:func:`_cbrt_positive`, the arithmetic of libm's and smcjax's).
 
 Closed loop of a ``continuous`` scenario on a plant in normal form x1' = x2, x2' = F + G u + d
 (Van der Pol (2.47), the DC motor of ``examples/dc_motor.py``): the control, its clip and the
@@ -55,7 +56,8 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 BLOWUP = 1e6
@@ -256,14 +258,15 @@ def _pendulum_kernel(law, cart: bool):
     """The reduced pendulum (theta, omega) or, with ``cart``, the cart-pole (x, v, theta,
     omega), both under a cart force with |u| <= u_limit (Table 2.1 parameters, b = 0)."""
 
+    # x * x rather than x ** 2 throughout the kernels: Numba's integer power is a loop.
     @njit(**_INLINE)
     def accel(v, th, om, force, pm):
         big_m, m, inertia_c, ell, grav, b = pm[0], pm[1], pm[2], pm[3], pm[4], pm[5]
         sn, cs = math.sin(th), math.cos(th)
         ml = m * ell
-        inertia = inertia_c + m * ell**2
-        det = (big_m + m) * inertia - ml**2 * cs**2
-        rhs = force - b * v + ml * om**2 * sn
+        inertia = inertia_c + m * (ell * ell)
+        det = (big_m + m) * inertia - (ml * ml) * (cs * cs)
+        rhs = force - b * v + ml * (om * om) * sn
         x_acc = (inertia * rhs - ml * cs * ml * grav * sn) / det
         th_acc = ((big_m + m) * ml * grav * sn - ml * cs * rhs) / det
         return x_acc, th_acc
@@ -273,9 +276,9 @@ def _pendulum_kernel(law, cart: bool):
         big_m, m, inertia_c, ell, grav, b = pm[0], pm[1], pm[2], pm[3], pm[4], pm[5]
         sn, cs = math.sin(th), math.cos(th)
         ml = m * ell
-        inertia = inertia_c + m * ell**2
-        det = (big_m + m) * inertia - ml**2 * cs**2
-        f = ((big_m + m) * ml * grav * sn - ml * cs * (-b * v + ml * om**2 * sn)) / det
+        inertia = inertia_c + m * (ell * ell)
+        det = (big_m + m) * inertia - (ml * ml) * (cs * cs)
+        f = ((big_m + m) * ml * grav * sn - ml * cs * (-b * v + ml * (om * om) * sn)) / det
         return f, -ml * cs / det
 
     @njit(**_INLINE)
@@ -372,16 +375,69 @@ def _pendulum_kernel(law, cart: bool):
     return kernel
 
 
+def _bitcast(source, target):
+    """A Numba function reinterpreting a ``source`` scalar's bits as ``target`` (LLVM's
+    ``bitcast``: vectorisable, no memory)."""
+
+    @intrinsic
+    def cast(typingctx, x):
+        if x != source:
+            return None
+
+        def codegen(context, builder, signature, args):
+            return builder.bitcast(args[0], context.get_value_type(target))
+
+        return target(source), codegen
+
+    return cast
+
+
+_float_bits = _bitcast(types.float64, types.uint64)
+_bits_float = _bitcast(types.uint64, types.float64)
+
+
+# FreeBSD s_cbrt.c's constants (the algorithm written out below; smcjax._cube_root's too).
+_CBRT_B1 = np.uint64(715094163)
+_CBRT_P = (
+    1.87595182427177009643,
+    -1.88497979543377169875,
+    1.621429720105354466140,
+    -0.758397934778766047437,
+    0.145996192886612446982,
+)
+_U32, _U33 = np.uint64(32), np.uint64(33)
+_HIGH_MASK, _THIRD = np.uint64(0x7FFFFFFF), np.uint64(0xAAAAAAAB)
+_ROUND_23, _KEEP_23 = np.uint64(0x80000000), np.uint64(0xFFFFFFFFC0000000)
+
+
+@njit(**_INLINE)
+def _cbrt_positive(a):
+    """cbrt(a), a > 0 finite and normal: s_cbrt.c inline and branch-free (libm's ``cbrt`` is
+    a call per element, which keeps the particle loop from vectorising); error < 0.667 ulp.
+    smcjax's ``smcjax._cube_root.cbrt`` is the same arithmetic."""
+    p0, p1, p2, p3, p4 = _CBRT_P
+    high = (_float_bits(a) >> _U32) & _HIGH_MASK
+    t = _bits_float((((high * _THIRD) >> _U33) + _CBRT_B1) << _U32)
+    r = (t * t) * (t / a)
+    t = t * ((p0 + r * (p1 + r * p2)) + ((r * r) * r) * (p3 + r * p4))
+    t = _bits_float((_float_bits(t) + _ROUND_23) & _KEEP_23)
+    r = a / (t * t)
+    r = (r - t) / ((t + t) + r)
+    return t + t * r
+
+
 def _tank_kernel(law):
     """The conical tank in its volume, PI-SMC, inflow in [0, F_in_max], leak from leak_start.
 
     The true geometry and discharge are per rollout (the robust grid); the controller's model
     is ``model`` (R, H, discharge), the sensor its level read back as the model's volume.
+    Gains and true parameters are (D, P) rows, so the particle loop reads them contiguously;
+    the level's cube root is :func:`_cbrt_positive`, inline, so the loop vectorises.
     """
 
     @njit(**_INLINE)
     def level(V, R, H):
-        return np.cbrt(3.0 * H**2 * V / (math.pi * R**2)) if V > 0.0 else 0.0
+        return _cbrt_positive(3.0 * (H * H) * V / (math.pi * (R * R))) if V > 0.0 else 0.0
 
     @njit(**_INLINE)
     def rate(V, u, R, H, outflow):
@@ -390,19 +446,21 @@ def _tank_kernel(law):
 
     @njit(**_INLINE)
     def control(g, p, V, integ, R, H, Rm, Hm, dism, f_max, r, rd, phi):
-        seen = V * ((Rm / R) ** 2 * (H / Hm) ** 2)
+        seen = V * (((Rm / R) * (Rm / R)) * ((H / Hm) * (H / Hm)))
         h = level(seen, Rm, Hm)
         e = r - h
         target = law(g, p, e, 0.0, integ, rd, 0.0, phi)
         sq = math.sqrt(h) if h > 0.0 else 0.0
-        u_raw = math.pi * Rm**2 * h**2 / Hm**2 * target + dism * sq
+        u_raw = math.pi * (Rm * Rm) * (h * h) / (Hm * Hm) * target + dism * sq
         u = 0.0 if u_raw < 0.0 else (f_max if u_raw > f_max else u_raw)
         return u, e, (0.0 if e * (u_raw - u) > 0.0 else e)
 
     @njit(**_JIT)
     def kernel(g, true_p, model, h0, sig, leak_open, leak, dt, phi, w_tv, blowup):
         n = g.shape[0]
-        R, H, dis, fmax = true_p[:, 0], true_p[:, 1], true_p[:, 2], true_p[:, 3]
+        gr = np.ascontiguousarray(g.T)
+        pr = np.ascontiguousarray(true_p.T)
+        R, H, dis, fmax = pr[0], pr[1], pr[2], pr[3]
         Rm, Hm, dism = model[0], model[1], model[2]
         vol = np.empty(n)
         for p in range(n):
@@ -411,7 +469,7 @@ def _tank_kernel(law):
         ise = np.zeros(n)
         tv = np.zeros(n)
         u_prev = np.zeros(n)
-        alive = np.ones(n, dtype=np.bool_)
+        alive = np.ones(n)
         half = 0.5 * dt
         dt6 = dt / 6.0
         n_steps = leak_open.shape[0]
@@ -419,35 +477,43 @@ def _tank_kernel(law):
             r, rd = sig[step, 0], sig[step, 1]
             la, lb, lc = leak_open[step, 0], leak_open[step, 1], leak_open[step, 2]
             weight = 0.5 * dt if step == 0 else dt
+            tv_on = 0.0 if step == 0 else 1.0
             for p in range(n):
-                V, yi = vol[p], integ[p]
+                V, yi, live = vol[p], integ[p], alive[p]
                 Rp, Hp, dp, fp = R[p], H[p], dis[p], fmax[p]
-                u, e, irate = control(g, p, V, yi, Rp, Hp, Rm, Hm, dism, fp, r, rd, phi)
-                ok_before = alive[p]
-                ise[p] += weight * e * e if ok_before else 0.0
-                change = abs(u - u_prev[p]) if step > 0 else 0.0
-                tv[p] += change if ok_before else 0.0
+                u, e, irate = control(gr, p, V, yi, Rp, Hp, Rm, Hm, dism, fp, r, rd, phi)
+                ise[p] += live * (weight * e * e)
+                tv[p] += live * (tv_on * abs(u - u_prev[p]))
                 u_prev[p] = u
                 k1 = rate(V, u, Rp, Hp, dp + la * leak)
                 k2 = rate(V + half * k1, u, Rp, Hp, dp + lb * leak)
                 k3 = rate(V + half * k2, u, Rp, Hp, dp + lb * leak)
                 k4 = rate(V + dt * k3, u, Rp, Hp, dp + lc * leak)
                 new = V + dt6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-                ok = ok_before & (abs(new) <= blowup) & (abs(yi) <= blowup)
-                alive[p] = ok
+                ok = (live > 0.0) & (abs(new) <= blowup) & (abs(yi) <= blowup)
+                alive[p] = 1.0 if ok else 0.0
                 vol[p] = new if ok else V
                 integ[p] = yi + dt * irate if ok else yi
         costs = np.empty(n)
         r, rd = sig[n_steps, 0], sig[n_steps, 1]
         for p in range(n):
             u, e, _ = control(
-                g, p, vol[p], integ[p], R[p], H[p], Rm, Hm, dism, fmax[p], r, rd, phi
+                gr, p, vol[p], integ[p], R[p], H[p], Rm, Hm, dism, fmax[p], r, rd, phi
             )
             total = ise[p] + 0.5 * dt * e * e + w_tv * (tv[p] + abs(u - u_prev[p]))
-            costs[p] = total if (alive[p] and math.isfinite(total)) else np.inf
+            costs[p] = total if (alive[p] > 0.0 and math.isfinite(total)) else np.inf
         return costs
 
     return kernel
+
+
+@njit(**_INLINE)
+def _pi_smc_rows(g, p, e, de, integ, rd, rdd, phi):
+    """``_pi_smc`` on (D, P) gain rows."""
+    kp, ki, kk, ksc = g[0, p], g[1, p], g[2, p], g[3, p]
+    s = kp * e + ki * integ
+    law = -kk * s - ksc * math.sqrt(abs(s)) * _sat(s / phi)
+    return rd + (ki * e - law) / kp
 
 
 def _continuous_kernel(law, terms):
@@ -676,7 +742,9 @@ def scenario_kernel(doc: dict, robust_vary: dict | None = None):
         else:
             corners = nominal[None, :]
         leak_open = np.ascontiguousarray((stages >= p["leak_start"]).astype(float))
-        kernel = _kernel(("tank", ctl["name"]), lambda: _tank_kernel(law))
+        if ctl["name"] != "pi_smc":
+            raise ValueError("the tank kernel models the pi_smc law")
+        kernel = _kernel(("tank", ctl["name"]), lambda: _tank_kernel(_pi_smc_rows))
         model = nominal[:3].copy()
 
         def corner_costs(vectors):

@@ -6,8 +6,9 @@ R and discharge +-10 % at the corners, worst case), ``smcjax.swarm_cost`` with 5
 the kernel of ``_scenario_kernels`` (``_baselines.numba_swarm_cost`` for the continuous Van der
 Pol PID-SMC loop), round-robin in one process pinned to one CPU, best and median of several warm
 calls. The costs must agree: on every vector whose kernel cost moves by less than 1e-10
-relative under a one-ulp change of any gain or initial state (the others are chaotic discrete
-loops, where only bitwise-equal arithmetic agrees), to :data:`AGREEMENT_RTOL`; infinite
+relative when any gain or initial state moves by 1 or 8 ulps either way (the others are
+chaotic discrete loops, where only bitwise-equal arithmetic agrees), to
+:data:`AGREEMENT_RTOL`; infinite
 (diverged) costs must be infinite in both. The run fails otherwise.
 
 Profile of each compiled JAX program (XLA's cost analysis and its optimised HLO): flops and
@@ -87,18 +88,28 @@ def _gains(doc: dict, n: int, seed: int = 0):
     return vectors
 
 
-def _numba_cost(doc: dict, path: Path, vary, x0_component: int | None = None):
-    """The kernel's cost function; with ``x0_component``, that component of x0 one ulp up."""
+def _ulps_moved(x, k):
+    """x moved by k ulps (k > 0 up, k < 0 down)."""
+    import numpy as np
+
+    x = np.asarray(x, dtype=float)
+    for _ in range(abs(k)):
+        x = np.nextafter(x, np.inf if k > 0 else -np.inf)
+    return x
+
+
+def _numba_cost(doc: dict, path: Path, vary, x0_component: int | None = None, ulps: int = 1):
+    """The kernel's cost function; with ``x0_component``, that component of x0 moved by
+    ``ulps`` ulps."""
     import copy
 
     import _baselines as bl
     import _scenario_kernels as sk
-    import numpy as np
 
     doc = copy.deepcopy(doc)
     if x0_component is not None:
         x0 = doc["simulation"]["x0"]
-        x0[x0_component] = float(np.nextafter(x0[x0_component], np.inf))
+        x0[x0_component] = float(_ulps_moved(x0[x0_component], ulps))
     continuous = doc["simulation"].get("mode", "continuous") == "continuous"
     if continuous and doc["controller"]["name"] == "pid_smc":
         setup = bl.VdpSetup.from_toml(path)
@@ -122,9 +133,15 @@ def _jax_cost(sj, path: Path, vary):
     return jax.jit(jax.vmap(robust_cost(robust))), robust
 
 
+# The moves of each gain and x0 component that probe a cost's conditioning: a chaotic
+# discrete loop's cost can happen not to move under one ulp (the tank's saturated loops: a
+# vector unchanged by +1 ulp moved by 2.5e-4 under +5), so several moves are tried.
+CONDITIONING_ULPS = (1, -1, 8, -8)
+
+
 def _conditioning(doc, path, vary, gains):
-    """The kernel's costs, and their largest relative change under a one-ulp increase of
-    each gain and of each component of x0."""
+    """The kernel's costs, and their largest relative change when any gain or any
+    component of x0 moves by each of :data:`CONDITIONING_ULPS` ulps."""
     import _baselines as bl
     import numpy as np
 
@@ -135,14 +152,15 @@ def _conditioning(doc, path, vary, gains):
     numba_fn = _numba_cost(doc, path, vary)
     base = each(numba_fn)(gains)
     worst = np.zeros(len(gains))
-    for j in range(gains.shape[1]):
-        bumped = gains.copy()
-        bumped[:, j] = np.nextafter(bumped[:, j], np.inf)
-        change = bl.relative_difference(each(numba_fn)(bumped), base).max(axis=1)
-        worst = np.maximum(worst, change)
-    for i in range(len(doc["simulation"]["x0"])):
-        shifted = each(_numba_cost(doc, path, vary, x0_component=i))(gains)
-        worst = np.maximum(worst, bl.relative_difference(shifted, base).max(axis=1))
+    for k in CONDITIONING_ULPS:
+        for j in range(gains.shape[1]):
+            bumped = gains.copy()
+            bumped[:, j] = _ulps_moved(bumped[:, j], k)
+            change = bl.relative_difference(each(numba_fn)(bumped), base).max(axis=1)
+            worst = np.maximum(worst, change)
+        for i in range(len(doc["simulation"]["x0"])):
+            shifted = each(_numba_cost(doc, path, vary, x0_component=i, ulps=k))(gains)
+            worst = np.maximum(worst, bl.relative_difference(shifted, base).max(axis=1))
     return base.max(axis=1), worst
 
 
@@ -308,10 +326,28 @@ def bench_case(sj, label: str, path: Path, vary, repeats: int) -> dict:
 
 NOTES = """Reading the table:
 
-- The tank's ratio above 1 does not mean smcjax beats the compiled limit: the kernel's cube
-  root is libm's `cbrt` (Numba has no other; a scalar call of about 18 ns, five per step, the
-  minimum of the volume formulation: the law's level and one per RK4 stage), while XLA
-  evaluates its `cbrt` inline and vectorised over the particles.
+- The tank: its kernel (since this run) computes the level's cube root with s_cbrt.c's
+  algorithm inline, keeps gains and parameters in contiguous (P,) rows and writes no
+  integer power (Numba's `x ** 2` is a loop, which stopped LLVM's vectoriser), so its particle
+  loop vectorises (about 2.4e7 particle-steps/s, some 4 times the kernel it replaces, which
+  called libm's `cbrt`, a scalar call of about 18 ns, five per step: 6.0e6 in the previous
+  table). smcjax's tank uses the same cube root (`smcjax._cube_root.cbrt`, within one ulp of
+  NumPy's, where XLA's `cbrt` is a scalar `pow` call of about 16 ns per element), keeps each
+  RK4 stage's rate (`keep_stages`, `smcjax._fusion.computed_once`: XLA:CPU's fusion had
+  copied each stage's whole computation into every consumer, 2.4 times the arithmetic) and
+  computes its geometry's factors once per rollout (`ConicalTank.prepare`: with them in
+  every term XLA computed nine roots per step instead of four): about 4 times its previous
+  7.2e6 particle-steps/s. The volume formulation needs five roots per
+  step (the law's level and one per stage). A kernel in the level itself,
+  h' = (u - k sqrt h) / A(h), needs none; the issue's kernel (5.4e7, costs within 0.6 % of
+  smcjax's, so not the same discretisation) was presumably of that form, which is singular
+  at an empty tank (docs/derivations.md, "Conical tank") and was not rebuilt here.
+- XLA:CPU always contracts a multiply and an add into one fused multiply-add (its LLVM
+  target options allow FP-op fusion); the kernels, compiled without fastmath, do not. So the
+  two agree to rounding, not bit for bit, and which products XLA contracts depends on how it
+  fuses a program: a program of another shape (parameters as data, another swarm size, a
+  shard of a sharded batch) can round differently in the last bits, which the chaotic
+  (ill-conditioned) vectors amplify.
 - The pendulum and cart-pole loops are dominated by float64 sin and cos, which XLA:CPU (like
   the kernel) evaluates as libm calls per element: a `perf` profile of the cart-pole swarm
   puts about four fifths of the warm run in libm's `sincos`/`cos`. The kernel evaluates 4
@@ -405,9 +441,9 @@ def write_markdown(results: dict, path: Path) -> None:
     lines += [
         "",
         "Agreement: relative difference of the costs on the vectors whose kernel cost moves by "
-        f"less than {CONDITIONING_RTOL:g} under a one-ulp change of any gain or of x0, required "
-        f"<= {AGREEMENT_RTOL:g}; a diverged (infinite) cost must diverge in both. Particle 0 is "
-        "the scenario's own gains:",
+        f"less than {CONDITIONING_RTOL:g} when any gain or x0 moves by 1 or 8 ulps either way, "
+        f"required <= {AGREEMENT_RTOL:g}; a diverged (infinite) cost must diverge in both. "
+        "Particle 0 is the scenario's own gains:",
         "",
         "| example | scenario gains: cost | rel. diff | median rel. diff (all finite) "
         "| ill-conditioned | diverged in both |",

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import smcjax as sj
-from smcjax._solvers import ClassicRK4
+from smcjax._solvers import classic_rk4
 
 ROOT = Path(__file__).resolve().parent
 SCENARIO = ROOT.parent / "examples" / "van_der_pol_tracking.toml"
@@ -47,7 +47,9 @@ def gains_batch(scenario, particles, seed=0):
     return names, jnp.asarray(lo + (hi - lo) * rng.random((particles, len(names))))
 
 
-def diffeqsolve_cost(scenario, names, solver=ClassicRK4):
+def diffeqsolve_cost(scenario, names, solver=None):
+    """``diffeqsolve`` of the closed loop with ``solver`` (default: the classic RK4 tableau)."""
+    solver = classic_rk4() if solver is None else solver
     system, params, x0, config = scenario.build()
     z0 = jnp.concatenate([jnp.asarray(x0), jnp.zeros(1)])
     ts = jnp.linspace(0.0, config.t1, config.num_steps + 1)

@@ -48,6 +48,11 @@ class ClosedLoop(eqx.Module):
         """``(x_seen, model)``: the state as the controller knows it (measured, then expressed
         in its model), and the model's parameters."""
         model = self.model_params(params)
+        if self.model is None:
+            # A model of the true plant knows the true state (AbstractPlant.observed_state).
+            # Not calling the map keeps the law's level and the plant's one the same
+            # expression, which XLA computes once (tests/core/test_hot_path.py).
+            return x, model
         return self.plant.observed_state(x, params, model), model
 
     def input_bounds(self, params):

@@ -237,6 +237,7 @@ def make_schedule(log: ExperimentLog, dt: float) -> Schedule:
 
 def replay(plant, params, x0_display, schedule: Schedule) -> jax.Array:
     """The plant's output at every sample, the logged input held between samples (pure)."""
+    params = plant.prepare(params)  # its derived coefficients once, outside the loop
     z0 = plant.to_state(x0_display, params)
 
     def body(carry, step):
@@ -246,7 +247,7 @@ def replay(plant, params, x0_display, schedule: Schedule) -> jax.Array:
         def field(tt, zz):
             return plant.dynamics(tt, zz, u, params)
 
-        z_new = rk4_step(field, t, z, h, field(t, z))
+        z_new = rk4_step(field, t, z, h, field(t, z), plant.keep_stages)
         ok = alive & jnp.all(jnp.isfinite(z_new)) & jnp.all(jnp.abs(z_new) < DIVERGENCE_THRESHOLD)
         z = jnp.where(ok, z_new, z)
         return (z, ok), plant.output(z, params)

@@ -844,6 +844,10 @@ def gains_document(scenario: Scenario, gains: dict, **fields) -> dict:
     head = {"schema": GAINS_SCHEMA}
     if "smcjax_version" in fields:
         head["smcjax_version"] = fields.pop("smcjax_version")
+    if scenario.source is not None:
+        # Where a "module:attribute" plant or controller of the scenario was found: refine
+        # looks there when the module is not beside the gains file (scenario_from_gains_document).
+        head["scenario_file"] = str(Path(scenario.source).resolve())
     return {
         **head,
         "scenario": scenario.replace(gains=gains).to_dict(),
@@ -851,6 +855,25 @@ def gains_document(scenario: Scenario, gains: dict, **fields) -> dict:
         "gains": dict(gains),
         **fields,
     }
+
+
+def _user_module_base(data: dict, recorded: str | None) -> str | None:
+    """``recorded`` (a scenario file's path) if its folder holds the module of every
+    ``"module:attribute"`` name of the scenario's plant and controller, else None."""
+    if recorded is None:
+        return None
+    names = [
+        table.get("name")
+        for table in (data.get("plant"), data.get("controller"))
+        if isinstance(table, dict)
+    ]
+    modules = [n.partition(":")[0] for n in names if isinstance(n, str) and ":" in n]
+    folder = Path(recorded).parent
+    try:
+        found = modules and all((folder / f"{m.replace('.', '/')}.py").is_file() for m in modules)
+    except (OSError, ValueError):  # an unreadable or malformed recorded path
+        return None
+    return recorded if found else None
 
 
 def check_gains_envelope(document, source: str) -> dict:
@@ -898,8 +921,10 @@ def document_gains(document: dict, info: registry.ControllerInfo, source: str) -
 def scenario_from_gains_document(document: dict, source: str) -> tuple[Scenario, dict]:
     """``(scenario with the document's gains, gains)`` of a gains document with a scenario.
 
-    ``source`` names the document in messages; when it is the file's path, a
-    ``"module:attribute"`` plant or controller is looked up in the file's folder first.
+    ``source`` names the document in messages. A ``"module:attribute"`` plant or controller
+    is looked up beside the scenario file the gains were tuned from (``scenario_file``, when
+    that folder still holds the module), else beside the gains file when ``source`` is its
+    path, then on ``sys.path``.
     """
     shown = cut(str(source))
     data = document.get("scenario")
@@ -907,6 +932,13 @@ def scenario_from_gains_document(document: dict, source: str) -> tuple[Scenario,
         raise ConfigError(
             f"{shown}: the gains document has no 'scenario'; refine needs the tuned scenario"
         )
-    scenario = scenario_from_dict(data, source=source if Path(source).is_file() else None)
+    recorded = document.get("scenario_file")
+    if recorded is not None and not isinstance(recorded, str):
+        raise ConfigError(
+            f"{shown}: 'scenario_file' must be a path (a string), got {quoted(recorded)}"
+        )
+    here = source if Path(source).is_file() else None
+    scenario_base = _user_module_base(data, recorded)
+    scenario = scenario_from_dict(data, source=scenario_base or here)
     gains = document_gains(document, scenario.controller.info, shown)
     return scenario.replace(gains=gains), gains

@@ -22,7 +22,6 @@ what was measured until then, and the trace is NaN from that time on (never sile
 import math
 from typing import NamedTuple
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -33,7 +32,7 @@ from ._metrics import MetricContext, StepRecord, finalize_metrics, init_metrics,
 from ._schema import MAX_STEPS as MAX_STEPS
 from ._schema import MODES as MODES
 from ._schema import check_time_grid
-from ._solvers import DIFFRAX_SOLVERS, FUSED_SOLVERS, fused_step
+from ._solvers import FUSED_SOLVERS, diffrax_solver, fused_step
 
 # Scans shorter than this run as one plain lax.scan; longer ones without a trace are cut
 # into checkpointed segments (see _scan).
@@ -188,7 +187,7 @@ def _trace_entry(system, carry, record, t, params):
 def _scan(body, carry, num, save_trace):
     """``lax.scan(body, carry, jnp.arange(num))``, in O(sqrt(N)) memory under reverse mode.
 
-    Reverse mode stores every step's residuals (617 B per step for the sampled pendulum,
+    Reverse mode stores every step's residuals (0.6-0.7 kB per step for the sampled pendulum,
     benchmarks/results/memory.md), so memory grows with the horizon: 10^7 steps over four
     robust corners need 24 GB. Without a
     trace (what the tuner and refinement differentiate), the N steps run instead as about
@@ -225,7 +224,9 @@ def _continuous_scan(system, gains, params, z0, config, ctx, save_trace):
     if config.solver in FUSED_SOLVERS:
         solver, terms, solver_state = None, None, None
     else:
-        solver = DIFFRAX_SOLVERS[config.solver]()
+        import diffrax
+
+        solver = diffrax_solver(config.solver)()
         terms = diffrax.ODETerm(lambda t, z, args: field(t, z))
         solver_state = solver.init(terms, 0.0, dt, z0, None)
 
@@ -235,7 +236,7 @@ def _continuous_scan(system, gains, params, z0, config, ctx, save_trace):
         record = system.record(t, carry.z, u, integral_rate, gains, params)
         if solver is None:
             k1 = jnp.concatenate([system.plant_rate(t, carry.z, u, params), integral_rate[None]])
-            z_new = fused_step(config.solver, field, t, carry.z, dt, k1)
+            z_new = fused_step(config.solver, field, t, carry.z, dt, k1, system.plant.keep_stages)
             new_state = None
         else:
             z_new, _, _, new_state, _ = solver.step(
@@ -260,7 +261,9 @@ def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
     if config.solver in FUSED_SOLVERS:
         solver, terms = None, None
     else:
-        solver = DIFFRAX_SOLVERS[config.solver]()
+        import diffrax
+
+        solver = diffrax_solver(config.solver)()
         terms = diffrax.ODETerm(lambda t, z, u: system.held_vector_field(t, z, u, params))
 
     def sample_body(carry, k):
@@ -278,7 +281,9 @@ def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
                 def held(tt, zz):
                     return system.held_vector_field(tt, zz, u, params)
 
-                z_new = fused_step(config.solver, held, t, carry.z, dt, held(t, carry.z))
+                z_new = fused_step(
+                    config.solver, held, t, carry.z, dt, held(t, carry.z), system.plant.keep_stages
+                )
             else:
                 z_new, _, _, solver_state, _ = solver.step(
                     terms, t, t + dt, carry.z, u, solver_state, False
@@ -309,6 +314,8 @@ def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
 
 
 def _adaptive(system, gains, params, z0, config, ctx, save_trace):
+    import diffrax
+
     ts = jnp.linspace(0.0, config.t1, config.num_steps + 1)
     term = diffrax.ODETerm(lambda t, z, args: system.vector_field(t, z, gains, params))
     sol = diffrax.diffeqsolve(
@@ -366,6 +373,10 @@ def rollout(
     save_trace : bool
         Keep the per-step trace (False while tuning: O(state) memory).
     """
+    # Coefficients derived from the parameters, once, outside the loop (AbstractPlant.prepare).
+    params = system.plant.prepare(params)
+    if system.model is not None:
+        system = eqx.tree_at(lambda s: s.model, system, system.plant.prepare(system.model))
     x0 = system.plant.to_state(jnp.asarray(x0, dtype=float), params)
     z0 = jnp.concatenate([x0, jnp.zeros((1,))])
     ctx = _metric_context(system, params, z0, config)

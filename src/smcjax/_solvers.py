@@ -17,39 +17,54 @@ combination) and ``rk4_diffrax`` (the classic tableau driven through diffrax's
 ``solver.step``, for cross-checking) drive diffrax.
 """
 
-import diffrax
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ._errors import ConfigError
+from ._fusion import computed_once
 
-_RK4_TABLEAU = diffrax.ButcherTableau(
-    c=np.array([0.5, 0.5, 1.0]),
-    b_sol=np.array([1 / 6, 1 / 3, 1 / 3, 1 / 6]),
-    b_error=np.zeros(4),
-    a_lower=(np.array([0.5]), np.array([0.0, 0.5]), np.array([0.0, 0.0, 1.0])),
-)
+# diffrax is imported on first use: the fused solvers and the tuner's loop never need it,
+# and importing it (with optimistix and lineax) is about a tenth of a `smcjax tune` process.
+DIFFRAX_SOLVER_NAMES = ("euler", "heun", "midpoint", "ralston", "tsit5", "rk4_diffrax")
 
 
-class ClassicRK4(diffrax.AbstractERK):
-    """The classic RK4 tableau as a diffrax solver (used by ``rk4_diffrax``)."""
+@functools.cache
+def classic_rk4():
+    """The classic RK4 tableau as a diffrax solver class (used by ``rk4_diffrax``)."""
+    import diffrax
 
-    tableau = _RK4_TABLEAU
-    interpolation_cls = diffrax.ThirdOrderHermitePolynomialInterpolation.from_k
+    class ClassicRK4(diffrax.AbstractERK):
+        tableau = diffrax.ButcherTableau(
+            c=np.array([0.5, 0.5, 1.0]),
+            b_sol=np.array([1 / 6, 1 / 3, 1 / 3, 1 / 6]),
+            b_error=np.zeros(4),
+            a_lower=(np.array([0.5]), np.array([0.0, 0.5]), np.array([0.0, 0.0, 1.0])),
+        )
+        interpolation_cls = diffrax.ThirdOrderHermitePolynomialInterpolation.from_k
 
-    def order(self, terms):
-        return 4
+        def order(self, terms):
+            return 4
+
+    return ClassicRK4
 
 
-DIFFRAX_SOLVERS = {
-    "euler": diffrax.Euler,
-    "heun": diffrax.Heun,
-    "midpoint": diffrax.Midpoint,
-    "ralston": diffrax.Ralston,
-    "tsit5": diffrax.Tsit5,
-    "rk4_diffrax": ClassicRK4,
-}
+def diffrax_solver(name: str):
+    """The diffrax solver class of a solver of :data:`DIFFRAX_SOLVER_NAMES`."""
+    if name == "rk4_diffrax":
+        return classic_rk4()
+    import diffrax
+
+    return {
+        "euler": diffrax.Euler,
+        "heun": diffrax.Heun,
+        "midpoint": diffrax.Midpoint,
+        "ralston": diffrax.Ralston,
+        "tsit5": diffrax.Tsit5,
+    }[name]
+
 
 # Solvers stepped by erk_step from the tableau of the diffrax solver of the same name.
 TABLEAU_SOLVERS = ("heun", "midpoint", "ralston", "tsit5")
@@ -66,7 +81,7 @@ SOLVER_ORDER = {
     "rk4_diffrax": 4,
 }
 
-FIXED_STEP_SOLVERS = ("rk4", *DIFFRAX_SOLVERS)
+FIXED_STEP_SOLVERS = ("rk4", *DIFFRAX_SOLVER_NAMES)
 SOLVERS = (*FIXED_STEP_SOLVERS, "adaptive")
 
 
@@ -76,15 +91,22 @@ def check_solver(name: str) -> str:
     return name
 
 
-def rk4_step(vector_field, t, z, dt, k1):
-    """One classic RK4 step given the first stage k1 = f(t, z) (arrays or pytrees of them)."""
+def rk4_step(vector_field, t, z, dt, k1, keep=False):
+    """One classic RK4 step given the first stage k1 = f(t, z) (arrays or pytrees of them);
+    with ``keep``, the stages the step reuses are kept (``smcjax._fusion.computed_once``)."""
     half = 0.5 * dt
-    k2 = vector_field(t + half, _axpy(z, half, k1))
-    k3 = vector_field(t + half, _axpy(z, half, k2))
+    kept = _keeper(keep, t)
+    k1 = kept(k1)
+    k2 = kept(vector_field(t + half, _axpy(z, half, k1)))
+    k3 = kept(vector_field(t + half, _axpy(z, half, k2)))
     k4 = vector_field(t + dt, _axpy(z, dt, k3))
     return jax.tree.map(
         lambda zi, a, b, c, d: zi + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + d), z, k1, k2, k3, k4
     )
+
+
+def _keeper(keep: bool, t):
+    return (lambda k: computed_once(k, t)) if keep else (lambda k: k)
 
 
 def _axpy(z, a, k):
@@ -135,30 +157,34 @@ def _combination(coefficients, stages):
     return total
 
 
-def erk_step(vector_field, t, z, dt, tableau, k1):
+def erk_step(vector_field, t, z, dt, tableau, k1, keep=False):
     """One explicit Runge-Kutta step of a diffrax ``ButcherTableau`` given k1 = f(t, z).
 
     Stage i is k_i = f(t + c_i dt, z + dt sum_j a_ij k_j) and the step
     z + dt sum_i b_i k_i (the tableau's ``b_sol``), the same method as diffrax's solver of
-    that tableau, with its sums in another order (agreement to rounding).
+    that tableau, with its sums in another order (agreement to rounding). ``keep`` as for
+    :func:`rk4_step`.
     """
     used = _used_stages(tableau)
-    stages = [k1]
+    kept = _keeper(keep, t)
+    stages = [kept(k1)]
     for i, (c, row) in enumerate(zip(tableau.c, tableau.a_lower, strict=True), start=1):
         if not used[i]:
             stages.append(None)
             continue
-        stages.append(vector_field(t + float(c) * dt, _axpy(z, dt, _combination(row, stages))))
+        stage = vector_field(t + float(c) * dt, _axpy(z, dt, _combination(row, stages)))
+        stages.append(kept(stage))
     return _axpy(z, dt, _combination(tableau.b_sol, stages))
 
 
-def fused_step(solver: str, vector_field, t, z, dt, k1):
+def fused_step(solver: str, vector_field, t, z, dt, k1, keep=False):
     """One step of a solver of :data:`FUSED_SOLVERS` on an (n,) state given its first stage
-    k1 = f(t, z), stepped component by component (:func:`componentwise`)."""
+    k1 = f(t, z), stepped component by component (:func:`componentwise`); ``keep``: the
+    plant's ``keep_stages``."""
     field = componentwise(vector_field)
     if solver == "rk4":
-        new = rk4_step(field, t, split(z), dt, split(k1))
+        new = rk4_step(field, t, split(z), dt, split(k1), keep)
     else:
-        tableau = DIFFRAX_SOLVERS[solver].tableau
-        new = erk_step(field, t, split(z), dt, tableau, split(k1))
+        tableau = diffrax_solver(solver).tableau
+        new = erk_step(field, t, split(z), dt, tableau, split(k1), keep)
     return jnp.stack(new)

@@ -434,3 +434,34 @@ def test_plant_scale_multiplies_parameters():
     assert scenario.build()[1].m == pytest.approx(0.22, rel=1e-15)
     scaled = scenario.build(scale={"l": 2.0})[1]
     assert scaled.m == pytest.approx(0.22, rel=1e-15) and scaled.l == pytest.approx(0.6)
+
+
+@PROPERTY
+@given(
+    V=st.floats(1e-3, 2e5),
+    R=st.floats(5.0, 30.0),
+    H=st.floats(20.0, 120.0),
+    target=st.floats(-10.0, 10.0),
+)
+def test_tank_prepared_parameters_give_the_same_terms(V, R, H, target):
+    """``prepare`` adds the geometry's factors once per rollout; every term computed from
+    the prepared parameters equals the one from the plain ones (the factors are the same
+    expressions), and preparing twice changes nothing."""
+    plain = _tank.default_params()._replace(R=R, H=H, leak=3.0)
+    prepared = _tank.prepare(plain)
+    assert _tank.prepare(prepared) is prepared
+    assert prepared[:6] == tuple(plain)
+    x = jnp.array([V])
+
+    def terms(p):
+        return (
+            _tank.dynamics(150.0, x, 40.0, p, 0.5),
+            *_tank.affine_terms(x, p),
+            _tank.invert(x, target, p),
+            _tank.output(x, p),
+            _tank.to_state(jnp.array([H / 3.0]), p),
+            _tank.model_params(p).leak,
+        )
+
+    for a, b in zip(terms(prepared), terms(plain), strict=True):
+        np.testing.assert_array_equal(a, b)

@@ -5,12 +5,14 @@ tableau-stepped solvers with diffrax's own."""
 from concurrent.futures import ThreadPoolExecutor
 
 import diffrax
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import smcjax as sj
-from smcjax._solvers import DIFFRAX_SOLVERS, TABLEAU_SOLVERS, erk_step
+from smcjax._fusion import computed_once
+from smcjax._solvers import TABLEAU_SOLVERS, diffrax_solver, erk_step
 
 T1 = 1.0
 # Step sizes are powers of two so that every grid is exact in binary and nests in the
@@ -116,12 +118,12 @@ def test_tableau_step_equals_diffrax_step(solver):
     def field(t, z):
         return jnp.stack([z[1], -jnp.sin(z[0]) + jnp.cos(3.0 * t) * z[1]])
 
-    diffrax_solver = DIFFRAX_SOLVERS[solver]()
+    reference = diffrax_solver(solver)()
     terms = diffrax.ODETerm(lambda t, z, args: field(t, z))
     z, t, dt = jnp.array([0.7, -0.3]), 0.25, 0.05
-    state = diffrax_solver.init(terms, t, t + dt, z, None)
-    expected, _, _, _, _ = diffrax_solver.step(terms, t, t + dt, z, None, state, False)
-    fused = erk_step(field, t, z, dt, DIFFRAX_SOLVERS[solver].tableau, field(t, z))
+    state = reference.init(terms, t, t + dt, z, None)
+    expected, _, _, _, _ = reference.step(terms, t, t + dt, z, None, state, False)
+    fused = erk_step(field, t, z, dt, diffrax_solver(solver).tableau, field(t, z))
     np.testing.assert_allclose(fused, expected, rtol=1e-14, atol=1e-15)
 
 
@@ -137,7 +139,7 @@ def test_tableau_rollout_equals_diffeqsolve(solver, loop):
     ts = jnp.arange(int(T1 / dt) + 1) * dt
     reference = diffrax.diffeqsolve(
         diffrax.ODETerm(lambda t, z, args: system.vector_field(t, z, gains, params)),
-        DIFFRAX_SOLVERS[solver](),
+        diffrax_solver(solver)(),
         0.0,
         T1,
         dt,
@@ -147,3 +149,16 @@ def test_tableau_rollout_equals_diffeqsolve(solver, loop):
     ).ys
     trace = np.concatenate([np.asarray(sol.states), np.asarray(sol.integral)[:, None]], axis=1)
     np.testing.assert_allclose(trace, reference, rtol=1e-12, atol=1e-13)
+
+
+def test_computed_once_returns_its_input_bit_for_bit():
+    values = jnp.asarray([1.0, -0.0, 0.0, 3.7e300, -2.5e-300, jnp.inf, -jnp.inf, jnp.nan])
+    tree = {"a": values, "b": (values[::-1], values * 2.0)}
+    for t in (0.0, 0.01, 1234.5):
+        kept = jax.jit(computed_once)(tree, jnp.asarray(t))
+        for x, y in zip(jax.tree.leaves(kept), jax.tree.leaves(tree), strict=True):
+            np.testing.assert_array_equal(
+                np.asarray(x).view(np.uint64), np.asarray(y).view(np.uint64)
+            )
+    # The gradient passes through unchanged.
+    np.testing.assert_array_equal(jax.grad(lambda v: computed_once(v, 0.5) * 3.0)(2.0), 3.0)

@@ -76,6 +76,55 @@ def test_the_user_plant_simulates_tunes_and_refines_from_the_cli(folder):
     assert refined["refinement"]["final_cost"] <= refined["refinement"]["start_cost"]
 
 
+@pytest.mark.slow
+def test_gains_saved_anywhere_refine_with_the_plant_beside_the_tuned_scenario(folder, tmp_path):
+    """A GAINS.json names the scenario file it was tuned from; refine finds the user's module
+    there wherever the gains file is, then beside the gains file, else says where it looked."""
+    outputs = tmp_path / "outputs"
+    outputs.mkdir()
+    gains = outputs / "GAINS.json"
+    done = smcjax(
+        "tune", folder / "dc_motor_position.toml", "--particles", 4, "--subswarms", 1,
+        "--iterations", 2, "--out", gains, "--quiet", cwd=tmp_path,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    document = json.loads(gains.read_text())
+    assert Path(document["scenario_file"]) == (folder / "dc_motor_position.toml").resolve()
+    done = smcjax("refine", gains, "--steps", 1, "--out", outputs / "R1.json", cwd=outputs)
+    assert done.returncode == 0, done.stderr
+
+    # The tuned scenario's folder gone: the module beside the gains file serves.
+    moved = tmp_path / "moved"
+    moved.mkdir()
+    shutil.move(str(folder / "dc_motor.py"), moved / "dc_motor.py")
+    shutil.copy(gains, moved / "GAINS.json")
+    done = smcjax("refine", moved / "GAINS.json", "--steps", 1, "--out", moved / "R.json",
+                  cwd=tmp_path)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+
+    # Neither: one line, exit 2.
+    done = smcjax("refine", gains, "--steps", 1, "--out", outputs / "R2.json", cwd=tmp_path)
+    assert done.returncode == 2
+    assert "'dc_motor' not found beside the scenario" in done.stderr
+    assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1
+
+
+@pytest.fixture(scope="module")
+def tuned_document():
+    return sj.tune(
+        sj.load_scenario(EXAMPLE), particles=4, subswarms=1, iterations=1, seed=0
+    ).to_json()
+
+
+@pytest.mark.parametrize("recorded", [3, ["a"], {"b": 1}, True])
+def test_a_scenario_file_that_is_not_a_path_is_refused_in_one_line(recorded, tuned_document):
+    from smcjax._schema import scenario_from_gains_document
+
+    document = {**tuned_document, "scenario_file": recorded}
+    with pytest.raises(sj.ConfigError, match="'scenario_file' must be a path"):
+        scenario_from_gains_document(document, "GAINS.json")
+
+
 def test_the_trace_matches_an_independent_derivation():
     """The SMC law s = e' + lam e, s' = -eps tanh(s/phi) - k s written out by hand on the
     motor's F and G, integrated by solve_ivp at tight tolerances: the rk4 trace (dt = 1 ms)

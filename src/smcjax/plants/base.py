@@ -15,7 +15,7 @@ G vanishes.
 """
 
 import abc
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -39,7 +39,16 @@ class AbstractPlant(eqx.Module):
         Relative degree of the controlled output with respect to u (1 or 2).
     input_sign : float
         Sign of G near the operating point; the PID baseline multiplies its output by it.
+    keep_stages : bool
+        Class attribute, default False: keep each RK stage's rate once computed
+        (``smcjax._fusion.computed_once``) instead of letting XLA recompute it in the next
+        stage and in the step's sum. Worth it for a plant whose rate is long to compute (the
+        conical tank's cube root: 1.4 times faster); for short rates recomputing is cheaper
+        (the DC motor example: 1.3 times slower kept). Measure with
+        ``benchmarks/bench_scenarios.py``.
     """
+
+    keep_stages: ClassVar[bool] = False
 
     name: eqx.AbstractVar[str]
     state_names: eqx.AbstractVar[tuple[str, ...]]
@@ -99,6 +108,22 @@ class AbstractPlant(eqx.Module):
         """The parameters the controller's internal model uses (default: the true ones)."""
         return params
 
+    def prepare(self, params):
+        """``params`` with the coefficients derived from them, computed once per rollout.
+
+        The rollout calls this on the true parameters and on a fixed model's before its
+        loop and passes the result to every method in place of ``params`` (default: the
+        parameters themselves). A plant whose terms share a function of its parameters (the
+        tank's 3 H^2 / (pi R^2)) returns a NamedTuple of its fields and those coefficients,
+        and its methods read them from it. Written inside every method, with the
+        parameters as data, the compiled loop computed the terms that use it apart instead
+        of once (the tank's level: nine cube roots per step instead of four, 1.8 times the
+        time of the same loop with its parameters as constants). The methods
+        must accept the plain parameters too (the bridge and the identification call them
+        outside a rollout), and ``prepare`` of a prepared value returns it unchanged.
+        """
+        return params
+
     def observed_state(self, x, params, model):
         """The state as a controller with model parameters ``model`` knows it, when the true
         state is ``x`` under ``params``.
@@ -106,6 +131,11 @@ class AbstractPlant(eqx.Module):
         The controller measures the display coordinates (the tank's level, the angles) and
         expresses them in its own model; by default the integrated state is what is measured,
         whatever the parameters.
+
+        A model that follows the true parameters (``ClosedLoop.model`` None, the model
+        ``model_params(params)``) knows the true state: the closed loop then takes ``x`` as
+        it is without calling this, so ``observed_state(x, params, model_params(params))``
+        must be ``x``.
         """
         return x
 

@@ -1,7 +1,10 @@
 """The conical tank of the thesis's chapter 5, (5.1)-(5.7), integrated in its volume."""
 
+from typing import NamedTuple
+
 import jax.numpy as jnp
 
+from .._cube_root import cbrt
 from .._parameters import ConicalTankParams as ConicalTankParams
 from .._parameters import holdable_level, tank_model_params
 from .._registry import PLANTS
@@ -9,16 +12,40 @@ from .._tank_floor import MODEL_LEVEL_FLOOR, model_level
 from .base import AbstractPlant
 
 
+class PreparedTank(NamedTuple):
+    """A tank's parameters and the geometry's two factors (``ConicalTank.prepare``)."""
+
+    R: object
+    H: object
+    discharge: object
+    F_in_max: object
+    leak: object
+    leak_start: object
+    level_factor: object  # 3 H^2 / (pi R^2): h^3 = level_factor V
+    area_factor: object  # pi R^2 / H^2: A(h) = area_factor h^2
+
+
+def _level_factor(p):
+    return p.level_factor if isinstance(p, PreparedTank) else 3.0 * p.H**2 / (jnp.pi * p.R**2)
+
+
+def _area_factor(p):
+    return p.area_factor if isinstance(p, PreparedTank) else jnp.pi * p.R**2 / p.H**2
+
+
 def _level_from_volume(V, p):
-    """h = cbrt(3 H^2 V / (pi R^2)): finite, with a finite gradient guard, at an empty tank."""
+    """h = cbrt(3 H^2 V / (pi R^2)): finite, with a finite gradient guard, at an empty tank.
+
+    The root is ``smcjax._cube_root.cbrt``, which vectorises where XLA's ``cbrt`` is a scalar
+    call per element (the roots of each RK4 step were most of the tank's rollout time)."""
     positive = V > 0.0
     safe_V = jnp.where(positive, V, 1.0)
-    return jnp.where(positive, jnp.cbrt(3.0 * p.H**2 * safe_V / (jnp.pi * p.R**2)), 0.0)
+    return jnp.where(positive, cbrt(safe_V * _level_factor(p)), 0.0)
 
 
 def _area(h, p):
     """Free-surface area A = pi R^2 h^2 / H^2 (5.1)-(5.3)."""
-    return jnp.pi * p.R**2 * h**2 / p.H**2
+    return h**2 * _area_factor(p)
 
 
 def _sqrt0(h):
@@ -51,6 +78,8 @@ class ConicalTank(AbstractPlant):
     """
 
     name, state_names, relative_degree, input_sign = PLANTS["conical_tank"].class_attributes()
+    # Each stage's rate ends in a cube root's chain: kept, not recomputed (AbstractPlant).
+    keep_stages = True
 
     model_level_floor: float = MODEL_LEVEL_FLOOR
 
@@ -96,15 +125,24 @@ class ConicalTank(AbstractPlant):
     def model_params(self, params):
         return tank_model_params(params)
 
+    def prepare(self, params):
+        if isinstance(params, PreparedTank):
+            return params
+        return PreparedTank(
+            **params._asdict(),
+            level_factor=_level_factor(params),
+            area_factor=_area_factor(params),
+        )
+
     def observed_state(self, x, params, model):
         # The sensor measures the true level h(V; R, H); the controller's model holds the
-        # volume pi R_m^2 h^3 / (3 H_m^2) = V (R_m / R)^2 (H / H_m)^2 for it (exactly V, bit
-        # for bit, when the geometry is the true one).
-        return x * ((model.R / params.R) ** 2 * (params.H / model.H) ** 2)
+        # volume pi R_m^2 h^3 / (3 H_m^2) = V (R_m / R)^2 (H / H_m)^2 for it, i.e. V times
+        # the ratio of the two level factors (exactly V when the geometry is the true one).
+        return x * (_level_factor(params) / _level_factor(model))
 
     def to_state(self, x_display, params):
         h = jnp.asarray(x_display, dtype=float)[0]
-        return jnp.stack([jnp.pi * params.R**2 * h**3 / (3.0 * params.H**2)])
+        return jnp.stack([h**3 / _level_factor(params)])
 
     def to_display(self, x, params):
         return jnp.stack([_level_from_volume(x[0], params)])
