@@ -368,21 +368,15 @@ NOTES = """Reading the table:
   The terminal law needs q^((gamma-1)/2) and q^((3-gamma)/2), q = e'^2 + eps^2, with gamma a
   tuned (traced) gain: smcjax evaluates both, 8 `power` per step (the profile), where the
   kernel takes the second from the first, q / q^((gamma-1)/2): 4 libm `pow` per step.
-- The DC motor (a user plant, tanh switching) is the slowest continuous loop relative to its
-  kernel. Both evaluate 4 `sine` (the gravity torque sin(theta), one per stage) and 4 `tanh`
-  per step (the loop body's counts; XLA's cost analysis says 16 transcendentals per
-  particle-step because its 2000 steps run as checkpointed segments plus a remainder, two
-  copies of the step). The work is in how they are emitted: XLA fuses the four RK4 stages of
-  a step into one loop fusion whose root is the concatenation of the new state's three
-  components (x1, x2, I), which XLA:CPU emits element by element of its (3, P) output, scalar
-  and, it appears, with the shared stage chain evaluated for each component it feeds. A
-  `perf` profile of the warm JAX run puts 25 % of it in libm's `sin` (about 42 ns of the
-  167 ns per particle-step, some 10 ns per sin of the body where the kernel's libm calls take
-  about 4 ns) and the rest in XLA's code, which includes its f64 `tanh` polynomial (about
-  0.5 ns an element vectorised in a plain loop; libm's, which the kernel calls, about 8 ns):
-  with `switching = "sat"` the same JAX rollout took 74 instead of 167 ns per particle-step
-  (both measured separately on this machine). The remedy would be in smcjax's rollout (the
-  step's state components kept out of one concatenating fusion), untried here.
+- The DC motor (a user plant, tanh switching) was at 0.47 of its kernel in the previous
+  table: its loop ran 1.6 times slower with its parameters as data than with them as
+  constants, the difference in XLA's own code (a `perf` profile: libm's `sin` took the same
+  time in both). Arithmetic on a parameter inside `affine_terms` (`b / J`, ..., even `-c * x`
+  with `c` a parameter, where `-(c * x)` was as fast as a constant) made the compiled loop
+  slower; the example now computes its coefficients once per rollout
+  (`ControlAffine(..., prepare=terms)`, docs/extending.md), which this table measures. Both
+  evaluate 4 `sine` (the gravity torque, one per stage) and 4 `tanh` per step; XLA's f64
+  `tanh` is a vectorised polynomial, the kernel's libm's.
 """
 
 

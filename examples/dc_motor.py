@@ -30,12 +30,24 @@ class MotorParams(NamedTuple):
     mgl: float = 0.05
 
 
-def affine_terms(x, p):
-    """(F, G) of theta'' = F + G u."""
-    omega = x[1]
-    F = -(p.b / p.J + p.K**2 / (p.J * p.R)) * omega - p.mgl / p.J * jnp.sin(x[0])
-    G = p.K / (p.J * p.R)
-    return F, G
+class MotorTerms(NamedTuple):
+    """The coefficients of theta'' = F + G u: F = -(damping theta' + gravity sin(theta))."""
+
+    damping: float
+    gravity: float
+    gain: float
+
+
+def terms(p):
+    """The coefficients, computed once per rollout (``prepare``), not at every step."""
+    return MotorTerms(
+        damping=p.b / p.J + p.K**2 / (p.J * p.R), gravity=p.mgl / p.J, gain=p.K / (p.J * p.R)
+    )
+
+
+def affine_terms(x, c):
+    """(F, G) of theta'' = F + G u, from the coefficients ``c = terms(p)``."""
+    return -(c.damping * x[1] + c.gravity * jnp.sin(x[0])), c.gain
 
 
 plant = sj.plants.ControlAffine(
@@ -44,4 +56,5 @@ plant = sj.plants.ControlAffine(
     states=("theta", "omega"),
     params=MotorParams(),
     x0=(0.0, 0.0),
+    prepare=terms,
 )

@@ -2,6 +2,7 @@
 state, the DC-motor actuator, the Van der Pol equation and parameter scaling."""
 
 import math
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -465,3 +466,73 @@ def test_tank_prepared_parameters_give_the_same_terms(V, R, H, target):
 
     for a, b in zip(terms(prepared), terms(plain), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+# --- ControlAffine's prepare -----------------------------------------------------------------
+
+
+class _ArmParams(NamedTuple):
+    J: float = 0.02
+    b: float = 0.3
+
+
+class _ArmTerms(NamedTuple):
+    damping: float
+    inverse_inertia: float
+
+
+def _arm_terms(p):
+    return _ArmTerms(p.b / p.J, 1.0 / p.J)
+
+
+def test_control_affine_prepare_feeds_its_coefficients_in_and_out_of_a_rollout():
+    """``prepare``: the terms see ``prepare(p)`` whether they get the plain parameters (the
+    identification, a check) or the rollout's prepared ones, and a rollout equals the same
+    plant written with the coefficients inline."""
+    from smcjax.plants import ControlAffine
+
+    seen = []
+
+    def prepared_terms(x, c):
+        seen.append(type(c))
+        return -(c.damping * x[1] + jnp.sin(x[0])), c.inverse_inertia
+
+    def inline_terms(x, p):
+        return -(p.b / p.J * x[1] + jnp.sin(x[0])), 1.0 / p.J
+
+    common = dict(name="arm", states=("theta", "omega"), params=_ArmParams(), x0=(0.1, 0.0))
+    prepared = ControlAffine(prepared_terms, prepare=_arm_terms, **common)
+    inline = ControlAffine(inline_terms, **common)
+    p = _ArmParams()
+    assert prepared.prepare(prepared.prepare(p)) == prepared.prepare(p)
+    assert inline.prepare(p) is p
+    x = jnp.array([0.3, -0.2])
+    for params in (p, prepared.prepare(p)):
+        np.testing.assert_array_equal(
+            prepared.dynamics(0.0, x, 2.0, params, 0.1), inline.dynamics(0.0, x, 2.0, p, 0.1)
+        )
+    assert set(seen) == {_ArmTerms}
+
+    def rollout(plant):
+        system = sj.ClosedLoop(
+            plant,
+            sj.control.SMC(switching="tanh"),
+            ConstantReference(1.0),
+            NoDisturbance(),
+        )
+        config = sj.SimulationConfig(t1=1.0, dt=0.01)
+        return sj.simulate(system, {"lam": 5.0, "k": 2.0, "eps": 1.0}, p, (0.1, 0.0), config)
+
+    a, b = rollout(prepared), rollout(inline)
+    np.testing.assert_allclose(a.states, b.states, rtol=1e-13, atol=1e-15)
+    assert float(a.metrics["ise"]) == pytest.approx(float(b.metrics["ise"]), rel=1e-13)
+
+
+def test_control_affine_refuses_a_prepare_that_is_not_a_function():
+    from smcjax.plants import ControlAffine
+
+    with pytest.raises(sj.ConfigError, match="prepare must be a function"):
+        ControlAffine(
+            lambda x, p: (0.0, 1.0), name="arm", states=("y",), params=_ArmParams(), x0=(0.0,),
+            prepare=3,
+        )  # fmt: skip

@@ -13,6 +13,13 @@ from .._registry import call_user_code, cut
 from .base import AbstractPlant
 
 
+class PreparedParams(NamedTuple):
+    """A :class:`ControlAffine` plant's parameters and its ``prepare`` of them."""
+
+    params: NamedTuple
+    coefficients: object
+
+
 class ControlAffine(AbstractPlant):
     """A plant given by ``affine_terms(x, p) -> (F, G)`` with y^(r) = F + G u (3.4).
 
@@ -39,6 +46,12 @@ class ControlAffine(AbstractPlant):
     g_min : float, optional
         Enables the singularity regularisation: where |G| < g_min the law divides by g_min
         with G's sign, and such steps are counted as near-singular.
+    prepare : callable, optional
+        ``(p) -> c``: the terms of the parameters that F and G use (``b / J``, say), computed
+        once per rollout before its loop; ``affine_terms`` and ``dynamics`` then receive
+        ``c`` in place of ``p``. Arithmetic on the parameters inside ``affine_terms`` runs at
+        every step, where XLA:CPU compiled it into a loop 1.6 times slower for the DC motor
+        example (docs/extending.md); ``c`` is any pytree of arrays (a NamedTuple, say).
 
     Notes
     -----
@@ -55,6 +68,7 @@ class ControlAffine(AbstractPlant):
     dynamics_fn: Callable | None = eqx.field(static=True)
     g_min: float = eqx.field(static=True)
     input_sign: float = eqx.field(static=True)
+    prepare_fn: Callable | None = eqx.field(static=True)
 
     def __init__(
         self,
@@ -67,12 +81,15 @@ class ControlAffine(AbstractPlant):
         relative_degree: int | None = None,
         dynamics: Callable | None = None,
         g_min: float | None = None,
+        prepare: Callable | None = None,
     ):
         where = f"plant {cut(repr(name))}"
         if not callable(affine_terms):
             raise ConfigError(f"{where}: affine_terms must be a function (x, p) -> (F, G)")
         if dynamics is not None and not callable(dynamics):
             raise ConfigError(f"{where}: dynamics must be a function (t, x, u, p) -> x'")
+        if prepare is not None and not callable(prepare):
+            raise ConfigError(f"{where}: prepare must be a function (p) -> coefficients")
         states = tuple(states)
         if not states or not all(isinstance(s, str) for s in states):
             raise ConfigError(f"{where}: states must be a non-empty sequence of names")
@@ -102,6 +119,7 @@ class ControlAffine(AbstractPlant):
         self.relative_degree = degree
         self.dynamics_fn = dynamics
         self.g_min = 0.0 if g_min is None else float(g_min)
+        self.prepare_fn = prepare
         _, G = call_user_code(self.affine_terms, f"{name}: affine_terms", jnp.asarray(x0), params)
         self.input_sign = -1.0 if float(jnp.ravel(jnp.asarray(G))[0]) < 0 else 1.0
 
@@ -111,14 +129,27 @@ class ControlAffine(AbstractPlant):
     def default_x0(self):
         return self.initial_state
 
+    def prepare(self, params):
+        if self.prepare_fn is None or isinstance(params, PreparedParams):
+            return params
+        return PreparedParams(params, self.prepare_fn(params))
+
+    def _terms_of(self, params):
+        """What ``affine_terms`` and ``dynamics`` receive: ``prepare(p)`` if given, else p."""
+        if self.prepare_fn is None:
+            return params
+        if isinstance(params, PreparedParams):
+            return params.coefficients
+        return self.prepare_fn(params)
+
     def affine_terms(self, x, params):
-        F, G = self.affine_fn(x, params)
+        F, G = self.affine_fn(x, self._terms_of(params))
         return jnp.asarray(F, dtype=float), jnp.asarray(G, dtype=float)
 
     def dynamics(self, t, x, u, params, d=0.0):
         r = self.relative_degree
         if self.dynamics_fn is not None:
-            rate = jnp.asarray(self.dynamics_fn(t, x, u, params), dtype=float)
+            rate = jnp.asarray(self.dynamics_fn(t, x, u, self._terms_of(params)), dtype=float)
             return rate.at[r - 1].add(d)
         F, G = self.affine_terms(x, params)
         return jnp.concatenate([x[1:], jnp.stack([F + G * u + d])])
