@@ -105,6 +105,7 @@ def main():
     for label, particles, iterations, robust in CASES:
         reference = timed_tune(particles, iterations, robust, 1)
         row = {"case": label, "particles": particles, "iterations": iterations, "runs": {}}
+        row["robust"] = robust
         rollouts = reference.timing["rollouts"] * (16 if robust else 1)
         row["rollout_steps"] = rollouts * reference.timing["steps_per_rollout"]
         for devices in [*counts, "auto"]:
@@ -155,10 +156,30 @@ def main():
     out = ROOT / "results"
     out.mkdir(exist_ok=True)
     (out / f"sharding{suffix}.json").write_text(json.dumps(result, indent=2) + "\n")
+    lines = markdown_lines(result)
+    (out / f"sharding{suffix}.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+# The issue's all-cores target: a large batch (a robust grid, >= 256 particles) at >= 0.8 x
+# the device count by default.
+TARGET_FRACTION = 0.8
+LARGE_PARTICLES = 256
+
+
+def markdown_lines(result: dict) -> list[str]:
+    """The table of ``sharding.json``, and the default's verdict against the target."""
+    from smcjax._sharding import MIN_STEPS_PER_DEVICE
+
+    rows = result["cases"]
+    counts = sorted(int(n) for n in rows[0]["runs"] if n.isdigit())
+    count = max(counts)
+    load_before, load_after = result["machine"]["load_average_1min"]
     header = " | ".join(f"{n} device{'s' if n > 1 else ''}" for n in counts)
     lines = [
-        f"Device: {result['machine']['device']}, {count} devices; {os.cpu_count()} cores, "
-        f"1-minute load average {load_before:.1f} before and {os.getloadavg()[0]:.1f} after "
+        f"Device: {result['machine']['device']}, {count} devices; "
+        f"{result['machine']['cpu_count']} cores, "
+        f"1-minute load average {load_before:.1f} before and {load_after:.1f} after "
         "(the machine was shared). MPSO tune of the Van der Pol scenario, 1000 RK4 steps per "
         "rollout; speed-up = one-device run time / N-device run time, each the best of "
         f"{REPEATS} warm runs (compilation excluded); `auto` (the default) shows the count it "
@@ -186,8 +207,35 @@ def main():
             f"{cells} | {auto['speedup']:.2f} ({auto['devices']}) | {same} | {auto_same} | "
             f"{'' if slowdown is None else f'{slowdown:.2f}'} |"
         )
-    (out / f"sharding{suffix}.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    target = TARGET_FRACTION * count
+    verdicts = []
+    for row in rows:
+        robust = row.get("robust", row["case"].startswith("robust"))
+        if not (robust or row["particles"] >= LARGE_PARTICLES):
+            continue
+        auto = row["runs"]["auto"]
+        forced = row["runs"][str(count)]["speedup"]
+        if auto["speedup"] >= target:
+            verdicts.append(f"{row['case']}: met ({auto['speedup']:.2f}x)")
+        else:
+            why = (
+                "a robust grid stays on one device by default, its sharded costs differing in "
+                "the last bits (docs/scaling.md, 'Same result')"
+                if robust
+                else f"below {MIN_STEPS_PER_DEVICE:,} rollout steps per device "
+                "auto keeps it on one device, not reliably faster on this shared machine "
+                "(docs/scaling.md)"
+            )
+            verdicts.append(
+                f"{row['case']}: NOT met by default ({auto['speedup']:.2f}x against "
+                f"{target:.1f}x; {count} devices forced: {forced:.2f}x): {why}"
+            )
+    lines += [
+        "",
+        f"Target: a large batch (a robust grid, >= {LARGE_PARTICLES} particles) at >= "
+        f"{TARGET_FRACTION} x {count} = {target:.1f}x by default. " + "; ".join(verdicts) + ".",
+    ]
+    return lines
 
 
 if __name__ == "__main__":
