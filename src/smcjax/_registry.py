@@ -401,6 +401,19 @@ def _library_folders() -> tuple[str, ...]:
     return tuple(folders)
 
 
+def module_beside(spec: str, base: str | Path | None) -> Path | None:
+    """The file ``base/module.py`` of ``"module:attribute"`` if it exists (where
+    :func:`load_attribute` looks first), else None."""
+    module_name = spec.partition(":")[0]
+    if base is None or not module_name:
+        return None
+    local = Path(base) / f"{module_name.replace('.', '/')}.py"
+    try:
+        return local if local.is_file() else None
+    except (OSError, ValueError):  # an unreadable or malformed folder
+        return None
+
+
 def load_attribute(spec: str, base: str | Path | None = None):
     """The object named by ``"module:attribute"``: the module from ``base/module.py`` if that
     file exists, else imported from ``sys.path``."""
@@ -408,8 +421,8 @@ def load_attribute(spec: str, base: str | Path | None = None):
     shown = quoted(spec)
     if not module_name or not attribute:
         raise ConfigError(f"{shown} must be 'module:attribute'")
-    local = Path(base) / f"{module_name.replace('.', '/')}.py" if base is not None else None
-    if local is not None and local.is_file():
+    local = module_beside(spec, base)
+    if local is not None:
         key = f"_smcjax_user_{abs(hash(str(local.resolve())))}_{module_name.replace('.', '_')}"
         module = sys.modules.get(key)
         if module is None:

@@ -447,16 +447,24 @@ def check_gain_values(info: registry.ControllerInfo, gains: dict, where: str = "
 
 
 def check_gain_names(info: registry.ControllerInfo, gains, where: str = "") -> None:
-    """``gains`` names each gain of the controller once, and no other."""
+    """``gains`` names each gain of the controller, and no other (one rule for a scenario's
+    ``[controller] gains`` and every gains file)."""
     expected = ", ".join(info.gain_names) or "(none)"
-    if not isinstance(gains, dict) or (info.gain_names and not gains):
+    if gains is None or (info.gain_names and gains == {}):
         raise ConfigError(f"{where}missing gains; expected an object with {expected}")
+    if not isinstance(gains, dict):
+        raise ConfigError(
+            f"{where}gains must be a table (an object) of {expected}, got {cut(repr(gains))}"
+        )
     unknown = sorted(map(str, set(gains) - set(info.gain_names)))
     if unknown:
         raise ConfigError(
             f"{where}unknown gains {quoted(', '.join(unknown))[1:-1]} for "
             f"{quoted(info.name)[1:-1]}; valid: {expected}"
         )
+    missing = [g for g in info.gain_names if g not in gains]
+    if missing:
+        raise ConfigError(f"{where}missing gains {', '.join(missing)}; expected {expected}")
 
 
 def check_gains(controller: str, gains: dict) -> None:
@@ -482,19 +490,7 @@ def parse_controller(table: dict, plant: PlantSpec, base: str | None = None) -> 
             f"relative degree {degree} (use {hint!r})"
         )
     gains = table.get("gains", {})
-    if not isinstance(gains, dict):
-        raise ConfigError("[controller] gains must be a table")
-    unknown = sorted(map(str, set(gains) - set(info.gain_names)))
-    if unknown:
-        raise ConfigError(
-            f"unknown gain {quoted(', '.join(map(repr, unknown)))[1:-1]} for controller "
-            f"{quoted(name)}; valid: {', '.join(info.gain_names) or '(none)'}"
-        )
-    missing = [g for g in info.gain_names if g not in gains]
-    if missing:
-        raise ConfigError(
-            f"missing gain {', '.join(map(repr, missing))} for controller {quoted(name)}"
-        )
+    check_gain_names(info, gains, "[controller] ")
     gains = {g: number(gains[g], f"controller.gains.{g}") for g in info.gain_names}
     check_gain_values(info, gains)
     if name == "pid" and degree == 1 and gains["Kd"] != 0:
@@ -867,12 +863,9 @@ def _user_module_base(data: dict, recorded: str | None) -> str | None:
         for table in (data.get("plant"), data.get("controller"))
         if isinstance(table, dict)
     ]
-    modules = [n.partition(":")[0] for n in names if isinstance(n, str) and ":" in n]
+    specs = [n for n in names if isinstance(n, str) and ":" in n]
     folder = Path(recorded).parent
-    try:
-        found = modules and all((folder / f"{m.replace('.', '/')}.py").is_file() for m in modules)
-    except (OSError, ValueError):  # an unreadable or malformed recorded path
-        return None
+    found = specs and all(registry.module_beside(spec, folder) is not None for spec in specs)
     return recorded if found else None
 
 
@@ -909,13 +902,7 @@ def document_gains(document: dict, info: registry.ControllerInfo, source: str) -
         )
     gains = document.get("gains")
     check_gain_names(info, gains, f"{source}: ")
-    values = check_gain_values(info, gains, f"{source}: ")
-    missing = [g for g in info.gain_names if g not in gains]
-    if missing:
-        raise ConfigError(
-            f"{source}: missing gains {', '.join(missing)}; expected {', '.join(info.gain_names)}"
-        )
-    return values
+    return check_gain_values(info, gains, f"{source}: ")
 
 
 def scenario_from_gains_document(document: dict, source: str) -> tuple[Scenario, dict]:
