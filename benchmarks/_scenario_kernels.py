@@ -396,7 +396,7 @@ _float_bits = _bitcast(types.float64, types.uint64)
 _bits_float = _bitcast(types.uint64, types.float64)
 
 
-# FreeBSD s_cbrt.c's constants (the algorithm written out below; smcjax._cube_root's too).
+# FreeBSD s_cbrt.c's constants (the algorithm written out below; smcjax._sim.cube_root's too).
 _CBRT_B1 = np.uint64(715094163)
 _CBRT_P = (
     1.87595182427177009643,
@@ -414,7 +414,7 @@ _ROUND_23, _KEEP_23 = np.uint64(0x80000000), np.uint64(0xFFFFFFFFC0000000)
 def _cbrt_positive(a):
     """cbrt(a), a > 0 finite and normal: s_cbrt.c inline and branch-free (libm's ``cbrt`` is
     a call per element, which keeps the particle loop from vectorising); error < 0.667 ulp.
-    smcjax's ``smcjax._cube_root.cbrt`` is the same arithmetic."""
+    smcjax's ``smcjax._sim.cube_root.cbrt`` is the same arithmetic."""
     p0, p1, p2, p3, p4 = _CBRT_P
     high = (_float_bits(a) >> _U32) & _HIGH_MASK
     t = _bits_float((((high * _THIRD) >> _U33) + _CBRT_B1) << _U32)

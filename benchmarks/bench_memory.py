@@ -1,7 +1,7 @@
 """Memory of reverse-mode gradients over long horizons: plain scan vs checkpointed segments.
 
 ``smcjax.rollout`` without a trace runs its N steps as about sqrt(N) segments under
-``jax.checkpoint`` (``smcjax._simulate._scan``), so reverse mode keeps one segment's
+``jax.checkpoint`` (``smcjax._sim.simulate._scan``), so reverse mode keeps one segment's
 residuals instead of every step's. For the pendulum stabilisation scenario
 (examples/pendulum_stabilisation.toml: sampled RK4, dt = 1 ms) over horizons of 10^4 to 10^7
 steps, nominal and over a robust grid of 4 corners, each case runs in its own subprocess and
@@ -47,9 +47,9 @@ def child(steps: int, corners: int, variant: str, run: bool) -> dict:
 
     import smcjax as sj
     from smcjax import _resources, _simulate
-    from smcjax._cost import make_cost
-    from smcjax._robust import robust_cost
-    from smcjax._scenario import scenario_from_dict
+    from smcjax._sim.build import scenario_from_dict
+    from smcjax._tuning.cost import make_cost
+    from smcjax._tuning.robust import robust_cost
 
     if variant == "plain":
         _simulate.CHECKPOINT_MIN_STEPS = 10**9
@@ -91,7 +91,7 @@ def swarm_forward(repeats: int = 15) -> dict:
 
     import smcjax as sj
     from smcjax import _simulate
-    from smcjax._cost import make_cost
+    from smcjax._tuning.cost import make_cost
 
     scenario = sj.load_scenario(ROOT.parent / "examples" / "conical_tank_leak.toml")
     names = scenario.tuning.names

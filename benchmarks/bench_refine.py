@@ -23,8 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import smcjax as sj
-from smcjax._cost import make_cost
-from smcjax._refine import forward_mode
+from smcjax._tuning.cost import make_cost
+from smcjax._tuning.refine import forward_mode
 
 ROOT = Path(__file__).resolve().parent
 EXAMPLES = ROOT.parent / "examples"

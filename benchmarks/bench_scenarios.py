@@ -124,8 +124,8 @@ def _jax_cost(sj, path: Path, vary):
     scenario = sj.load_scenario(path)
     if vary is None:
         return sj.swarm_cost(scenario), scenario
-    from smcjax._robust import robust_cost
-    from smcjax._scenario import scenario_from_dict
+    from smcjax._sim.build import scenario_from_dict
+    from smcjax._tuning.robust import robust_cost
 
     data = scenario.to_dict()
     data["robust"] = {"vary": dict(vary), "aggregate": "worst"}
@@ -331,9 +331,9 @@ NOTES = """Reading the table:
   integer power (Numba's `x ** 2` is a loop, which stopped LLVM's vectoriser), so its particle
   loop vectorises (about 2.4e7 particle-steps/s, some 4 times the kernel it replaces, which
   called libm's `cbrt`, a scalar call of about 18 ns, five per step: 6.0e6 in the previous
-  table). smcjax's tank uses the same cube root (`smcjax._cube_root.cbrt`, within one ulp of
+  table). smcjax's tank uses the same cube root (`smcjax._sim.cube_root.cbrt`, within one ulp of
   NumPy's, where XLA's `cbrt` is a scalar `pow` call of about 16 ns per element), keeps each
-  RK4 stage's rate (`keep_stages`, `smcjax._fusion.computed_once`: XLA:CPU's fusion had
+  RK4 stage's rate (`keep_stages`, `smcjax._sim.fusion.computed_once`: XLA:CPU's fusion had
   copied each stage's whole computation into every consumer, 2.4 times the arithmetic) and
   computes its geometry's factors once per rollout (`ConicalTank.prepare`: with them in
   every term XLA computed nine roots per step instead of four): about 4 times its previous

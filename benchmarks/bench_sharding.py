@@ -169,7 +169,7 @@ LARGE_PARTICLES = 256
 
 def markdown_lines(result: dict) -> list[str]:
     """The table of ``sharding.json``, and the default's verdict against the target."""
-    from smcjax._sharding import MIN_STEPS_PER_DEVICE
+    from smcjax._tuning.sharding import MIN_STEPS_PER_DEVICE
 
     rows = result["cases"]
     counts = sorted(int(n) for n in rows[0]["runs"] if n.isdigit())

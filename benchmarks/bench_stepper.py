@@ -11,7 +11,7 @@ for a vmapped swarm of 50 particles, all computing the ISE:
 
 And the same for Tsit5 and Heun (diffrax's tableaus): ``diffeqsolve`` with diffrax's solver
 against smcjax's ``tsit5`` / ``heun``, which step the tableau in the scan body with the stage
-sums written out (``smcjax._solvers.erk_step``), so that the loop is compiled whole. Its time
+sums written out (``smcjax._sim.solvers.erk_step``), so that the loop is compiled whole. Its time
 is also given against fused rk4 (Tsit5 evaluates 6 stages per step, Heun 2, RK4 4); the costs
 of each pair agree to rounding (the same method).
 
@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import smcjax as sj
-from smcjax._solvers import classic_rk4
+from smcjax._sim.solvers import classic_rk4
 
 ROOT = Path(__file__).resolve().parent
 SCENARIO = ROOT.parent / "examples" / "van_der_pol_tracking.toml"

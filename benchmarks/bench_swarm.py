@@ -210,7 +210,7 @@ def _lean_core_scan(sj):
     import jax
     import jax.numpy as jnp
 
-    from smcjax._solvers import rk4_step
+    from smcjax._sim.solvers import rk4_step
 
     system, params, x0, config = sj.load_scenario(SCENARIO).build()
     dt, n_steps, threshold = config.dt, config.num_steps, config.divergence_threshold

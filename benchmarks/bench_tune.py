@@ -23,8 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import smcjax as sj
-from smcjax._cost import make_cost
-from smcjax._tune import make_optimizer, search_bounds, tune
+from smcjax._tuning.cost import make_cost
+from smcjax._tuning.tune import make_optimizer, search_bounds, tune
 from smcjax.plot import plot_convergence
 
 ROOT = Path(__file__).resolve().parent

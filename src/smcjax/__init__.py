@@ -12,35 +12,35 @@ import importlib
 from typing import TYPE_CHECKING
 
 from . import _xla_flags
-from ._errors import ConfigError as ConfigError
+from ._spec.errors import ConfigError as ConfigError
 from ._version import __version__ as __version__
 
 _xla_flags.set_xla_flags()
 
 _LAZY = {
-    "ClosedLoop": "._closed_loop",
-    "SimulationConfig": "._simulate",
-    "Solution": "._simulate",
-    "rollout": "._simulate",
-    "simulate": "._simulate",
-    "METRIC_NAMES": "._metrics",
-    "objective_value": "._cost",
-    "make_cost": "._cost",
-    "swarm_cost": "._cost",
-    "Scenario": "._scenario",
-    "load_scenario": "._scenario",
-    "scenario_from_dict": "._scenario",
-    "tune": "._tune",
-    "TuneResult": "._tune",
-    "refine": "._refine",
+    "ClosedLoop": "._sim.closed_loop",
+    "SimulationConfig": "._sim.simulate",
+    "Solution": "._sim.simulate",
+    "rollout": "._sim.simulate",
+    "simulate": "._sim.simulate",
+    "METRIC_NAMES": "._sim.metrics",
+    "objective_value": "._tuning.cost",
+    "make_cost": "._tuning.cost",
+    "swarm_cost": "._tuning.cost",
+    "Scenario": "._sim.build",
+    "load_scenario": "._sim.build",
+    "scenario_from_dict": "._sim.build",
+    "tune": "._tuning.tune",
+    "TuneResult": "._tuning.tune",
+    "refine": "._tuning.refine",
     "identify": "._identify",
     "IdentifyResult": "._identify",
     "read_log": "._identify",
-    "RefineResult": "._refine",
-    "robust_cost": "._robust",
-    "robust_report": "._robust",
-    "register_plant": "._registry",
-    "register_controller": "._registry",
+    "RefineResult": "._tuning.refine",
+    "robust_cost": "._tuning.robust",
+    "robust_report": "._tuning.robust",
+    "register_plant": "._spec.registry",
+    "register_controller": "._spec.registry",
     "plants": ".plants",
     "control": ".control",
     "sliding": ".sliding",
@@ -54,29 +54,29 @@ if TYPE_CHECKING:
     from . import plants as plants
     from . import signals as signals
     from . import sliding as sliding
-    from ._closed_loop import ClosedLoop as ClosedLoop
-    from ._cost import make_cost as make_cost
-    from ._cost import objective_value as objective_value
-    from ._cost import swarm_cost as swarm_cost
     from ._identify import IdentifyResult as IdentifyResult
     from ._identify import identify as identify
     from ._identify import read_log as read_log
-    from ._metrics import METRIC_NAMES as METRIC_NAMES
-    from ._refine import RefineResult as RefineResult
-    from ._refine import refine as refine
-    from ._registry import register_controller as register_controller
-    from ._registry import register_plant as register_plant
-    from ._robust import robust_cost as robust_cost
-    from ._robust import robust_report as robust_report
-    from ._scenario import Scenario as Scenario
-    from ._scenario import load_scenario as load_scenario
-    from ._scenario import scenario_from_dict as scenario_from_dict
-    from ._simulate import SimulationConfig as SimulationConfig
-    from ._simulate import Solution as Solution
-    from ._simulate import rollout as rollout
-    from ._simulate import simulate as simulate
-    from ._tune import TuneResult as TuneResult
-    from ._tune import tune as tune
+    from ._sim.build import Scenario as Scenario
+    from ._sim.build import load_scenario as load_scenario
+    from ._sim.build import scenario_from_dict as scenario_from_dict
+    from ._sim.closed_loop import ClosedLoop as ClosedLoop
+    from ._sim.metrics import METRIC_NAMES as METRIC_NAMES
+    from ._sim.simulate import SimulationConfig as SimulationConfig
+    from ._sim.simulate import Solution as Solution
+    from ._sim.simulate import rollout as rollout
+    from ._sim.simulate import simulate as simulate
+    from ._spec.registry import register_controller as register_controller
+    from ._spec.registry import register_plant as register_plant
+    from ._tuning.cost import make_cost as make_cost
+    from ._tuning.cost import objective_value as objective_value
+    from ._tuning.cost import swarm_cost as swarm_cost
+    from ._tuning.refine import RefineResult as RefineResult
+    from ._tuning.refine import refine as refine
+    from ._tuning.robust import robust_cost as robust_cost
+    from ._tuning.robust import robust_report as robust_report
+    from ._tuning.tune import TuneResult as TuneResult
+    from ._tuning.tune import tune as tune
 
 
 def __getattr__(name):

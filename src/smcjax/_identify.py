@@ -45,10 +45,10 @@ import numpy as np
 import optimistix as optx
 
 from . import _jax_setup  # noqa: F401  (float64 before any array)
-from ._atomic import write_text
-from ._errors import ConfigError
-from ._schema import parse_toml, read_text
-from ._solvers import rk4_step
+from ._sim.solvers import rk4_step
+from ._spec.errors import ConfigError
+from ._spec.files import write_text
+from ._spec.schema import parse_toml, read_text
 
 SINGULAR_TOLERANCE = 1e-10
 UNDETERMINED_WEIGHT = 0.01
@@ -433,7 +433,7 @@ class IdentifyResult:
         """Write the fitted scenario as TOML, atomically (a temporary file, then a rename)."""
         import tomli_w
 
-        from ._scenario import scenario_from_dict
+        from ._sim.build import scenario_from_dict
 
         data = self.fitted_document(document)
         scenario_from_dict(data)  # what is written must load
@@ -681,7 +681,7 @@ def identify(
     )
     starts = {**start, **{f"x0.{state_names[i]}": float(problem.x0[i]) for i in problem.free_x0}}
 
-    from ._scenario import scenario_from_dict
+    from ._sim.build import scenario_from_dict
 
     fitted_scenario = scenario_from_dict(
         fitted_document(scenario.to_dict(), {n: values[n] for n in names}),

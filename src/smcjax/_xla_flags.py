@@ -13,7 +13,7 @@ its backend.
 XLA:CPU also shows a single CPU device unless told otherwise, and a loop compiled whole runs
 on one thread, so a swarm would use one core of the machine. ``import smcjax`` therefore asks
 for one host device per core the process may run on (``os.sched_getaffinity``), which
-``devices="auto"`` (``smcjax._sharding.auto_devices``) spreads a large batch over; a small
+``devices="auto"`` (``smcjax._tuning.sharding.auto_devices``) spreads a large batch over; a small
 batch stays on one device, so the extra devices cost it nothing.
 
 This module never imports JAX (``smcjax.bridge`` must stay NumPy-only).

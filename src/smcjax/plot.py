@@ -20,7 +20,7 @@ if "MPLBACKEND" not in os.environ:
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ._atomic import atomic_write  # noqa: E402
+from ._spec.files import atomic_write  # noqa: E402
 
 DPI = 100
 STATE_UNITS = {

@@ -8,7 +8,7 @@ import math
 import pytest
 from tank_helpers import gains_document, run_cli
 
-from smcjax._errors import ConfigError
+from smcjax._spec.errors import ConfigError
 from smcjax.bridge import (
     PiSmcGains,
     Reference,

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from smcjax._tank_floor import MODEL_LEVEL_FLOOR
+from smcjax._spec.tank import MODEL_LEVEL_FLOOR
 from smcjax.bridge import PiSmcGains, PiSmcLaw, PiSmcSettings, TankParams, surface_area
 
 RIG = TankParams(F_in_max=416.6667)
@@ -85,7 +85,7 @@ def test_an_empty_tank_needs_the_model_floor():
     # never refill an emptied tank. The floor keeps the model terms finite and non-zero.
     exact = law(model_level_floor=0.0)
     assert exact(0.0, 30.0) == 0.0
-    floored = law()  # the default floor, the JAX core's (smcjax._tank_floor)
+    floored = law()  # the default floor, the JAX core's (smcjax._spec.tank)
     assert floored.model_level_floor == MODEL_LEVEL_FLOOR == 1.0
     assert floored(0.0, 30.0) > RIG.discharge
     assert floored(20.0, 30.0) == exact(20.0, 30.0)  # no change above the floor

@@ -3,7 +3,7 @@
 The printed inverse (5.9), u = A(h) y'* + discharge sqrt(h), is 0 at h = 0 whatever the
 sliding variable is, so from x0 = [0] the printed law never opens the pump. Both the JAX core
 (``ConicalTank.invert``) and the bridge (``PiSmcLaw``) evaluate the model terms at
-max(h, MODEL_LEVEL_FLOOR) from ``smcjax._tank_floor``; these tests run the chapter-5 gains with
+max(h, MODEL_LEVEL_FLOOR) from ``smcjax._spec.tank``; these tests run the chapter-5 gains with
 k = 20 (k Ts = 0.4 at Ts = 0.02 s, a contracting sampled loop) from an empty tank.
 """
 
@@ -19,7 +19,7 @@ import pytest
 from tank_helpers import gains_document
 
 import smcjax
-from smcjax._tank_floor import MODEL_LEVEL_FLOOR
+from smcjax._spec.tank import MODEL_LEVEL_FLOOR
 from smcjax.bridge import (
     LoopConfig,
     PiSmcLaw,

@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import smcjax as sj
-from smcjax._cost import make_cost
+from smcjax._tuning.cost import make_cost
 
 ROOT = Path(__file__).resolve().parents[2]
 STA = ROOT / "examples" / "super_twisting_van_der_pol.toml"

@@ -1,4 +1,4 @@
-"""``smcjax._cube_root.cbrt``, the vectorisable float64 cube root of the tank's level: within
+"""``smcjax._sim.cube_root.cbrt``, the vectorisable float64 cube root of the tank's level: within
 one ulp of NumPy's ``cbrt`` over the whole float64 range, the special values of
 ``jnp.cbrt``, its derivative, and one compiled root per use (no copies into consumers)."""
 
@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from smcjax import _jax_setup  # noqa: F401  (float64)
-from smcjax._cube_root import cbrt
+from smcjax._sim.cube_root import cbrt
 
 _cbrt = jax.jit(cbrt)
 

@@ -13,8 +13,8 @@ import jax.numpy as jnp
 import pytest
 
 import smcjax as sj
-from smcjax._robust import robust_cost
-from smcjax._scenario import scenario_from_dict
+from smcjax._sim.build import scenario_from_dict
+from smcjax._tuning.robust import robust_cost
 
 ROOT = Path(__file__).resolve().parents[2]
 # One level per RK4 stage (docs/derivations.md, "Conical tank"); the law, the record and the
@@ -64,7 +64,7 @@ def _loop_body_ops(text: str, opcode: str) -> int:
 
 
 def _roots_per_step(fn, *args) -> int:
-    # Each of smcjax._cube_root.cbrt's roots has one exponent-bits estimate (one left shift).
+    # Each of smcjax._sim.cube_root.cbrt's roots has one exponent-bits estimate (one left shift).
     return _loop_body_ops(jax.jit(fn).lower(*args).compile().as_text(), "shift-left")
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from smcjax import _jax_setup  # noqa: F401  (float64, as every public smcjax entry point)
-from smcjax._metrics import (
+from smcjax._sim.metrics import (
     MetricContext,
     StepRecord,
     finalize_metrics,

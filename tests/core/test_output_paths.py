@@ -24,7 +24,7 @@ import smcjax
 from smcjax import _atomic
 from smcjax._cli import _output
 from smcjax._cli.main import build_parser, main
-from smcjax._errors import ConfigError
+from smcjax._spec.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
 VDP = ROOT / "examples" / "van_der_pol_tracking.toml"
@@ -112,7 +112,7 @@ def test_sigkill_in_the_middle_of_a_write_keeps_the_earlier_file(tmp_path):
     script = textwrap.dedent(
         f"""
         import sys, time
-        from smcjax._atomic import atomic_write
+        from smcjax._spec.files import atomic_write
         with atomic_write({str(target)!r}, "wb") as handle:
             for i in range(100):
                 handle.write(b"9" * 65536)
@@ -171,13 +171,13 @@ def no_compute(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("the command started working before refusing its output path")
 
-    import smcjax._refine
-    import smcjax._scenario
-    import smcjax._tune
+    import smcjax._sim.build
+    import smcjax._tuning.refine
+    import smcjax._tuning.tune
 
-    monkeypatch.setattr(smcjax._scenario, "load_scenario", forbidden)
-    monkeypatch.setattr(smcjax._tune, "tune", forbidden)
-    monkeypatch.setattr(smcjax._refine, "refine", forbidden)
+    monkeypatch.setattr(smcjax._sim.build, "load_scenario", forbidden)
+    monkeypatch.setattr(smcjax._tuning.tune, "tune", forbidden)
+    monkeypatch.setattr(smcjax._tuning.refine, "refine", forbidden)
 
 
 def bad_file_path(kind: str, tmp_path: Path, name: str) -> str:
@@ -432,12 +432,12 @@ def test_refine_rejects_non_finite_non_positive_or_huge_settings(
     tmp_path, capsys, monkeypatch, gains_document, option, data
 ):
     """Through the whole CLI in-process; refine's settings are checked before any rollout."""
-    import smcjax._refine
+    import smcjax._tuning.refine
 
     def no_compile(*args, **kwargs):
         raise AssertionError("refine compiled before refusing its settings")
 
-    monkeypatch.setattr(smcjax._refine, "make_cost", no_compile)
+    monkeypatch.setattr(smcjax._tuning.refine, "make_cost", no_compile)
     if option == "--steps":
         bad = data.draw(
             st.one_of(st.integers(max_value=0), st.integers(min_value=1_000_001)).map(str)

@@ -298,7 +298,7 @@ def test_tank_dynamics_and_gradients_finite_down_to_empty(V):
     # Inside the pump's range the inflow enters the volume balance one-to-one.
     assert float(_tank_grad_u(V, jnp.asarray(30.0), p)) == 1.0
     # The law's inverse u = A(h) y'* + k sqrt(h) is finite everywhere; at an empty tank it is
-    # evaluated at the model floor (smcjax._tank_floor), so that it can fill the tank.
+    # evaluated at the model floor (smcjax._spec.tank), so that it can fill the tank.
     u = _tank.invert(jnp.array([V]), 0.5, p)
     assert math.isfinite(float(u))
     if float(V) == 0.0:

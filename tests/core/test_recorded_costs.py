@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 import smcjax as sj
-from smcjax._cost import gains_from_vector
-from smcjax._simulate import rollout
+from smcjax._sim.simulate import rollout
+from smcjax._tuning.cost import gains_from_vector
 
 ROOT = Path(__file__).resolve().parents[2]
 RECORDED = json.loads((Path(__file__).parent / "recorded_costs.json").read_text())["examples"]

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import smcjax as sj
-from smcjax._fusion import computed_once
-from smcjax._solvers import TABLEAU_SOLVERS, diffrax_solver, erk_step
+from smcjax._sim.fusion import computed_once
+from smcjax._sim.solvers import TABLEAU_SOLVERS, diffrax_solver, erk_step
 
 T1 = 1.0
 # Step sizes are powers of two so that every grid is exact in binary and nests in the

@@ -21,8 +21,8 @@ from identify_logs import (
 )
 
 import smcjax as sj
-from smcjax._errors import ConfigError
 from smcjax._identify import UNDETERMINED, ExperimentLog, read_log
+from smcjax._spec.errors import ConfigError
 
 HYPOTHESIS = settings(
     max_examples=30,

@@ -11,7 +11,7 @@ import pytest  # noqa: E402
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from smcjax._errors import ConfigError  # noqa: E402
+from smcjax._spec.errors import ConfigError  # noqa: E402
 from smcjax.optim import (  # noqa: E402
     MPSO,
     PSO,

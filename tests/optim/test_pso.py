@@ -10,7 +10,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from smcjax._errors import ConfigError  # noqa: E402
+from smcjax._spec.errors import ConfigError  # noqa: E402
 from smcjax.optim import (  # noqa: E402
     PSO,
     Bounds,

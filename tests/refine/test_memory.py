@@ -1,7 +1,7 @@
 """Reverse-mode memory: the checkpointed scan, and refusing up front what would not fit.
 
 Without a trace, ``rollout`` runs its steps as sqrt(N) checkpointed segments
-(``smcjax._simulate._scan``): the forward values are the plain scan's bit for bit, the
+(``smcjax._sim.simulate._scan``): the forward values are the plain scan's bit for bit, the
 gradient equals the plain scan's to rounding, and XLA's memory estimate of the gradient
 stops growing linearly with the horizon. Programs or robust grids whose estimate exceeds the
 free memory are refused with one line naming the estimate and the alternative.
@@ -18,8 +18,8 @@ import pytest
 import smcjax as sj
 from smcjax import _resources, _robust, _simulate
 from smcjax._cli.main import main
-from smcjax._cost import make_cost
-from smcjax._scenario import scenario_from_dict
+from smcjax._sim.build import scenario_from_dict
+from smcjax._tuning.cost import make_cost
 
 ROOT = Path(__file__).resolve().parents[2]
 PENDULUM = ROOT / "examples" / "pendulum_stabilisation.toml"

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import smcjax as sj
-from smcjax._cost import make_cost
-from smcjax._refine import refine, surrogate_scenario
+from smcjax._tuning.cost import make_cost
+from smcjax._tuning.refine import refine, surrogate_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 VDP = ROOT / "examples" / "van_der_pol_tracking.toml"

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from smooth_cases import CONTROLLER_CASES, smooth_scenario
 
-from smcjax._cost import make_cost
-from smcjax._refine import forward_mode
+from smcjax._tuning.cost import make_cost
+from smcjax._tuning.refine import forward_mode
 
 RELATIVE_STEP = 1e-5
 

@@ -16,14 +16,14 @@ import numpy as np
 import pytest
 
 import smcjax as sj
-from smcjax._cost import make_cost
-from smcjax._robust import (
+from smcjax._tuning.cost import make_cost
+from smcjax._tuning.robust import (
     aggregate_costs,
     grid_costs,
     robust_cost,
     robust_grid,
 )
-from smcjax._tune import tune
+from smcjax._tuning.tune import tune
 
 # The 1-SMC on Van der Pol: a model-based law (so a parameter mismatch shows) that compiles fast.
 VDP = {

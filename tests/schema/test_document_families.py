@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from smcjax import ConfigError
-from smcjax._schema import (
+from smcjax._spec.schema import (
     gains_document,
     load_scenario,
     read_gains_document,

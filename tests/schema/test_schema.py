@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from smcjax import ConfigError
-from smcjax._registry import CONTROLLERS, PLANTS
-from smcjax._schema import SOLVERS, SWITCHING_NAMES, load_scenario, scenario_from_dict
+from smcjax._spec.registry import CONTROLLERS, PLANTS
+from smcjax._spec.schema import SOLVERS, SWITCHING_NAMES, load_scenario, scenario_from_dict
 
 ROOT = Path(__file__).resolve().parents[2]
 TANK = {
@@ -27,13 +27,14 @@ def test_the_schema_reads_every_example_without_jax():
     it). (A user's plant is a JAX object: loading it imports JAX.)"""
     code = (
         "import sys, pathlib\n"
-        "from smcjax._schema import load_scenario, gains_document, scenario_from_gains_document\n"
+        "from smcjax._spec.schema import (load_scenario, gains_document,\n"
+        "    scenario_from_gains_document)\n"
         f"for path in sorted(pathlib.Path({str(ROOT / 'examples')!r}).glob('*.toml')):\n"
         "    if path.stem == 'dc_motor_position': continue\n"
         "    s = load_scenario(path)\n"
         "    scenario_from_gains_document(gains_document(s, s.controller.gains), 'G.json')\n"
         "heavy = [m for m in ('jax', 'equinox', 'diffrax', 'smcjax.plants', 'smcjax.control',\n"
-        "         'smcjax._robust', 'smcjax._scenario', 'numpy') if m in sys.modules]\n"
+        "         'smcjax._tuning.robust', 'smcjax._sim.build', 'numpy') if m in sys.modules]\n"
         "print(heavy)\n"
     )
     done = subprocess.run(
@@ -70,7 +71,7 @@ def test_the_classes_take_their_metadata_from_the_registry():
 
 
 def test_the_schema_names_match_the_implementations():
-    from smcjax._solvers import SOLVERS as IMPLEMENTED_SOLVERS
+    from smcjax._sim.solvers import SOLVERS as IMPLEMENTED_SOLVERS
     from smcjax.sliding import SWITCHING_FUNCTIONS
 
     assert SOLVERS == IMPLEMENTED_SOLVERS

@@ -23,7 +23,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import smcjax as sj
-from smcjax._registry import load_attribute, plant_info
+from smcjax._spec.registry import load_attribute, plant_info
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "dc_motor_position.toml"
@@ -118,7 +118,7 @@ def tuned_document():
 
 @pytest.mark.parametrize("recorded", [3, ["a"], {"b": 1}, True])
 def test_a_scenario_file_that_is_not_a_path_is_refused_in_one_line(recorded, tuned_document):
-    from smcjax._schema import scenario_from_gains_document
+    from smcjax._spec.schema import scenario_from_gains_document
 
     document = {**tuned_document, "scenario_file": recorded}
     with pytest.raises(sj.ConfigError, match="'scenario_file' must be a path"):
@@ -268,7 +268,7 @@ def test_a_user_controller_on_a_user_plant_over_a_robust_grid(folder):
 def test_an_installed_package_registers_through_the_entry_point_group(monkeypatch):
     from importlib.metadata import EntryPoint
 
-    import smcjax._registry as registry
+    import smcjax._spec.registry as registry
 
     monkeypatch.syspath_prepend(str(ROOT / "examples"))
     entry = EntryPoint(name="packaged_motor", value="dc_motor:plant", group="smcjax.plants")

@@ -19,9 +19,9 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 import smcjax as sj
-import smcjax._sharding as smcjax_sharding
+import smcjax._tuning.sharding as smcjax_sharding
 from smcjax._cli.main import main
-from smcjax._tune import tune
+from smcjax._tuning.tune import tune
 
 ROOT = Path(__file__).resolve().parents[2]
 VDP = ROOT / "examples" / "van_der_pol_tracking.toml"
@@ -39,10 +39,10 @@ TWO_DEVICES = """
 import contextlib, io, json, sys
 import jax, jax.numpy as jnp, numpy as np
 import smcjax as sj
-import smcjax._sharding as smcjax_sharding
+import smcjax._tuning.sharding as smcjax_sharding
 from smcjax._cli.main import main
-from smcjax._robust import grid_costs
-from smcjax._tune import tune
+from smcjax._tuning.robust import grid_costs
+from smcjax._tuning.tune import tune
 
 scenario = sj.scenario_from_dict(json.loads(sys.argv[1]))
 swarm = dict(particles=8, subswarms=2, iterations=3, checkpoint_every=3, seed=5)

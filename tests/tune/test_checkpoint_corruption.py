@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 import smcjax as sj
 from smcjax import _tune
 from smcjax._cli.main import main
-from smcjax._tune import tune
+from smcjax._tuning.tune import tune
 
 ROOT = Path(__file__).resolve().parents[2]
 VDP = ROOT / "examples" / "van_der_pol_tracking.toml"

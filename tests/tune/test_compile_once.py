@@ -16,7 +16,7 @@ import pytest
 
 import smcjax as sj
 from smcjax._jax_setup import cache_dir, compile_events
-from smcjax._tune import tune
+from smcjax._tuning.tune import tune
 
 ROOT = Path(__file__).resolve().parents[2]
 # A cheap closed loop (the PID baseline on Van der Pol, 20 steps) keeps compilation short.

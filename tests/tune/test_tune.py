@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import smcjax as sj
-from smcjax._tune import tune
+from smcjax._tuning.tune import tune
 
 ROOT = Path(__file__).resolve().parents[2]
 VDP = ROOT / "examples" / "van_der_pol_tracking.toml"

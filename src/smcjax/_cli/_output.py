@@ -1,7 +1,7 @@
 """Helpers shared by the commands: trace CSV, metric tables, JSON, and the checks of output
 paths and numeric arguments that run before any work starts.
 
-Every output is written atomically (:mod:`smcjax._atomic`): a failed command leaves the
+Every output is written atomically (:mod:`smcjax._spec.files`): a failed command leaves the
 earlier file intact.
 """
 
@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .._atomic import atomic_write, write_text
-from .._errors import ConfigError
+from .._spec.errors import ConfigError
+from .._spec.files import atomic_write, write_text
 
 # Figure formats matplotlib's Agg/vector backends write (FigureCanvasBase.filetypes), listed
 # here so that a bad --plot suffix is refused before any work without importing matplotlib;

@@ -52,11 +52,11 @@ def default_scenario_path() -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .._atomic import write_text
-    from .._cost import objective_value
-    from .._scenario import load_scenario
-    from .._simulate import simulate
-    from .._tune import ProgressLine, tune
+    from .._sim.build import load_scenario
+    from .._sim.simulate import simulate
+    from .._spec.files import write_text
+    from .._tuning.cost import objective_value
+    from .._tuning.tune import ProgressLine, tune
     from ..plot import plot_convergence, plot_response
     from ._output import check_output_folder, dump_json, metrics_dict, write_trace_csv
 

@@ -8,7 +8,7 @@ Commands are registered from their own modules and import JAX only when they run
 import argparse
 import sys
 
-from .._errors import ConfigError
+from .._spec.errors import ConfigError
 from .._version import __version__
 
 

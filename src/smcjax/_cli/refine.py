@@ -41,12 +41,12 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .._errors import ConfigError
-    from .._refine import refine, surrogate_scenario
-    from .._robust import format_robust_report, robust_cost, robust_report
-    from .._schema import read_gains_document, scenario_from_gains_document
-    from .._sharding import device_mesh, parse_devices
-    from .._tune import compile_counts
+    from .._spec.errors import ConfigError
+    from .._spec.schema import read_gains_document, scenario_from_gains_document
+    from .._tuning.refine import refine, surrogate_scenario
+    from .._tuning.robust import format_robust_report, robust_cost, robust_report
+    from .._tuning.sharding import device_mesh, parse_devices
+    from .._tuning.tune import compile_counts
     from ._output import check_output_file, dump_json
 
     check_output_file(args.out, "--out")

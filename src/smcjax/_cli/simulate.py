@@ -4,9 +4,9 @@ import argparse
 import json
 from pathlib import Path
 
-from .._errors import ConfigError
-from .._registry import cut
-from .._schema import document_gains, load_scenario, read_gains_document
+from .._spec.errors import ConfigError
+from .._spec.registry import cut
+from .._spec.schema import document_gains, load_scenario, read_gains_document
 
 
 def register(sub) -> None:
@@ -41,8 +41,8 @@ def run(args: argparse.Namespace) -> int:
     if scenario.simulation.mode == "sampled" and scenario.simulation.sample_time is None:
         raise ConfigError("mode 'sampled' needs [simulation].sample_time")
 
-    from .._cost import objective_value
-    from .._simulate import simulate
+    from .._sim.simulate import simulate
+    from .._tuning.cost import objective_value
     from ._output import format_metrics, metrics_dict, to_python, write_trace_csv
 
     system, params, x0, config = scenario.build()

@@ -21,8 +21,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from .._errors import ConfigError
-from .._tank_floor import MODEL_LEVEL_FLOOR
+from .._spec.errors import ConfigError
+from .._spec.tank import MODEL_LEVEL_FLOOR
 
 RUN_EPILOG = """\
 examples:

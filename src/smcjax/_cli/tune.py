@@ -73,9 +73,9 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .._errors import ConfigError
-    from .._scenario import load_scenario
-    from .._tune import ProgressLine, compile_counts, tune
+    from .._sim.build import load_scenario
+    from .._spec.errors import ConfigError
+    from .._tuning.tune import ProgressLine, compile_counts, tune
     from ._output import FIGURE_FORMATS, check_distinct, check_output_file, dump_json
 
     check_output_file(args.out, "--out")
@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     cost_fn = None
     if args.robust:
-        from .._robust import format_robust_report, robust_cost, robust_report
+        from .._tuning.robust import format_robust_report, robust_cost, robust_report
 
         cost_fn = robust_cost(scenario)  # its grid runs whole on each of tune's devices
     progress = None if args.quiet else ProgressLine(args.iterations)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._atomic import write_text
+from .._spec.files import write_text
 from ..plot import format_cell
 
 RESULTS_SCHEMA = "smcjax.reproduction/1"

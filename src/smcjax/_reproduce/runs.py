@@ -27,11 +27,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._cost import objective_value
-from .._errors import ConfigError
-from .._scenario import load_scenario, scenario_from_dict
-from .._simulate import rollout
-from .._tune import make_optimizer, search_bounds
+from .._sim.build import load_scenario, scenario_from_dict
+from .._sim.simulate import rollout
+from .._spec.errors import ConfigError
+from .._tuning.cost import objective_value
+from .._tuning.tune import make_optimizer, search_bounds
 
 # The reproduction scenarios: the examples shipped with the package. In a checkout
 # src/smcjax/examples is a link to the repository's examples/, which the wheel's build copies

@@ -5,8 +5,8 @@ import math
 
 import numpy as np
 
-from .._errors import ConfigError
-from .._scenario import scenario_from_dict
+from .._sim.build import scenario_from_dict
+from .._spec.errors import ConfigError
 from ..plot import plot_signals
 from .context import STATED, TUNED, Context
 from .laws import PI_SMC, compare_laws, gains_text, objective_text, solver_text

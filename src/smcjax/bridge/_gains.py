@@ -1,10 +1,10 @@
 """Load and validate a gains file written by ``smcjax tune`` (schema ``smcjax.gains/1``).
 
-The document is read and validated by the shared schema (:mod:`smcjax._schema`, JAX-free),
+The document is read and validated by the shared schema (:mod:`smcjax._spec.schema`, JAX-free),
 exactly as ``smcjax simulate --gains`` and ``smcjax refine`` read it; this module keeps what
 is particular to the bridge. The bridge only runs the conical tank under the PI-type
 sliding-mode law of the thesis's chapter 5, so a file for any other plant or controller, or
-with a sine reference, is refused. Every refusal is a :class:`smcjax._errors.ConfigError`
+with a sine reference, is refused. Every refusal is a :class:`smcjax._spec.errors.ConfigError`
 whose message is one line, starting with the file's name, naming the problem and, where
 there is a fixed set, the valid choices.
 
@@ -26,16 +26,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .._errors import ConfigError
-from .._parameters import ConicalTankParams, holdable_level, tank_model_params
-from .._registry import CONTROLLERS, cut
-from .._schema import (
+from .._spec.errors import ConfigError
+from .._spec.parameters import ConicalTankParams, holdable_level, tank_model_params
+from .._spec.registry import CONTROLLERS, cut
+from .._spec.schema import (
     GAINS_SCHEMA,
     check_gains_envelope,
     document_gains,
     read_json,
 )
-from .._schema import scenario_from_dict as _scenario_from_dict
+from .._spec.schema import scenario_from_dict as _scenario_from_dict
 
 SCHEMA = GAINS_SCHEMA
 PLANT_NAME = "conical_tank"

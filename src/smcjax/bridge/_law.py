@@ -35,8 +35,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .._errors import ConfigError
-from .._tank_floor import MODEL_LEVEL_FLOOR, model_level
+from .._spec.errors import ConfigError
+from .._spec.tank import MODEL_LEVEL_FLOOR, model_level
 from ._gains import PiSmcGains, PiSmcSettings, TankParams
 from ._tank import sqrt0, surface_area
 
@@ -117,7 +117,7 @@ class PiSmcLaw:
         ``(lo, hi)`` [cm^3/s]; default [0, F_in_max] intersected with [-u_limit, u_limit].
     model_level_floor : float, optional
         The model terms A(h) and sqrt(h) of (5.9) use max(h, floor) [cm]; default
-        ``smcjax._tank_floor.MODEL_LEVEL_FLOOR`` (1 cm), the JAX core's ``ConicalTank``
+        ``smcjax._spec.tank.MODEL_LEVEL_FLOOR`` (1 cm), the JAX core's ``ConicalTank``
         floor. The printed inverse (floor 0) gives u = 0 at an empty tank whatever s is
         (A(0) = 0, sqrt(0) = 0), so an emptied tank would never be refilled; the floor keeps
         the law able to fill it and changes nothing above it.

@@ -59,8 +59,8 @@ from typing import IO, Any
 
 import numpy as np
 
-from .._atomic import write_text
-from .._errors import ConfigError
+from .._spec.errors import ConfigError
+from .._spec.files import write_text
 from ._gains import Reference, TankParams
 from ._law import PiSmcLaw
 from ._process import ProcessIO, ProcessIOError, ProcessTooSlowError

@@ -60,7 +60,7 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
-from .._errors import ConfigError
+from .._spec.errors import ConfigError
 from ._process import Fault, ProcessIOError, ProcessTooSlowError, SimProcess
 from ._signals import SAFE_VALVE_MA
 

@@ -27,7 +27,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from typing import Protocol
 
-from .._errors import ConfigError
+from .._spec.errors import ConfigError
 from ._gains import TankParams
 from ._signals import (
     SAFE_VALVE_MA,

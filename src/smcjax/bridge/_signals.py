@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .._errors import ConfigError
+from .._spec.errors import ConfigError
 
 #: Live-zero current loop: 4 mA at the bottom of the span, 20 mA at the top.
 LOOP_LOW_MA = 4.0

@@ -1,10 +1,8 @@
 """Controllers: the PID baseline, the thesis's sliding-mode laws, and two beyond it
 (super-twisting and nonsingular terminal SMC)."""
 
-from .. import (
-    _jax_setup,  # noqa: F401  (float64 before any array)
-    _registry,
-)
+from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .._spec import registry
 from .base import AbstractController as AbstractController
 from .base import ErrorSignals as ErrorSignals
 from .base import error_signals as error_signals
@@ -20,4 +18,4 @@ from .super_twisting import SuperTwisting as SuperTwisting
 from .terminal import Terminal as Terminal
 
 # Name -> class of the built-in laws, from the registry (one line per law there).
-CONTROLLERS = {name: entry.load() for name, entry in _registry.CONTROLLERS.items()}
+CONTROLLERS = {name: entry.load() for name, entry in registry.CONTROLLERS.items()}

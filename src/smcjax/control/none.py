@@ -3,7 +3,7 @@
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._registry import CONTROLLERS
+from .._spec.registry import CONTROLLERS
 from .base import AbstractController, error_signals
 
 

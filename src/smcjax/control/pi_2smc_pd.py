@@ -2,7 +2,7 @@
 
 import equinox as eqx
 
-from .._registry import CONTROLLERS
+from .._spec.registry import CONTROLLERS
 from ..sliding import first_order_pd, pd_surface, pi_surface
 from .base import AbstractController, error_signals
 from .pi_2smc import pi_2smc_target

@@ -2,7 +2,7 @@
 
 import equinox as eqx
 
-from .._registry import CONTROLLERS
+from .._spec.registry import CONTROLLERS
 from ..sliding import pi_surface, power_rate_exponential
 from .base import AbstractController, error_signals
 

@@ -4,7 +4,7 @@
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._registry import CONTROLLERS
+from .._spec.registry import CONTROLLERS
 from ..sliding import linear_surface, super_twisting
 from .base import AbstractController, error_signals
 

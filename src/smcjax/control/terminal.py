@@ -3,7 +3,7 @@ docs/derivations.md, "Nonsingular terminal SMC")."""
 
 import equinox as eqx
 
-from .._registry import CONTROLLERS
+from .._spec.registry import CONTROLLERS
 from ..sliding import nonsingular_terminal_surface, terminal_equivalent
 from .base import AbstractController, error_signals
 

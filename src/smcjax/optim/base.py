@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
-from .._errors import ConfigError
+from .._spec.errors import ConfigError
 
 BOUNDARY_MODES = ("clip", "reflect")
 

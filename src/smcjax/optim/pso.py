@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
-from .._errors import ConfigError
+from .._spec.errors import ConfigError
 from .base import SwarmOptimiser
 
 

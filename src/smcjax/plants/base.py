@@ -41,7 +41,7 @@ class AbstractPlant(eqx.Module):
         Sign of G near the operating point; the PID baseline multiplies its output by it.
     keep_stages : bool
         Class attribute, default False: keep each RK stage's rate once computed
-        (``smcjax._fusion.computed_once``) instead of letting XLA recompute it in the next
+        (``smcjax._sim.fusion.computed_once``) instead of letting XLA recompute it in the next
         stage and in the step's sum. Worth it for a plant whose rate is long to compute (the
         conical tank's cube root: 1.4 times faster); for short rates recomputing is cheaper
         (the DC motor example: 1.3 times slower kept). Measure with

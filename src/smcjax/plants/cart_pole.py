@@ -3,8 +3,8 @@
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._parameters import CartPoleParams as CartPoleParams
-from .._registry import PLANTS
+from .._spec.parameters import CartPoleParams as CartPoleParams
+from .._spec.registry import PLANTS
 from ._cart_pole_equations import accelerations, theta_affine_terms
 from .base import AbstractPlant
 

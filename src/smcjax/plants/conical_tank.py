@@ -4,11 +4,11 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from .._cube_root import cbrt
-from .._parameters import ConicalTankParams as ConicalTankParams
-from .._parameters import holdable_level, tank_model_params
-from .._registry import PLANTS
-from .._tank_floor import MODEL_LEVEL_FLOOR, model_level
+from .._sim.cube_root import cbrt
+from .._spec.parameters import ConicalTankParams as ConicalTankParams
+from .._spec.parameters import holdable_level, tank_model_params
+from .._spec.registry import PLANTS
+from .._spec.tank import MODEL_LEVEL_FLOOR, model_level
 from .base import AbstractPlant
 
 
@@ -36,7 +36,7 @@ def _area_factor(p):
 def _level_from_volume(V, p):
     """h = cbrt(3 H^2 V / (pi R^2)): finite, with a finite gradient guard, at an empty tank.
 
-    The root is ``smcjax._cube_root.cbrt``, which vectorises where XLA's ``cbrt`` is a scalar
+    The root is ``smcjax._sim.cube_root.cbrt``, which vectorises where XLA's ``cbrt`` is a scalar
     call per element (the roots of each RK4 step were most of the tank's rollout time)."""
     positive = V > 0.0
     safe_V = jnp.where(positive, V, 1.0)
@@ -66,7 +66,7 @@ class ConicalTank(AbstractPlant):
     itself. Default x0 = (10,) cm.
 
     The law's inverse (5.9), u = A(h) y'* + discharge sqrt(h), evaluates its model terms at
-    max(h, ``model_level_floor``) (``smcjax._tank_floor``, the same definition as the NumPy
+    max(h, ``model_level_floor``) (``smcjax._spec.tank``, the same definition as the NumPy
     bridge's): read literally it is 0 at an empty tank whatever y'* is, so the law could never
     fill an empty tank. Above the floor (default 1 cm) the inverse is the printed one exactly;
     ``ConicalTank(model_level_floor=0.0)`` is the printed law everywhere.

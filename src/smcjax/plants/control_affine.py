@@ -8,8 +8,8 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .._errors import ConfigError
-from .._registry import call_user_code, cut
+from .._spec.errors import ConfigError
+from .._spec.registry import call_user_code, cut
 from .base import AbstractPlant
 
 

@@ -2,8 +2,8 @@
 
 import jax.numpy as jnp
 
-from .._parameters import PendulumParams as PendulumParams
-from .._registry import PLANTS
+from .._spec.parameters import PendulumParams as PendulumParams
+from .._spec.registry import PLANTS
 from ._cart_pole_equations import theta_affine_terms
 from .base import AbstractPlant
 

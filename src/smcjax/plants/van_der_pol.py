@@ -2,8 +2,8 @@
 
 import jax.numpy as jnp
 
-from .._parameters import VanDerPolParams as VanDerPolParams
-from .._registry import PLANTS
+from .._spec.parameters import VanDerPolParams as VanDerPolParams
+from .._spec.registry import PLANTS
 from .base import AbstractPlant
 
 

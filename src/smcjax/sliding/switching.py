@@ -2,7 +2,7 @@
 
 import jax.numpy as jnp
 
-from .._errors import ConfigError
+from .._spec.errors import ConfigError
 
 
 def sign(s, phi=None):

@@ -26,7 +26,7 @@ from collections.abc import Callable, Sequence
 import jax
 from jax.sharding import Mesh, PartitionSpec
 
-from ._errors import ConfigError
+from .._spec.errors import ConfigError
 
 BATCH_AXIS = "batch"
 # Rollout steps per device and call below which one more device does not reliably pay off:

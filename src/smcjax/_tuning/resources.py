@@ -9,7 +9,7 @@ Measurements behind the estimates: ``benchmarks/results/memory.md``.
 
 import os
 
-from ._errors import ConfigError
+from .._spec.errors import ConfigError
 
 GIB = 2.0**30
 

@@ -20,11 +20,11 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from . import _jax_setup  # noqa: F401  (float64 before any array)
-from ._errors import ConfigError
-from ._schema import OBJECTIVES as OBJECTIVES
-from ._schema import WEIGHTED_TERMS as WEIGHTED_TERMS
-from ._simulate import SimulationConfig, rollout
+from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .._sim.simulate import SimulationConfig, rollout
+from .._spec.errors import ConfigError
+from .._spec.schema import OBJECTIVES as OBJECTIVES
+from .._spec.schema import WEIGHTED_TERMS as WEIGHTED_TERMS
 
 
 def check_objective(name: str) -> str:

@@ -26,13 +26,13 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from . import _jax_setup  # noqa: F401  (float64 before any array)
-from ._closed_loop import ClosedLoop
-from ._metrics import MetricContext, StepRecord, finalize_metrics, init_metrics, update_metrics
-from ._schema import MAX_STEPS as MAX_STEPS
-from ._schema import MODES as MODES
-from ._schema import check_time_grid
-from ._solvers import FUSED_SOLVERS, diffrax_solver, fused_step
+from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .._spec.schema import MAX_STEPS as MAX_STEPS
+from .._spec.schema import MODES as MODES
+from .._spec.schema import check_time_grid
+from .closed_loop import ClosedLoop
+from .metrics import MetricContext, StepRecord, finalize_metrics, init_metrics, update_metrics
+from .solvers import FUSED_SOLVERS, diffrax_solver, fused_step
 
 # Scans shorter than this run as one plain lax.scan; longer ones without a trace are cut
 # into checkpointed segments (see _scan).
@@ -96,7 +96,7 @@ class Solution(eqx.Module):
     ts : (N+1,) array, or None without a trace
     states : (N+1, n) array in display coordinates (the plant's ``state_names``)
     u, e, s, reference, integral : (N+1,) arrays
-    metrics : dict of scalars (see ``smcjax._metrics``)
+    metrics : dict of scalars (see ``smcjax._sim.metrics``)
     diverged : bool scalar
     divergence_time : scalar, NaN if the rollout did not diverge
     """

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from ._fusion import computed_once
+from .fusion import computed_once
 
 # s_cbrt.c's B1 = (1023 - 1023/3 - 0.03306235651) 2^20: the biased exponent and leading
 # mantissa bits (the high word) divided by 3, plus B1, are the high word of an estimate of

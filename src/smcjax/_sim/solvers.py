@@ -23,8 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._errors import ConfigError
-from ._fusion import computed_once
+from .._spec.errors import ConfigError
+from .fusion import computed_once
 
 # diffrax is imported on first use: the fused solvers and the tuner's loop never need it,
 # and importing it (with optimistix and lineax) is about a tenth of a `smcjax tune` process.
@@ -93,7 +93,7 @@ def check_solver(name: str) -> str:
 
 def rk4_step(vector_field, t, z, dt, k1, keep=False):
     """One classic RK4 step given the first stage k1 = f(t, z) (arrays or pytrees of them);
-    with ``keep``, the stages the step reuses are kept (``smcjax._fusion.computed_once``)."""
+    with ``keep``, the stages the step reuses are kept (``smcjax._sim.fusion.computed_once``)."""
     half = 0.5 * dt
     kept = _keeper(keep, t)
     k1 = kept(k1)

@@ -9,7 +9,7 @@ chunked, interrupted or resumed run gives the same gains, bit for bit, as one un
 on the same machine.
 
 The chunk is one module-level jitted function of the optimiser, the cost (both pytrees,
-``smcjax._cost``), the key and the state: a second ``tune`` in the process on a scenario of
+``smcjax._tuning.cost``), the key and the state: a second ``tune`` in the process on a scenario of
 the same structure, with another seed, bounds, iteration count or parameter values, reuses
 its compiled program. Chunks are ``checkpoint_every`` long; a shorter remainder runs as
 single iterations, so any iteration count needs at most two programs.
@@ -29,17 +29,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _jax_setup  # noqa: F401  (float64 before any array)
-from ._atomic import atomic_write
-from ._cost import evaluate_cost, make_cost
-from ._errors import ConfigError
-from ._jax_setup import compile_events
-from ._resources import check_compiled
-from ._schema import GAINS_SCHEMA as GAINS_SCHEMA
-from ._schema import gains_document
-from ._sharding import resolve_devices, shard_batch
-from ._version import __version__
-from .optim import MPSO, PSO, Bounds, state_from_dict, state_to_dict
+from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .._jax_setup import compile_events
+from .._spec.errors import ConfigError
+from .._spec.files import atomic_write
+from .._spec.schema import GAINS_SCHEMA as GAINS_SCHEMA
+from .._spec.schema import gains_document
+from .._version import __version__
+from ..optim import MPSO, PSO, Bounds, state_from_dict, state_to_dict
+from .cost import evaluate_cost, make_cost
+from .resources import check_compiled
+from .sharding import resolve_devices, shard_batch
 
 ALGORITHMS = ("mpso", "pso")
 
@@ -300,10 +300,10 @@ def tune(
         into a new program on every call.
     devices : int or "auto"
         Shard the swarm's rollouts over this many JAX devices (``particles`` must be a
-        multiple of it); the result equals the single-device one (``smcjax._sharding``).
+        multiple of it); the result equals the single-device one (``smcjax._tuning.sharding``).
         ``"auto"`` (default) uses as many as pay off for the batch
-        (:func:`smcjax._sharding.auto_devices`): one for a small swarm, and one for a cost of
-        several rollouts per particle (a robust grid), whose sharded costs differ from the
+        (:func:`smcjax._tuning.sharding.auto_devices`): one for a small swarm, and one for a
+        cost of several rollouts per particle (a robust grid), whose sharded costs differ from the
         one-device ones in the last bits (docs/scaling.md).
 
     Raises

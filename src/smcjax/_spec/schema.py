@@ -1,7 +1,7 @@
 """The documents smcjax reads and writes: scenario TOML and GAINS.json, validated in one place.
 
 JAX-free (NumPy is not needed either): the core, the command line and the NumPy bridge read
-documents through this module. Names become registry entries (:mod:`smcjax._registry`) whose
+documents through this module. Names become registry entries (:mod:`smcjax._spec.registry`) whose
 metadata suffices to validate; the classes are imported only when :meth:`Scenario.build`
 assembles the closed loop. Every problem is one :class:`ConfigError` line naming the key and,
 where there is a fixed set, the valid choices; quoted input is cut (``_registry.quoted``).
@@ -14,10 +14,10 @@ import math
 import tomllib
 from pathlib import Path
 
-from . import _registry as registry
-from ._errors import ConfigError
-from ._parameters import holdable_level
-from ._registry import cut, quoted
+from . import registry
+from .errors import ConfigError
+from .parameters import holdable_level
+from .registry import cut, quoted
 
 GAINS_SCHEMA = "smcjax.gains/1"
 PLANT_NAMES = tuple(registry.PLANTS)
@@ -289,7 +289,7 @@ class Scenario:
         """
         # The factory imports JAX and the models; the schema itself stays JAX-free for the
         # NumPy bridge, so the factory is imported when a loop is built.
-        from ._scenario import build_closed_loop
+        from .._sim.build import build_closed_loop
 
         return build_closed_loop(self, scale, nominal_model=nominal_model)
 

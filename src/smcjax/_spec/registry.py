@@ -24,8 +24,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from . import _parameters as parameters
-from ._errors import ConfigError
+from . import parameters
+from .errors import ConfigError
 
 MAX_QUOTED = 80
 
@@ -460,8 +460,8 @@ def _raise(err):
 def _plant_info_from(obj, where: str, name: str | None = None) -> PlantInfo:
     """The entry of a user's plant; ``name`` is its scenario name (default: ``plant.name``)."""
     # A user's plant is a JAX object already: checking its type imports the JAX plant base.
-    from .plants.base import AbstractPlant
-    from .plants.control_affine import check_plant
+    from ..plants.base import AbstractPlant
+    from ..plants.control_affine import check_plant
 
     if isinstance(obj, type) and issubclass(obj, AbstractPlant):
         plant = call_user_code(obj, where)
@@ -489,7 +489,7 @@ def _plant_info_from(obj, where: str, name: str | None = None) -> PlantInfo:
 
 def _controller_info_from(obj, where: str, name: str | None = None) -> ControllerInfo:
     """The entry of a user's controller; ``name`` is its scenario name (default: its own)."""
-    from .control.base import AbstractController
+    from ..control.base import AbstractController
 
     if not (isinstance(obj, type) and issubclass(obj, AbstractController)):
         raise ConfigError(

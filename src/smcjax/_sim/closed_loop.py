@@ -4,11 +4,11 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from . import _jax_setup  # noqa: F401  (float64 before any array)
-from ._metrics import StepRecord
-from .control.base import AbstractController, error_signals
-from .plants.base import AbstractPlant
-from .signals.base import AbstractDisturbance, AbstractReference
+from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from ..control.base import AbstractController, error_signals
+from ..plants.base import AbstractPlant
+from ..signals.base import AbstractDisturbance, AbstractReference
+from .metrics import StepRecord
 
 
 class ClosedLoop(eqx.Module):

@@ -9,7 +9,7 @@ earlier file, byte for byte, or the complete new one; never a cut one. The tempo
 removed on any failure (a SIGKILL leaves it behind as a dot-file beside the target, the only
 thing that cannot be cleaned up).
 
-Imports nothing but the standard library and :mod:`smcjax._errors`: the NumPy-only bridge
+Imports nothing but the standard library and :mod:`smcjax._spec.errors`: the NumPy-only bridge
 uses it too.
 """
 
@@ -20,7 +20,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-from ._errors import ConfigError
+from .errors import ConfigError
 
 _UMASK = None
 

@@ -1,28 +1,26 @@
 """Building the closed loop of a validated scenario: the step where names become objects.
 
-The schema (:mod:`smcjax._schema`, JAX-free) validates the document against the registry's
+The schema (:mod:`smcjax._spec.schema`, JAX-free) validates the document against the registry's
 metadata; this module imports the classes and assembles :class:`smcjax.ClosedLoop`,
 :class:`smcjax.SimulationConfig`, the reference and the disturbance. The schema's public
 names are re-exported here (``smcjax.Scenario``, ``smcjax.load_scenario``, ...).
 """
 
-from . import _jax_setup  # noqa: F401  (float64 before any array)
-from ._closed_loop import ClosedLoop
-from ._schema import CONTROLLER_NAMES as CONTROLLER_NAMES
-from ._schema import DISTURBANCE_FIELDS as DISTURBANCE_FIELDS
-from ._schema import PLANT_NAMES as PLANT_NAMES
-from ._schema import REFERENCE_FIELDS as REFERENCE_FIELDS
-from ._schema import ControllerSpec as ControllerSpec
-from ._schema import PlantSpec as PlantSpec
-from ._schema import Scenario as Scenario
-from ._schema import SignalSpec as SignalSpec
-from ._schema import SimulationSpec as SimulationSpec
-from ._schema import TuningSpec as TuningSpec
-from ._schema import check_gains as check_gains
-from ._schema import load_scenario as load_scenario
-from ._schema import scenario_from_dict as scenario_from_dict
-from ._simulate import SimulationConfig
-from .signals import (
+from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .._spec.schema import CONTROLLER_NAMES as CONTROLLER_NAMES
+from .._spec.schema import DISTURBANCE_FIELDS as DISTURBANCE_FIELDS
+from .._spec.schema import PLANT_NAMES as PLANT_NAMES
+from .._spec.schema import REFERENCE_FIELDS as REFERENCE_FIELDS
+from .._spec.schema import ControllerSpec as ControllerSpec
+from .._spec.schema import PlantSpec as PlantSpec
+from .._spec.schema import Scenario as Scenario
+from .._spec.schema import SignalSpec as SignalSpec
+from .._spec.schema import SimulationSpec as SimulationSpec
+from .._spec.schema import TuningSpec as TuningSpec
+from .._spec.schema import check_gains as check_gains
+from .._spec.schema import load_scenario as load_scenario
+from .._spec.schema import scenario_from_dict as scenario_from_dict
+from ..signals import (
     ConstantDisturbance,
     ConstantReference,
     NoDisturbance,
@@ -32,6 +30,8 @@ from .signals import (
     StepReference,
     SumDisturbance,
 )
+from .closed_loop import ClosedLoop
+from .simulate import SimulationConfig
 
 REFERENCES = {"constant": ConstantReference, "step": StepReference, "sine": SineReference}
 DISTURBANCES = {

@@ -47,21 +47,21 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from . import _jax_setup  # noqa: F401  (float64 before any array)
-from ._cost import as_data, make_cost
-from ._errors import ConfigError
-from ._jax_setup import compile_events
-from ._registry import quoted
-from ._resources import check_compiled
-from ._schema import (
+from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .._jax_setup import compile_events
+from .._spec.errors import ConfigError
+from .._spec.registry import quoted
+from .._spec.schema import (
     GAINS_SCHEMA,
     Scenario,
     gains_document,
     scenario_from_dict,
     scenario_from_gains_document,
 )
-from ._tune import search_bounds
-from ._version import __version__
+from .._version import __version__
+from .cost import as_data, make_cost
+from .resources import check_compiled
+from .tune import search_bounds
 
 OPTIMIZERS = ("adam", "adamw", "nadam", "rmsprop", "sgd", "lbfgs")
 # Far above any useful refinement (the default is 200): a typo such as --steps 10**9 is
@@ -248,7 +248,7 @@ def _run(
 ):
     """The whole refinement: ``steps + 1`` gradient evaluations and the two final costs.
 
-    One module-level jitted function of the costs (pytrees, ``smcjax._cost``), the bounds,
+    One module-level jitted function of the costs (pytrees, ``smcjax._tuning.cost``), the bounds,
     the learning rate and clip norm, and the start: a second ``refine`` of a scenario of the
     same structure, with other start gains, bounds, parameter values or learning rate, reuses
     its compiled program. ``steps`` (the history's length), the optimiser's kind and the
@@ -346,8 +346,8 @@ def refine(
         How the derivative is computed (see the module docstring); same value either way.
     cost_fn : callable, optional
         ``f(vector) -> cost`` of the tuned gains (in ``[tuning]`` order) replacing the
-        scenario's nominal cost, e.g. ``smcjax._robust.robust_cost``; the returned gains never
-        cost more than the start under it.
+        scenario's nominal cost, e.g. ``smcjax.robust_cost``; the returned gains never cost more
+        than the start under it.
     surrogate_fn : callable, optional
         ``f(vector) -> cost`` whose gradient is followed. Default: the tanh surrogate for a
         sign-switching scenario without ``cost_fn``, else the cost itself (pass the robust

@@ -14,7 +14,7 @@ A scenario's ``[robust]`` table (``docs/refine-robust.md``) names
 Only the true plant varies: the controller's model keeps the nominal parameters
 (``ClosedLoop.model``, as ``Scenario.build(nominal_model=True)`` sets it), as it would on the
 rig; the plant's own ``model_params`` still applies (the tank's controller never knows the
-leak). The table is validated by the schema (``smcjax._schema.parse_robust``). The grid is
+leak). The table is validated by the schema (``smcjax._spec.schema.parse_robust``). The grid is
 every parameter variant under every disturbance variant.
 
 :func:`grid_costs` evaluates one gain vector on the whole grid in one traced call: a
@@ -32,8 +32,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _jax_setup  # noqa: F401  (float64 before any array)
-from ._cost import (
+from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .._sim.build import build_disturbance
+from .._sim.simulate import rollout
+from .._spec.errors import ConfigError
+from .._spec.schema import AGGREGATES as AGGREGATES
+from .._spec.schema import parse_robust as parse_robust
+from .cost import (
     AbstractCost,
     as_data,
     evaluate_cost,
@@ -41,13 +46,8 @@ from ._cost import (
     objective_value,
     untuned_gains,
 )
-from ._errors import ConfigError
-from ._resources import check_fits
-from ._scenario import build_disturbance
-from ._schema import AGGREGATES as AGGREGATES
-from ._schema import parse_robust as parse_robust
-from ._sharding import resolve_devices, shard_batch
-from ._simulate import rollout
+from .resources import check_fits
+from .sharding import resolve_devices, shard_batch
 
 # Host memory one grid scenario takes while the grid is built and evaluated: its factors and
 # parameters as Python objects (0.67 to 0.94 kB measured for 10^4 to 10^5 samples of two
@@ -166,7 +166,7 @@ def aggregate_costs(costs, aggregate: str = "worst", cvar_level: float = 0.9):
 class GridCosts(AbstractCost):
     """``f(vector) -> (D, V)`` costs of one gain vector on every scenario of a robust grid.
 
-    A pytree (like :class:`smcjax._cost.ScenarioCost`): the parameter variants, the stacked
+    A pytree (like :class:`smcjax._tuning.cost.ScenarioCost`): the parameter variants, the stacked
     disturbance variants and x0 are data, the closed loop and the grid's layout structure,
     so grids of the same shape share compiled programs. The controller's model (the nominal
     parameters) is data too, taken out of the static closed loop: grids around other nominal
@@ -227,7 +227,7 @@ def grid_costs(scenario, names=None, *, devices: int | str = 1) -> GridCosts:
     Row i is the i-th disturbance variant, column j the j-th parameter variant
     (:class:`RobustGrid`). The function is pure and traceable; ``devices > 1`` shards the V
     parameter variants over that many devices (V must be a multiple of it), ``"auto"`` over
-    as many as pay off (:func:`smcjax._sharding.auto_devices`).
+    as many as pay off (:func:`smcjax._tuning.sharding.auto_devices`).
     """
     grid = robust_grid(scenario)
     tuning = scenario.tuning
