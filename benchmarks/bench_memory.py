@@ -47,7 +47,7 @@ def child(steps: int, corners: int, variant: str, run: bool) -> dict:
 
     import smcjax as sj
     from smcjax import _resources, _simulate
-    from smcjax._sim.build import scenario_from_dict
+    from smcjax._spec.schema import scenario_from_dict
     from smcjax._tuning.cost import make_cost
     from smcjax._tuning.robust import robust_cost
 
@@ -114,7 +114,7 @@ def swarm_forward(repeats: int = 15) -> dict:
     return {
         "scenario": "examples/conical_tank_leak.toml",
         "particles": 50,
-        "steps": scenario.build()[3].num_steps,
+        "steps": sj.build_closed_loop(scenario)[3].num_steps,
         "bit_identical": bool(
             np.array_equal(costs["plain"], costs["checkpointed"], equal_nan=True)
         ),

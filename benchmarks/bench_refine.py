@@ -118,7 +118,7 @@ def main():
         gradients.append(
             {
                 "scenario": f"examples/{name}",
-                "steps": scenario.build()[3].num_steps,
+                "steps": sj.build_closed_loop(scenario)[3].num_steps,
                 "gains": len(scenario.tuning.names),
                 "variants": ratio,
                 "max_relative_difference_forward_vs_reverse": mode_difference,

@@ -124,7 +124,7 @@ def _jax_cost(sj, path: Path, vary):
     scenario = sj.load_scenario(path)
     if vary is None:
         return sj.swarm_cost(scenario), scenario
-    from smcjax._sim.build import scenario_from_dict
+    from smcjax._spec.schema import scenario_from_dict
     from smcjax._tuning.robust import robust_cost
 
     data = scenario.to_dict()

@@ -50,7 +50,7 @@ def gains_batch(scenario, particles, seed=0):
 def diffeqsolve_cost(scenario, names, solver=None):
     """``diffeqsolve`` of the closed loop with ``solver`` (default: the classic RK4 tableau)."""
     solver = classic_rk4() if solver is None else solver
-    system, params, x0, config = scenario.build()
+    system, params, x0, config = sj.build_closed_loop(scenario)
     z0 = jnp.concatenate([jnp.asarray(x0), jnp.zeros(1)])
     ts = jnp.linspace(0.0, config.t1, config.num_steps + 1)
 
@@ -103,7 +103,7 @@ def main():
         "diffeqsolve, diffrax Heun": "scan + heun from its tableau",
         "scan + heun from its tableau": "diffeqsolve, diffrax Heun",
     }
-    steps = scenario.build()[3].num_steps
+    steps = sj.build_closed_loop(scenario)[3].num_steps
     rows, costs = {}, {}
     first = {label: timed_first(fn, batch) for label, fn in variants.items()}
     # Round-robin, so that the load of a shared machine hits every design alike.

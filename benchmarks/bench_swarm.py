@@ -212,7 +212,7 @@ def _lean_core_scan(sj):
 
     from smcjax._sim.solvers import rk4_step
 
-    system, params, x0, config = sj.load_scenario(SCENARIO).build()
+    system, params, x0, config = sj.build_closed_loop(sj.load_scenario(SCENARIO))
     dt, n_steps, threshold = config.dt, config.num_steps, config.divergence_threshold
 
     def one(vector):
@@ -445,7 +445,7 @@ def bench_swarm_throughput(sj, quick: bool) -> dict:
     }
     th = agreement["thesis_gains"]
     # Trajectory of the thesis's gains: smcjax.simulate against the NumPy reference.
-    system, params, x0, config = sj.load_scenario(SCENARIO).build()
+    system, params, x0, config = sj.build_closed_loop(sj.load_scenario(SCENARIO))
     thesis = dict(zip(bl.GAIN_NAMES, bl.THESIS_GAINS, strict=True))
     sol = sj.simulate(system, thesis, params, x0, config)
     got = np.column_stack([np.asarray(sol.states), np.asarray(sol.integral)])

@@ -104,7 +104,7 @@ def summary(histories):
 
 def main():
     scenario = sj.load_scenario(SCENARIO)
-    system, params, x0, config = scenario.build()
+    system, params, x0, config = sj.build_closed_loop(scenario)
     thesis = float(
         sj.simulate(system, scenario.controller.gains, params, x0, config).metrics["ise"]
     )

@@ -27,9 +27,10 @@ _LAZY = {
     "objective_value": "._tuning.cost",
     "make_cost": "._tuning.cost",
     "swarm_cost": "._tuning.cost",
-    "Scenario": "._sim.build",
-    "load_scenario": "._sim.build",
-    "scenario_from_dict": "._sim.build",
+    "Scenario": "._spec.schema",
+    "load_scenario": "._spec.schema",
+    "scenario_from_dict": "._spec.schema",
+    "build_closed_loop": "._sim.build",
     "tune": "._tuning.tune",
     "TuneResult": "._tuning.tune",
     "refine": "._tuning.refine",
@@ -57,9 +58,6 @@ if TYPE_CHECKING:
     from ._identify import IdentifyResult as IdentifyResult
     from ._identify import identify as identify
     from ._identify import read_log as read_log
-    from ._sim.build import Scenario as Scenario
-    from ._sim.build import load_scenario as load_scenario
-    from ._sim.build import scenario_from_dict as scenario_from_dict
     from ._sim.closed_loop import ClosedLoop as ClosedLoop
     from ._sim.metrics import METRIC_NAMES as METRIC_NAMES
     from ._sim.simulate import SimulationConfig as SimulationConfig
@@ -68,6 +66,9 @@ if TYPE_CHECKING:
     from ._sim.simulate import simulate as simulate
     from ._spec.registry import register_controller as register_controller
     from ._spec.registry import register_plant as register_plant
+    from ._spec.schema import Scenario as Scenario
+    from ._spec.schema import load_scenario as load_scenario
+    from ._spec.schema import scenario_from_dict as scenario_from_dict
     from ._tuning.cost import make_cost as make_cost
     from ._tuning.cost import objective_value as objective_value
     from ._tuning.cost import swarm_cost as swarm_cost

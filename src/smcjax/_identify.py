@@ -433,7 +433,7 @@ class IdentifyResult:
         """Write the fitted scenario as TOML, atomically (a temporary file, then a rename)."""
         import tomli_w
 
-        from ._sim.build import scenario_from_dict
+        from ._spec.schema import scenario_from_dict
 
         data = self.fitted_document(document)
         scenario_from_dict(data)  # what is written must load
@@ -681,7 +681,7 @@ def identify(
     )
     starts = {**start, **{f"x0.{state_names[i]}": float(problem.x0[i]) for i in problem.free_x0}}
 
-    from ._sim.build import scenario_from_dict
+    from ._spec.schema import scenario_from_dict
 
     fitted_scenario = scenario_from_dict(
         fitted_document(scenario.to_dict(), {n: values[n] for n in names}),

@@ -52,7 +52,7 @@ def load_gains_dict(document: dict, folder: Path):
 
 def _core_level(floor: float | None) -> tuple[np.ndarray, np.ndarray]:
     scenario = smcjax.scenario_from_dict(copy.deepcopy(_empty_tank_document()["scenario"]))
-    system, params, x0, config = scenario.build()
+    system, params, x0, config = smcjax.build_closed_loop(scenario)
     if floor is not None:
         system = eqx.tree_at(lambda s: s.plant, system, ConicalTank(model_level_floor=floor))
     solution = smcjax.simulate(system, scenario.controller.gains, params, x0, config)

@@ -33,7 +33,7 @@ def _smooth_vdp_dict(t1=1.0, dt=0.01, **simulation):
 
 def _build(data):
     scenario = sj.scenario_from_dict(data)
-    return (scenario, *scenario.build())
+    return (scenario, *sj.build_closed_loop(scenario))
 
 
 def _run(data, **kwargs):

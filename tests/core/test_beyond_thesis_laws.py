@@ -22,7 +22,7 @@ TERMINAL = ROOT / "examples" / "terminal_van_der_pol.toml"
 
 
 def simulate(scenario, gains=None):
-    system, params, x0, config = scenario.build()
+    system, params, x0, config = sj.build_closed_loop(scenario)
     sol = sj.simulate(system, gains or scenario.controller.gains, params, x0, config)
     assert not bool(sol.diverged)
     return sol
@@ -89,7 +89,7 @@ def test_super_twisting_anti_windup_freezes_v_only_into_saturation():
         x0=[-1.0, 0.0],
         t1=1.0,
     )
-    system, params, _, _ = scenario.build()
+    system, params, _, _ = sj.build_closed_loop(scenario)
     gains = {k: jnp.asarray(v) for k, v in scenario.controller.gains.items()}
     # s > 0 (y far below y_d): u_raw >> 5 and v' = -k2 < 0 raises u further: frozen.
     u_raw, u, s, _, rate = system.control(0.0, jnp.array([-1.0, 0.0, 0.0]), gains, params)

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import pytest
 
 import smcjax as sj
-from smcjax._sim.build import scenario_from_dict
+from smcjax._spec.schema import scenario_from_dict
 from smcjax._tuning.robust import robust_cost
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -42,7 +42,7 @@ def _free_cart_pole(dt):
         "simulation": {"t1": 3.0, "dt": dt, "x0": [0.0, 0.3, 2.5, 0.0], "solver": "rk4"},
     }
     scenario = sj.scenario_from_dict(data)
-    system, params, x0, config = scenario.build()
+    system, params, x0, config = sj.build_closed_loop(scenario)
     sol = sj.simulate(system, {}, params, x0, config)
     states = np.asarray(sol.states)
     energy = np.asarray(CartPole.energy(states, params))
@@ -134,7 +134,7 @@ def free_pendulum():
         "simulation": {"t1": 2.0, "dt": 1e-3, "x0": [1e-6, 0.0]},
     }
     scenario = sj.scenario_from_dict(data)
-    system, params, _, config = scenario.build()
+    system, params, _, config = sj.build_closed_loop(scenario)
     upright = sj.simulate(system, {}, params, [1e-6, 0.0], config)
     hanging = sj.simulate(system, {}, params, [math.pi - 0.1, 0.0], config)
     return params, upright, hanging
@@ -427,13 +427,13 @@ def test_plant_scale_multiplies_parameters():
         "controller": {"name": "none"},
         "simulation": {"t1": 0.1, "dt": 0.01},
     }
-    _, params, _, _ = sj.scenario_from_dict(base).build()
+    _, params, _, _ = sj.build_closed_loop(sj.scenario_from_dict(base))
     assert params.m == pytest.approx(0.1 * 1.1, rel=1e-15)
     assert params.M == 1.0 and params.l == 0.3
     base["plant"]["params"] = {"m": 0.2}
     scenario = sj.scenario_from_dict(base)
-    assert scenario.build()[1].m == pytest.approx(0.22, rel=1e-15)
-    scaled = scenario.build(scale={"l": 2.0})[1]
+    assert sj.build_closed_loop(scenario)[1].m == pytest.approx(0.22, rel=1e-15)
+    scaled = sj.build_closed_loop(scenario, scale={"l": 2.0})[1]
     assert scaled.m == pytest.approx(0.22, rel=1e-15) and scaled.l == pytest.approx(0.6)
 
 

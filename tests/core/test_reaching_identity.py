@@ -75,7 +75,7 @@ def scenario(plant, controller, gains, switching="sat", t1=1.0, alpha=0.5, **ext
 
 
 def run(sc):
-    system, params, x0, config = sc.build()
+    system, params, x0, config = sj.build_closed_loop(sc)
     sol = sj.simulate(system, sc.controller.gains, params, x0, config)
     assert not bool(sol.diverged)
     return system, sol
@@ -154,7 +154,7 @@ def test_tank_pi_smc_follows_its_reaching_law():
         }
     )
     # Drop the plant's own inflow limits: the identity holds for the unsaturated law.
-    system, params, x0, config = sc.build()
+    system, params, x0, config = sj.build_closed_loop(sc)
     params = params._replace(F_in_max=1e9)
     sol = sj.simulate(system, sc.controller.gains, params, x0, config)
     s = np.asarray(sol.s)

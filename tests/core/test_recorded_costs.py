@@ -53,7 +53,7 @@ def test_swarm_costs_equal_the_recorded_ones(example):
 @pytest.mark.parametrize("example", sorted(RECORDED))
 def test_metrics_equal_the_recorded_ones(example):
     scenario, record = _scenario(example)
-    system, params, x0, config = scenario.build()
+    system, params, x0, config = sj.build_closed_loop(scenario)
     fixed = dict(scenario.controller.gains)
 
     def metrics(vector):

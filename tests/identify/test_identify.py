@@ -129,7 +129,7 @@ def test_simulate_trace_is_read_and_its_parameters_recovered_exactly(tmp_path):
     data = tank_scenario(x0=10.0, discharge=60.0)
     data["simulation"].update(t1=20.0, dt=0.02, sample_time=0.02)
     truth = sj.scenario_from_dict(data)
-    system, params, x0, config = truth.build()
+    system, params, x0, config = sj.build_closed_loop(truth)
     solution = sj.simulate(system, truth.controller.gains, params, x0, config)
     path = tmp_path / "trace.csv"
     write_trace_csv(path, system.plant.state_names, solution)

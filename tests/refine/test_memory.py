@@ -18,7 +18,7 @@ import pytest
 import smcjax as sj
 from smcjax import _resources, _robust, _simulate
 from smcjax._cli.main import main
-from smcjax._sim.build import scenario_from_dict
+from smcjax._spec.schema import scenario_from_dict
 from smcjax._tuning.cost import make_cost
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -71,10 +71,14 @@ def test_the_classes_take_their_metadata_from_the_registry():
 
 
 def test_the_schema_names_match_the_implementations():
-    from smcjax._sim.solvers import SOLVERS as IMPLEMENTED_SOLVERS
+    """Every solver name the schema accepts is implemented: written out (fused), a diffrax
+    solver, or the adaptive reference; every switching name is a function."""
+    from smcjax._sim.solvers import FUSED_SOLVERS, diffrax_solver
     from smcjax.sliding import SWITCHING_FUNCTIONS
 
-    assert SOLVERS == IMPLEMENTED_SOLVERS
+    for name in SOLVERS:
+        assert name == "adaptive" or name in FUSED_SOLVERS or diffrax_solver(name) is not None
+    assert set(FUSED_SOLVERS) < set(SOLVERS)
     assert SWITCHING_NAMES == tuple(SWITCHING_FUNCTIONS)
 
 

@@ -130,7 +130,7 @@ def test_the_trace_matches_an_independent_derivation():
     motor's F and G, integrated by solve_ivp at tight tolerances: the rk4 trace (dt = 1 ms)
     agrees to 1e-7 rad."""
     scenario = sj.load_scenario(EXAMPLE)
-    system, params, x0, config = scenario.build()
+    system, params, x0, config = sj.build_closed_loop(scenario)
     solution = sj.simulate(system, scenario.controller.gains, params, x0, config)
     g = scenario.controller.gains
     phi = scenario.controller.boundary
@@ -296,7 +296,7 @@ def _loop(plant, controller: dict, reference: float, t1: float):
         "simulation": {"t1": t1, "dt": 0.01},
     }
     scenario = sj.scenario_from_dict(data)
-    system, params, x0, config = scenario.build()
+    system, params, x0, config = sj.build_closed_loop(scenario)
     return sj.simulate(system, scenario.controller.gains, params, x0, config)
 
 

@@ -112,7 +112,7 @@ def test_another_structure_compiles_again():
 def test_swarm_cost_and_simulate_reuse_their_programs():
     vectors = jnp.asarray([[10.0, 2.0, 1.0], [20.0, 1.0, 0.5]])
     sj.swarm_cost(sj.scenario_from_dict(SCENARIO))(vectors)
-    system, params, x0, config = _variant().build()
+    system, params, x0, config = sj.build_closed_loop(_variant())
     sj.simulate(system, {"Kp": 10.0, "Ki": 2.0, "Kd": 1.0}, params, x0, config)
     others = jnp.asarray([[30.0, 1.0, 2.0], [5.0, 4.0, 0.1]])
     with compile_events() as events:

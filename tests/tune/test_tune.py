@@ -63,7 +63,7 @@ def test_tuned_gains_beat_the_thesis_gains():
     """On the thesis's own Van der Pol scenario (10 s, ISE), MPSO beats Kp=105, Ki=8, Kd=0.8,
     k=35, ksc=1.5 under the same objective."""
     scenario = sj.load_scenario(VDP)
-    system, params, x0, config = scenario.build()
+    system, params, x0, config = sj.build_closed_loop(scenario)
     thesis = sj.simulate(system, scenario.controller.gains, params, x0, config, save_trace=False)
     thesis_cost = float(thesis.metrics["ise"])
     result = tune(scenario, particles=20, subswarms=4, iterations=20, seed=0)

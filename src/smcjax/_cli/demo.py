@@ -52,9 +52,10 @@ def default_scenario_path() -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .._sim.build import load_scenario
+    from .._sim.build import build_closed_loop
     from .._sim.simulate import simulate
     from .._spec.files import write_text
+    from .._spec.schema import load_scenario
     from .._tuning.cost import objective_value
     from .._tuning.tune import ProgressLine, tune
     from ..plot import plot_convergence, plot_response
@@ -79,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     runs = {"thesis": scenario.controller.gains, "mpso": result.gains}
     solutions, table = {}, {}
     for label, gains in runs.items():
-        system, params, x0, config = scenario.build()
+        system, params, x0, config = build_closed_loop(scenario)
         sol = simulate(system, gains, params, x0, config)
         solutions[label] = sol
         metrics = metrics_dict(sol.metrics)
@@ -117,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
         f"rollouts of {t['steps_per_rollout']} steps.",
     ]
     write_text(out / "metrics.md", "\n".join(lines) + "\n")
-    state_names = scenario.build()[0].plant.state_names
+    state_names = build_closed_loop(scenario)[0].plant.state_names
     plot_response(
         [solutions["thesis"], solutions["mpso"]],
         state_names,

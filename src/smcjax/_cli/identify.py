@@ -101,7 +101,7 @@ def _log_scale(value):
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from .._sim.build import load_scenario
+    from .._spec.schema import load_scenario
 
     if args.max_steps < 1:
         raise ConfigError(f"--max-steps must be at least 1, got {args.max_steps}")

@@ -5,8 +5,8 @@ import json
 from pathlib import Path
 
 from .._spec.errors import ConfigError
-from .._spec.registry import cut
 from .._spec.schema import document_gains, load_scenario, read_gains_document
+from .._spec.text import cut
 
 
 def register(sub) -> None:
@@ -41,11 +41,12 @@ def run(args: argparse.Namespace) -> int:
     if scenario.simulation.mode == "sampled" and scenario.simulation.sample_time is None:
         raise ConfigError("mode 'sampled' needs [simulation].sample_time")
 
+    from .._sim.build import build_closed_loop
     from .._sim.simulate import simulate
     from .._tuning.cost import objective_value
     from ._output import format_metrics, metrics_dict, to_python, write_trace_csv
 
-    system, params, x0, config = scenario.build()
+    system, params, x0, config = build_closed_loop(scenario)
     solution = simulate(system, scenario.controller.gains, params, x0, config)
     write_trace_csv(args.out, system.plant.state_names, solution)
     metrics = metrics_dict(solution.metrics)

@@ -73,8 +73,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .._sim.build import load_scenario
     from .._spec.errors import ConfigError
+    from .._spec.schema import load_scenario
     from .._tuning.tune import ProgressLine, compile_counts, tune
     from ._output import FIGURE_FORMATS, check_distinct, check_output_file, dump_json
 

@@ -27,9 +27,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._sim.build import load_scenario, scenario_from_dict
+from .._sim.build import build_closed_loop
 from .._sim.simulate import rollout
 from .._spec.errors import ConfigError
+from .._spec.schema import load_scenario, scenario_from_dict
 from .._tuning.cost import objective_value
 from .._tuning.tune import make_optimizer, search_bounds
 
@@ -140,7 +141,7 @@ def _as_array(value):
 def closed_loop(scenario):
     """``(system, nominal_params, x0, config)``: the scenario's closed loop, model pinned to
     the nominal parameters, every float setting an array (traced, not compiled in)."""
-    system, params, x0, config = scenario.build(nominal_model=True)
+    system, params, x0, config = build_closed_loop(scenario, nominal_model=True)
     return jax.tree.map(_as_array, system), params, x0, config
 
 

@@ -5,8 +5,8 @@ import math
 
 import numpy as np
 
-from .._sim.build import scenario_from_dict
 from .._spec.errors import ConfigError
+from .._spec.schema import scenario_from_dict
 from ..plot import plot_signals
 from .context import STATED, TUNED, Context
 from .laws import PI_SMC, compare_laws, gains_text, objective_text, solver_text

@@ -2,24 +2,12 @@
 
 The schema (:mod:`smcjax._spec.schema`, JAX-free) validates the document against the registry's
 metadata; this module imports the classes and assembles :class:`smcjax.ClosedLoop`,
-:class:`smcjax.SimulationConfig`, the reference and the disturbance. The schema's public
-names are re-exported here (``smcjax.Scenario``, ``smcjax.load_scenario``, ...).
+:class:`smcjax.SimulationConfig`, the reference and the disturbance; a
+:class:`~smcjax.Scenario` itself is pure data.
 """
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
-from .._spec.schema import CONTROLLER_NAMES as CONTROLLER_NAMES
-from .._spec.schema import DISTURBANCE_FIELDS as DISTURBANCE_FIELDS
-from .._spec.schema import PLANT_NAMES as PLANT_NAMES
-from .._spec.schema import REFERENCE_FIELDS as REFERENCE_FIELDS
-from .._spec.schema import ControllerSpec as ControllerSpec
-from .._spec.schema import PlantSpec as PlantSpec
-from .._spec.schema import Scenario as Scenario
-from .._spec.schema import SignalSpec as SignalSpec
-from .._spec.schema import SimulationSpec as SimulationSpec
-from .._spec.schema import TuningSpec as TuningSpec
-from .._spec.schema import check_gains as check_gains
-from .._spec.schema import load_scenario as load_scenario
-from .._spec.schema import scenario_from_dict as scenario_from_dict
+from .._spec.schema import Scenario, SignalSpec
 from ..signals import (
     ConstantDisturbance,
     ConstantReference,
@@ -61,7 +49,8 @@ def build_disturbance(spec: SignalSpec | dict):
 
 
 def build_closed_loop(scenario: Scenario, scale: dict | None = None, *, nominal_model=False):
-    """``(system, params, x0, config)`` of a validated scenario (:meth:`Scenario.build`).
+    """``(system, params, x0, config)`` of a validated scenario, ready for
+    :func:`smcjax.simulate`: the step where names become objects.
 
     The true plant's parameters carry ``[plant] scale`` and ``scale``; the controller's model
     (``ClosedLoop.model``) keeps the nominal ones when either is given or ``nominal_model`` is

@@ -23,12 +23,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._spec.errors import ConfigError
 from .fusion import computed_once
 
-# diffrax is imported on first use: the fused solvers and the tuner's loop never need it,
+# The solver names are the schema's (``smcjax._spec.schema.SOLVERS``); this module implements
+# each. diffrax is imported on first use: the fused solvers and the tuner's loop never need it,
 # and importing it (with optimistix and lineax) is about a tenth of a `smcjax tune` process.
-DIFFRAX_SOLVER_NAMES = ("euler", "heun", "midpoint", "ralston", "tsit5", "rk4_diffrax")
 
 
 @functools.cache
@@ -52,7 +51,8 @@ def classic_rk4():
 
 
 def diffrax_solver(name: str):
-    """The diffrax solver class of a solver of :data:`DIFFRAX_SOLVER_NAMES`."""
+    """The diffrax solver class of a fixed-step solver name (every name of the schema's
+    ``SOLVERS`` but ``rk4`` and ``adaptive``)."""
     if name == "rk4_diffrax":
         return classic_rk4()
     import diffrax
@@ -80,15 +80,6 @@ SOLVER_ORDER = {
     "rk4": 4,
     "rk4_diffrax": 4,
 }
-
-FIXED_STEP_SOLVERS = ("rk4", *DIFFRAX_SOLVER_NAMES)
-SOLVERS = (*FIXED_STEP_SOLVERS, "adaptive")
-
-
-def check_solver(name: str) -> str:
-    if name not in SOLVERS:
-        raise ConfigError(f"unknown solver {name!r}; valid: {', '.join(SOLVERS)}")
-    return name
 
 
 def rk4_step(vector_field, t, z, dt, k1, keep=False):

@@ -1,13 +1,14 @@
-"""The built-in plants' parameters: NamedTuples of floats with the thesis's values as defaults.
+"""The thesis's plants' parameters: NamedTuples of floats with the printed values as defaults.
 
 JAX-free (the NumPy bridge and the scenario schema read them); the JAX plants in
-``smcjax.plants`` use the same classes, so each default is written once. Each table below says
-which parameters the physics needs strictly positive or non-negative: the schema refuses a
-scenario (after ``[plant] scale``) that breaks one, since a zero mass or a zero outflow
-coefficient divides by zero in the model and a negative one describes no real plant.
+``smcjax.plants`` use the same classes, so each default is written once. Their rules (which
+parameters must be positive) are in each plant's registry entry. A new plant may instead give
+its defaults inline in its registry entry (:class:`smcjax._spec.registry.PlantInfo`).
 """
 
 from typing import NamedTuple
+
+from .tank import holdable_level
 
 
 class PendulumParams(NamedTuple):
@@ -89,32 +90,3 @@ class ConicalTankParams(NamedTuple):
         """The highest level the largest inflow can hold without a leak,
         min(H, (F_in_max/discharge)^2): inflow equals outflow (5.5) there."""
         return holdable_level(self, leak=False)
-
-
-def holdable_level(params: ConicalTankParams, *, leak: bool) -> float:
-    """min(H, (F_in_max / outflow coefficient)^2), the outflow coefficient being ``discharge``
-    plus, with ``leak``, the leak's: the level at which the full inflow equals the outflow."""
-    coefficient = params.discharge + (params.leak if leak else 0.0)
-    return float(min(params.H, (params.F_in_max / coefficient) ** 2))
-
-
-def tank_model_params(params: ConicalTankParams) -> ConicalTankParams:
-    """The tank controller's model of ``params``: the leak is a disturbance it never knows."""
-    return params._replace(leak=0.0)
-
-
-_MECHANICS = {"M": "positive", "m": "positive", "I": "non-negative", "l": "positive"}
-_MECHANICS |= {"b": "non-negative", "g_min": "positive"}
-PARAMETER_RULES = {
-    "inverted_pendulum": _MECHANICS,
-    "cart_pole": {
-        **_MECHANICS,
-        **dict.fromkeys(("Kt", "Km", "Kg", "r_m", "R_m", "eta_g", "eta_m"), "positive"),
-    },
-    "van_der_pol": {"b": "nonzero"},
-    "conical_tank": {
-        **dict.fromkeys(("R", "H", "discharge", "F_in_max"), "positive"),
-        **dict.fromkeys(("leak", "leak_start"), "non-negative"),
-    },
-}
-"""Per built-in plant: parameter -> ``positive``, ``non-negative`` or ``nonzero``."""

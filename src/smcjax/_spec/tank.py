@@ -1,20 +1,24 @@
-"""The conical-tank law's model floor: one definition for the JAX core and the NumPy bridge.
+"""The conical tank's JAX-free facts, one definition for the schema, the JAX plant and the
+NumPy bridge: the level it can hold, the controller's model of it, the scenario checks of its
+registry entry, and the law's model floor.
 
-The tank's inverse (5.9), u = A(h) y'* + discharge sqrt(h), is zero at an empty tank whatever
-the demanded rate y'* is (A(0) = 0 and sqrt(0) = 0): read literally, the law can never refill
-a tank that has emptied, and a conical tank empties in well under a second from 10 cm with
-the valve closed. Both implementations of the law therefore evaluate the model terms A(h) and
-sqrt(h) at max(h, floor) instead of h. Above the floor the law is the printed one, bit for
-bit; below it the law asks for at least the inflow that would hold the floor's level and
+The model floor. The tank's inverse (5.9), u = A(h) y'* + discharge sqrt(h), is zero at an empty
+tank whatever the demanded rate y'* is (A(0) = 0 and sqrt(0) = 0): read literally, the law can
+never refill a tank that has emptied, and a conical tank empties in well under a second from
+10 cm with the valve closed. Both implementations of the law therefore evaluate the model terms
+A(h) and sqrt(h) at max(h, floor) instead of h. Above the floor the law is the printed one, bit
+for bit; below it the law asks for at least the inflow that would hold the floor's level and
 fills the tank. A floor of 0 is the printed law exactly.
 
-This module is imported by ``smcjax.plants.conical_tank`` (jax.numpy) and by
-``smcjax.bridge`` (Python floats), so it must never import JAX or NumPy: the function takes
-the ``maximum`` of the caller's array library.
+``smcjax.plants.conical_tank`` (jax.numpy) and ``smcjax.bridge`` (Python floats) both import this
+module, so it must never import JAX or NumPy: :func:`model_level` takes the ``maximum`` of the
+caller's array library.
 """
 
 from collections.abc import Callable
 from typing import Any
+
+from .errors import ConfigError
 
 #: The default floor [cm]: 1 cm, 1.4 % of the default tank's 70 cm. The level settles there
 #: only for a set-point at or below it; from 10 cm the thesis's runs never come near it.
@@ -43,3 +47,54 @@ def model_level(
         max(level, floor), of the type ``maximum`` returns.
     """
     return maximum(level, floor)
+
+
+def holdable_level(params, *, leak: bool) -> float:
+    """min(H, (F_in_max / outflow coefficient)^2), the outflow coefficient being ``discharge``
+    plus, with ``leak``, the leak's: the level at which the full inflow equals the outflow."""
+    coefficient = params.discharge + (params.leak if leak else 0.0)
+    return float(min(params.H, (params.F_in_max / coefficient) ** 2))
+
+
+def tank_model_params(params):
+    """The tank controller's model of ``params``: the leak is a disturbance it never knows."""
+    return params._replace(leak=0.0)
+
+
+def check_setpoint(level: float, params, *, leak: bool, what: str = "tank set-point") -> None:
+    """A tank set-point must lie in [0, H] and below what the largest inflow can hold, the
+    leak's outflow counted when ``leak`` (it opens during the run)."""
+    if level < 0:
+        raise ConfigError(f"{what} {level} cm is below 0 cm")
+    if level > params.H:
+        raise ConfigError(f"{what} {level} cm is above the tank's height {params.H} cm")
+    reachable = holdable_level(params, leak=leak)
+    if level > reachable:
+        if leak and params.leak > 0:
+            raise ConfigError(
+                f"{what} {level} cm cannot be held once the leak opens: the largest inflow "
+                f"F_in_max = {params.F_in_max:.4g} cm^3/s against the outflow (discharge + leak) "
+                f"sqrt(h) = ({params.discharge:.4g} + {params.leak:.4g}) sqrt(h) holds at most "
+                f"{reachable:.4g} cm (F_in_max/(discharge + leak))^2"
+            )
+        raise ConfigError(
+            f"{what} {level} cm cannot be held: the largest inflow "
+            f"F_in_max = {params.F_in_max:.4g} cm^3/s holds at most {reachable:.4g} cm "
+            f"(F_in_max/discharge)^2"
+        )
+
+
+def check_initial_level(params, x0) -> None:
+    """The registry entry's state check: the initial level lies in [0, H]."""
+    if not 0.0 <= x0[0] <= params.H:
+        raise ConfigError(
+            f"simulation.x0: the tank's initial level {x0[0]} cm must be in [0, {params.H}] cm"
+        )
+
+
+def check_reference_levels(params, levels, t1: float) -> None:
+    """The registry entry's reference check: every set-point can be held, the leak's outflow
+    counted when the leak opens before the run ends."""
+    leak = params.leak > 0 and params.leak_start < t1
+    for level in levels:
+        check_setpoint(level, params, leak=leak)

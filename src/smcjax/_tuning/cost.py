@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .._sim.build import build_closed_loop
 from .._sim.simulate import SimulationConfig, rollout
 from .._spec.errors import ConfigError
 from .._spec.schema import OBJECTIVES as OBJECTIVES
@@ -143,7 +144,7 @@ def make_cost(scenario, names: Sequence[str] | None = None, objective: str | Non
     :class:`ScenarioCost` pytree: pass it to a jitted function as an argument to reuse its
     compiled program across scenarios of the same structure.
     """
-    system, params0, x0, config = scenario.build()
+    system, params0, x0, config = build_closed_loop(scenario)
     tuning = scenario.tuning
     names = tuple(names if names is not None else tuning.names)
     return ScenarioCost(

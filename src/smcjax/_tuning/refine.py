@@ -50,7 +50,6 @@ import optax
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
 from .._jax_setup import compile_events
 from .._spec.errors import ConfigError
-from .._spec.registry import quoted
 from .._spec.schema import (
     GAINS_SCHEMA,
     Scenario,
@@ -58,6 +57,7 @@ from .._spec.schema import (
     scenario_from_dict,
     scenario_from_gains_document,
 )
+from .._spec.text import quoted
 from .._version import __version__
 from .cost import as_data, make_cost
 from .resources import check_compiled

@@ -12,8 +12,8 @@ A scenario's ``[robust]`` table (``docs/refine-robust.md``) names
   ``"mean"``, or ``"cvar"``, the mean of the worst ``1 - cvar_level`` fraction of scenarios.
 
 Only the true plant varies: the controller's model keeps the nominal parameters
-(``ClosedLoop.model``, as ``Scenario.build(nominal_model=True)`` sets it), as it would on the
-rig; the plant's own ``model_params`` still applies (the tank's controller never knows the
+(``ClosedLoop.model``, as ``build_closed_loop(..., nominal_model=True)`` sets it), as it would
+on the rig; the plant's own ``model_params`` still applies (the tank's controller never knows the
 leak). The table is validated by the schema (``smcjax._spec.schema.parse_robust``). The grid is
 every parameter variant under every disturbance variant.
 
@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
-from .._sim.build import build_disturbance
+from .._sim.build import build_closed_loop, build_disturbance
 from .._sim.simulate import rollout
 from .._spec.errors import ConfigError
 from .._spec.schema import AGGREGATES as AGGREGATES
@@ -231,7 +231,7 @@ def grid_costs(scenario, names=None, *, devices: int | str = 1) -> GridCosts:
     """
     grid = robust_grid(scenario)
     tuning = scenario.tuning
-    system, _, x0, config = scenario.build(nominal_model=True)
+    system, _, x0, config = build_closed_loop(scenario, nominal_model=True)
     built = [build_disturbance(spec) for spec in grid.disturbances]
     # Disturbance variants of one kind share a pytree structure: stack them and vmap. The
     # closed loop's own disturbance is a placeholder (each group brings its own).

@@ -31,6 +31,7 @@ import numpy as np
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
 from .._jax_setup import compile_events
+from .._sim.build import build_closed_loop
 from .._spec.errors import ConfigError
 from .._spec.files import atomic_write
 from .._spec.schema import GAINS_SCHEMA as GAINS_SCHEMA
@@ -316,7 +317,7 @@ def tune(
     cost_fn = cost_fn or make_cost(scenario, names)
     if not isinstance(cost_fn, eqx.Module):
         cost_fn = jax.tree_util.Partial(cost_fn)
-    steps = scenario.build()[3].num_steps
+    steps = build_closed_loop(scenario)[3].num_steps
     rollouts = _rollouts_per_evaluation(cost_fn)
     # A grid of several rollouts per particle (a robust cost) stays on one device by default:
     # its sharded program computes the grid's costs to other last bits than the one-device

@@ -27,8 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from .._spec.errors import ConfigError
-from .._spec.parameters import ConicalTankParams, holdable_level, tank_model_params
-from .._spec.registry import CONTROLLERS, cut
+from .._spec.parameters import ConicalTankParams
+from .._spec.registry import CONTROLLERS
 from .._spec.schema import (
     GAINS_SCHEMA,
     check_gains_envelope,
@@ -36,6 +36,8 @@ from .._spec.schema import (
     read_json,
 )
 from .._spec.schema import scenario_from_dict as _scenario_from_dict
+from .._spec.tank import holdable_level, tank_model_params
+from .._spec.text import cut
 
 SCHEMA = GAINS_SCHEMA
 PLANT_NAME = "conical_tank"

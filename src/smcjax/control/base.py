@@ -14,11 +14,16 @@ closed-loop surface therefore follows the reaching law to solver accuracy.
 """
 
 import abc
+from types import MappingProxyType
 from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
 
+from .._spec.errors import ConfigError
+from .._spec.registry import CONTROLLERS, ControllerInfo
+from .._spec.text import quoted
+from .._spec.user_code import call_user_code
 from ..sliding import switching_function
 
 
@@ -39,6 +44,10 @@ def error_signals(t, x, plant, params, reference) -> ErrorSignals:
 
 class AbstractController(eqx.Module):
     """Abstract controller.
+
+    A built-in law names its registry entry (``class PIDSMC(AbstractController,
+    entry="pid_smc")``), which gives it the class attributes below; a user's law declares
+    them (docs/extending.md).
 
     Class attributes
     ----------------
@@ -81,6 +90,18 @@ class AbstractController(eqx.Module):
     switching: eqx.AbstractVar[str]
     boundary: eqx.AbstractVar[float]
 
+    def __init_subclass__(cls, entry: str | None = None, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if entry is not None:
+            (
+                cls.name,
+                cls.gain_names,
+                cls.positive_gains,
+                cls.relative_degrees,
+                cls.default_gains,
+                cls.gain_intervals,
+            ) = CONTROLLERS[entry].class_attributes()
+
     def sw(self, s):
         return switching_function(self.switching)(s, self.boundary)
 
@@ -105,3 +126,24 @@ class AbstractController(eqx.Module):
         """
         _, G = plant.affine_terms(x, params)
         return jnp.where(G >= 0, 1.0, -1.0)
+
+
+def controller_entry(obj, where: str, name: str | None = None) -> ControllerInfo:
+    """The registry entry of a user's controller class ``obj`` (an :class:`AbstractController`
+    subclass); ``name`` is its scenario name (default: its own)."""
+    if not (isinstance(obj, type) and issubclass(obj, AbstractController)):
+        raise ConfigError(
+            f"{quoted(where)} is {quoted(getattr(obj, '__name__', type(obj).__name__))}, not an "
+            "smcjax.control.AbstractController subclass"
+        )
+    # The scenario passes these settings: a class that cannot take them is refused now.
+    call_user_code(lambda: obj(alpha=0.5, switching="sat", boundary=0.05), where)
+    return ControllerInfo(
+        name=obj.name if name is None else name,
+        target=obj,
+        gain_names=tuple(obj.gain_names),
+        positive_gains=tuple(obj.positive_gains),
+        relative_degrees=tuple(obj.relative_degrees),
+        default_gains=MappingProxyType(dict(obj.default_gains)),
+        gain_intervals=MappingProxyType(dict(obj.gain_intervals)),
+    )

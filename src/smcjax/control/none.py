@@ -3,21 +3,12 @@
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._spec.registry import CONTROLLERS
 from .base import AbstractController, error_signals
 
 
-class NoControl(AbstractController):
+class NoControl(AbstractController, entry="none"):
     """u = 0. The reported s is the error e."""
 
-    (
-        name,
-        gain_names,
-        positive_gains,
-        relative_degrees,
-        default_gains,
-        gain_intervals,
-    ) = CONTROLLERS["none"].class_attributes()
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05

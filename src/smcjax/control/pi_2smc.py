@@ -2,7 +2,6 @@
 
 import equinox as eqx
 
-from .._spec.registry import CONTROLLERS
 from ..sliding import pi_surface, second_order
 from .base import AbstractController, error_signals
 
@@ -29,7 +28,7 @@ def pi_2smc_target(sig, integral, gains, controller):
     return sig.ref[2] + (gains["Ki"] * sig.de - law) / gains["Kp"], s
 
 
-class PI2SMC(AbstractController):
+class PI2SMC(AbstractController, entry="pi_2smc"):
     """s'' = -k1 s' - k2 s - eps1 |s|^alpha sw(s) - eps2 |s|^alpha sw(s') on s = Kp e + Ki int e.
 
     The PI surface has relative degree 2 on a second-order plant, so the law is imposed on s''.
@@ -39,14 +38,6 @@ class PI2SMC(AbstractController):
     95, eta = 5 are read as k1, k2 and eps1 = eps2 = eta.
     """
 
-    (
-        name,
-        gain_names,
-        positive_gains,
-        relative_degrees,
-        default_gains,
-        gain_intervals,
-    ) = CONTROLLERS["pi_2smc"].class_attributes()
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05

@@ -2,13 +2,12 @@
 
 import equinox as eqx
 
-from .._spec.registry import CONTROLLERS
 from ..sliding import first_order_pd, pd_surface, pi_surface
 from .base import AbstractController, error_signals
 from .pi_2smc import pi_2smc_target
 
 
-class PI2SMCWithPD(AbstractController):
+class PI2SMCWithPD(AbstractController, entry="pi_2smc_pd"):
     """A blend of the PI-2SMC and PD-SMC demands on y''.
 
     The thesis describes the structure only in words (docs/derivations.md, "The laws"). smcjax's
@@ -24,14 +23,6 @@ class PI2SMCWithPD(AbstractController):
     e'' = (1 - blend) e''_pi + blend e''_pd exactly. The reported s is the PI surface.
     """
 
-    (
-        name,
-        gain_names,
-        positive_gains,
-        relative_degrees,
-        default_gains,
-        gain_intervals,
-    ) = CONTROLLERS["pi_2smc_pd"].class_attributes()
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05

@@ -2,12 +2,11 @@
 
 import equinox as eqx
 
-from .._spec.registry import CONTROLLERS
 from ..sliding import pi_surface, power_rate_exponential
 from .base import AbstractController, error_signals
 
 
-class PISMC(AbstractController):
+class PISMC(AbstractController, entry="pi_smc"):
     """s = Kp e + Ki int e on a plant of relative degree 1 (the conical tank).
 
     s' = Kp (y_d' - F - G u) + Ki e; imposing (3.16) gives
@@ -19,14 +18,6 @@ class PISMC(AbstractController):
     s (docs/derivations.md, "The laws"). The thesis's Kd = 0.8 for the tank therefore has no role.
     """
 
-    (
-        name,
-        gain_names,
-        positive_gains,
-        relative_degrees,
-        default_gains,
-        gain_intervals,
-    ) = CONTROLLERS["pi_smc"].class_attributes()
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05

@@ -2,11 +2,10 @@
 
 import equinox as eqx
 
-from .._spec.registry import CONTROLLERS
 from .base import AbstractController, error_signals
 
 
-class PID(AbstractController):
+class PID(AbstractController, entry="pid"):
     """u = sgn(G) (Kp e + Ki int e + Kd e').
 
     ``sgn(G)`` is the plant's ``input_sign`` (negative for the pendulum, whose cart force
@@ -21,14 +20,6 @@ class PID(AbstractController):
     at upright has omega_n = 9.7 rad/s, zeta = 0.59 (without Ki).
     """
 
-    (
-        name,
-        gain_names,
-        positive_gains,
-        relative_degrees,
-        default_gains,
-        gain_intervals,
-    ) = CONTROLLERS["pid"].class_attributes()
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05

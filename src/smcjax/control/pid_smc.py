@@ -2,12 +2,11 @@
 
 import equinox as eqx
 
-from .._spec.registry import CONTROLLERS
 from ..sliding import pid_surface, power_rate_exponential
 from .base import AbstractController, error_signals
 
 
-class PIDSMC(AbstractController):
+class PIDSMC(AbstractController, entry="pid_smc"):
     """s = Kp e + Kd e' + Ki int e (3.6) with s' = -k s - ksc |s|^alpha sw(s) (3.16).
 
     From (3.18), Ki e + Kp e' + Kd (y_d'' - F - G u) = -k s - ksc |s|^alpha sw(s), so
@@ -17,14 +16,6 @@ class PIDSMC(AbstractController):
     without the leading minus printed in (3.19), (3.32), (3.33) (docs/derivations.md, "The laws").
     """
 
-    (
-        name,
-        gain_names,
-        positive_gains,
-        relative_degrees,
-        default_gains,
-        gain_intervals,
-    ) = CONTROLLERS["pid_smc"].class_attributes()
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05

@@ -2,12 +2,11 @@
 
 import equinox as eqx
 
-from .._spec.registry import CONTROLLERS
 from ..sliding import constant_rate, pid_surface
 from .base import AbstractController, error_signals
 
 
-class PIDSMCEquivalent(AbstractController):
+class PIDSMCEquivalent(AbstractController, entry="pid_smc_eq"):
     """u = u_eq + u_sw on s = Kp e + Kd e' + Ki int e (3.6).
 
     s' = Ki e + Kp e' + Kd (y_d'' - F - G u - d) (3.13). u_eq makes s' = 0 (3.14) and the
@@ -16,14 +15,6 @@ class PIDSMCEquivalent(AbstractController):
     that contradicts its own (3.13) (docs/derivations.md, "The laws"); (3.31) uses eps = 1.
     """
 
-    (
-        name,
-        gain_names,
-        positive_gains,
-        relative_degrees,
-        default_gains,
-        gain_intervals,
-    ) = CONTROLLERS["pid_smc_eq"].class_attributes()
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05

@@ -2,26 +2,17 @@
 
 import equinox as eqx
 
-from .._spec.registry import CONTROLLERS
 from ..sliding import exponential, linear_surface
 from .base import AbstractController, error_signals
 
 
-class SMC(AbstractController):
+class SMC(AbstractController, entry="smc"):
     """s = e' + lam e (2.7), s' = -eps sw(s) - k s (2.23).
 
     From s' = e'' + lam e' = y_d'' - y'' + lam e' the law demands
     y''* = y_d'' + lam e' + k s + eps sw(s).
     """
 
-    (
-        name,
-        gain_names,
-        positive_gains,
-        relative_degrees,
-        default_gains,
-        gain_intervals,
-    ) = CONTROLLERS["smc"].class_attributes()
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05

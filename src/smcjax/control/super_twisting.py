@@ -4,12 +4,11 @@
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._spec.registry import CONTROLLERS
 from ..sliding import linear_surface, super_twisting
 from .base import AbstractController, error_signals
 
 
-class SuperTwisting(AbstractController):
+class SuperTwisting(AbstractController, entry="super_twisting"):
     """s = e' + lam e (2.7), s' = -k1 |s|^(1/2) sw(s) + v, v' = -k2 sw(s).
 
     From s' = y_d'' - y'' + lam e' the law demands y''* = y_d'' + lam e' + k1 |s|^(1/2) sw(s)
@@ -20,16 +19,8 @@ class SuperTwisting(AbstractController):
     model lacks. ``alpha`` is not used: the exponent is the algorithm's 1/2.
     """
 
-    (
-        name,
-        gain_names,
-        positive_gains,
-        relative_degrees,
-        default_gains,
-        gain_intervals,
-    ) = CONTROLLERS["super_twisting"].class_attributes()
     alpha: float = 0.5
-    switching: str = eqx.field(static=True, default="sat")
+    switching: str = eqx.field(static=True, default="sign")
     boundary: float = 0.05
 
     def surface(self, sig, integral, gains):

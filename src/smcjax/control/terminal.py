@@ -3,12 +3,11 @@ docs/derivations.md, "Nonsingular terminal SMC")."""
 
 import equinox as eqx
 
-from .._spec.registry import CONTROLLERS
 from ..sliding import nonsingular_terminal_surface, terminal_equivalent
 from .base import AbstractController, error_signals
 
 
-class Terminal(AbstractController):
+class Terminal(AbstractController, entry="terminal"):
     """s = e + Phi(e') / beta with Phi(e') = e' (e'^2 + eps^2)^((gamma - 1)/2), 1 < gamma < 2.
 
     s' = e' + Phi'(e') e'' / beta. The law demands e''* = -beta e' / Phi'(e') - k sw(s),
@@ -22,14 +21,6 @@ class Terminal(AbstractController):
     of the smoothing that keeps the law differentiable. ``alpha`` is not used.
     """
 
-    (
-        name,
-        gain_names,
-        positive_gains,
-        relative_degrees,
-        default_gains,
-        gain_intervals,
-    ) = CONTROLLERS["terminal"].class_attributes()
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05

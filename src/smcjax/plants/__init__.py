@@ -5,12 +5,14 @@ from its ``(F, G)`` (docs/extending.md).
 """
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .base import AbstractNormalFormPlant as AbstractNormalFormPlant
 from .base import AbstractPlant as AbstractPlant
 from .cart_pole import CartPole as CartPole
 from .cart_pole import CartPoleParams as CartPoleParams
 from .conical_tank import ConicalTank as ConicalTank
 from .conical_tank import ConicalTankParams as ConicalTankParams
 from .control_affine import ControlAffine as ControlAffine
+from .double_integrator import DoubleIntegrator as DoubleIntegrator
 from .inverted_pendulum import InvertedPendulum as InvertedPendulum
 from .inverted_pendulum import PendulumParams as PendulumParams
 from .van_der_pol import VanDerPol as VanDerPol

@@ -18,8 +18,15 @@ import abc
 from typing import ClassVar, NamedTuple
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
+
+from .._spec.errors import ConfigError
+from .._spec.registry import PLANTS, PlantInfo
+from .._spec.text import cut, quoted
+from .._spec.user_code import call_user_code
 
 
 class AbstractPlant(eqx.Module):
@@ -27,7 +34,10 @@ class AbstractPlant(eqx.Module):
 
     A subclass declares the four attributes below (as class attributes, or as static fields
     when they vary per instance, as :class:`smcjax.plants.ControlAffine`'s do) and implements
-    the abstract methods (docs/extending.md). The other methods have documented defaults.
+    the abstract methods (docs/extending.md). The other methods have documented defaults. A
+    built-in plant names its registry entry instead (``class VanDerPol(AbstractPlant,
+    entry="van_der_pol")``), which gives it the four attributes, ``default_params`` and
+    ``default_x0``.
 
     Attributes
     ----------
@@ -43,12 +53,21 @@ class AbstractPlant(eqx.Module):
         Class attribute, default False: keep each RK stage's rate once computed
         (``smcjax._sim.fusion.computed_once``) instead of letting XLA recompute it in the next
         stage and in the step's sum. Worth it for a plant whose rate is long to compute (the
-        conical tank's cube root: 1.4 times faster); for short rates recomputing is cheaper
-        (the DC motor example: 1.3 times slower kept). Measure with
+        conical tank's cube root); for a short rate recomputing is cheaper. Measure with
         ``benchmarks/bench_scenarios.py``.
     """
 
     keep_stages: ClassVar[bool] = False
+
+    def __init_subclass__(cls, entry: str | None = None, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if entry is not None:
+            info = PLANTS[entry]
+            cls.name, cls.state_names, cls.relative_degree, cls.input_sign = (
+                info.class_attributes()
+            )
+            cls.default_params = lambda self: info.default_params()
+            cls.default_x0 = lambda self: info.x0
 
     name: eqx.AbstractVar[str]
     state_names: eqx.AbstractVar[tuple[str, ...]]
@@ -115,12 +134,11 @@ class AbstractPlant(eqx.Module):
         loop and passes the result to every method in place of ``params`` (default: the
         parameters themselves). A plant whose terms share a function of its parameters (the
         tank's 3 H^2 / (pi R^2)) returns a NamedTuple of its fields and those coefficients,
-        and its methods read them from it. Written inside every method, with the
-        parameters as data, the compiled loop computed the terms that use it apart instead
-        of once (the tank's level: nine cube roots per step instead of four, 1.8 times the
-        time of the same loop with its parameters as constants). The methods
-        must accept the plain parameters too (the bridge and the identification call them
-        outside a rollout), and ``prepare`` of a prepared value returns it unchanged.
+        and its methods read them from it: written inside every method, with the parameters
+        as data, the compiled loop computes the terms that use them apart instead of once
+        (benchmarks/README.md). The methods must accept the plain parameters too (the bridge
+        and the identification call them outside a rollout), and ``prepare`` of a prepared
+        value returns it unchanged.
         """
         return params
 
@@ -150,3 +168,87 @@ class AbstractPlant(eqx.Module):
     def input_bounds(self, params) -> tuple[Array, Array]:
         """Physical input range before any controller limit (default unbounded)."""
         return jnp.asarray(-jnp.inf), jnp.asarray(jnp.inf)
+
+
+class AbstractNormalFormPlant(AbstractPlant):
+    """A plant whose state is its output and the output's derivatives, x = (y, y', ...,
+    y^(r-1)), r = ``relative_degree`` = the number of states: the dynamics follow from the
+    affine terms, x_i' = x_(i+1) and x_r' = F + G u + d.
+
+    A subclass implements :meth:`affine_terms` and :meth:`gain_floor` (and the four attributes
+    and two defaults, or names its registry entry).
+    """
+
+    def dynamics(self, t, x, u, params, d=0.0):
+        F, G = self.affine_terms(x, params)
+        return jnp.concatenate([x[1:], jnp.stack([F + G * u + d])])
+
+    def output(self, x, params):
+        return x[0]
+
+    def output_rate(self, x, params):
+        return x[1]
+
+
+def check_plant(plant: AbstractPlant, params, x0, where: str) -> None:
+    """A user plant evaluated once at x0 under its default parameters: ``affine_terms`` gives
+    two finite scalars, ``dynamics`` a finite vector of one entry per state, and both can be
+    traced by JAX (a Python ``if`` on the state is refused here, not deep inside a rollout)."""
+    n = len(plant.state_names)
+    if len(x0) != n:
+        raise ConfigError(f"{where}: default_x0 has {len(x0)} values for {n} states")
+    if plant.relative_degree not in (1, 2):
+        raise ConfigError(f"{where}: relative degree {plant.relative_degree}; smcjax needs 1 or 2")
+    x = call_user_code(plant.to_state, f"{where}: to_state", jnp.asarray(x0, dtype=float), params)
+    terms = call_user_code(plant.affine_terms, f"{where}: affine_terms", x, params)
+    if not (isinstance(terms, tuple) and len(terms) == 2):
+        raise ConfigError(f"{where}: affine_terms must return (F, G), got {cut(repr(terms))}")
+    for label, value in zip(("F", "G"), terms, strict=True):
+        shape = jnp.shape(value)
+        if shape != ():
+            raise ConfigError(
+                f"{where}: affine_terms must return two scalars; {label} has shape {shape}"
+            )
+        if not np.isfinite(float(value)):
+            raise ConfigError(
+                f"{where}: affine_terms at x0 = {tuple(x0)} gives {label} = {float(value)}, "
+                "not finite"
+            )
+    rate = call_user_code(plant.dynamics, f"{where}: dynamics", 0.0, x, 0.0, params)
+    if jnp.shape(rate) != (n,):
+        raise ConfigError(
+            f"{where}: dynamics must return one rate per state, shape ({n},); got "
+            f"{jnp.shape(rate)}"
+        )
+    if not np.all(np.isfinite(np.asarray(rate))):
+        raise ConfigError(f"{where}: dynamics at x0 = {tuple(x0)} is not finite")
+    # The rollout traces both: do it once now, so untraceable code is one line naming it.
+    call_user_code(jax.eval_shape, f"{where}: affine_terms", plant.affine_terms, x, params)
+    call_user_code(jax.eval_shape, f"{where}: dynamics", plant.dynamics, 0.0, x, 0.0, params)
+
+
+def plant_entry(obj, where: str, name: str | None = None) -> PlantInfo:
+    """The registry entry of a user's plant ``obj`` (an :class:`AbstractPlant` instance or
+    subclass); ``name`` is its scenario name (default: ``plant.name``)."""
+    if isinstance(obj, type) and issubclass(obj, AbstractPlant):
+        plant = call_user_code(obj, where)
+    elif isinstance(obj, AbstractPlant):
+        plant = obj
+    else:
+        raise ConfigError(
+            f"{quoted(where)} is {quoted(type(obj).__name__)}, not an smcjax.plants.AbstractPlant "
+            "instance or subclass"
+        )
+    params = call_user_code(plant.default_params, where)
+    x0 = tuple(float(v) for v in call_user_code(plant.default_x0, where))
+    check_plant(plant, params, x0, where)
+    return PlantInfo(
+        name=plant.name if name is None else name,
+        target=plant,
+        params=type(params),
+        states=tuple(plant.state_names),
+        relative_degree=int(plant.relative_degree),
+        x0=x0,
+        input_sign=float(plant.input_sign),
+        defaults=params,
+    )

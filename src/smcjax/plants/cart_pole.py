@@ -4,12 +4,11 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._spec.parameters import CartPoleParams as CartPoleParams
-from .._spec.registry import PLANTS
 from ._cart_pole_equations import accelerations, theta_affine_terms
 from .base import AbstractPlant
 
 
-class CartPole(AbstractPlant):
+class CartPole(AbstractPlant, entry="cart_pole"):
     """Cart-pole with states ``x`` [m], ``v`` [m/s], ``theta`` [rad], ``omega`` [rad/s].
 
     The controlled output is theta. Conventions of docs/derivations.md, "Pendulum" (see
@@ -18,14 +17,7 @@ class CartPole(AbstractPlant):
     horizontal momentum (M+m) v + m l cos(th) omega are conserved. Default x0 = (0, 0, pi/60, 0).
     """
 
-    name, state_names, relative_degree, input_sign = PLANTS["cart_pole"].class_attributes()
     motor: bool = eqx.field(static=True, default=False)
-
-    def default_params(self):
-        return CartPoleParams()
-
-    def default_x0(self):
-        return PLANTS["cart_pole"].x0
 
     def _force_affine(self, v, params):
         """Cart force = a + b u (u a force, or the motor voltage with ``motor=True``)."""

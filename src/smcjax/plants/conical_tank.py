@@ -6,9 +6,7 @@ import jax.numpy as jnp
 
 from .._sim.cube_root import cbrt
 from .._spec.parameters import ConicalTankParams as ConicalTankParams
-from .._spec.parameters import holdable_level, tank_model_params
-from .._spec.registry import PLANTS
-from .._spec.tank import MODEL_LEVEL_FLOOR, model_level
+from .._spec.tank import MODEL_LEVEL_FLOOR, holdable_level, model_level, tank_model_params
 from .base import AbstractPlant
 
 
@@ -36,8 +34,8 @@ def _area_factor(p):
 def _level_from_volume(V, p):
     """h = cbrt(3 H^2 V / (pi R^2)): finite, with a finite gradient guard, at an empty tank.
 
-    The root is ``smcjax._sim.cube_root.cbrt``, which vectorises where XLA's ``cbrt`` is a scalar
-    call per element (the roots of each RK4 step were most of the tank's rollout time)."""
+    The root is ``smcjax._sim.cube_root.cbrt``, which vectorises where XLA's ``cbrt`` is a
+    scalar call per element."""
     positive = V > 0.0
     safe_V = jnp.where(positive, V, 1.0)
     return jnp.where(positive, cbrt(safe_V * _level_factor(p)), 0.0)
@@ -53,7 +51,7 @@ def _sqrt0(h):
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, h, 1.0)), 0.0)
 
 
-class ConicalTank(AbstractPlant):
+class ConicalTank(AbstractPlant, entry="conical_tank"):
     """Displayed state ``h`` [cm]; the integrated state is the volume V [cm^3].
 
     Mass balance (5.4)-(5.6) in the volume V = pi R^2 h^3 / (3 H^2):
@@ -77,17 +75,10 @@ class ConicalTank(AbstractPlant):
         The floor of the inverse's model level [cm] (default 1.0).
     """
 
-    name, state_names, relative_degree, input_sign = PLANTS["conical_tank"].class_attributes()
     # Each stage's rate ends in a cube root's chain: kept, not recomputed (AbstractPlant).
     keep_stages = True
 
     model_level_floor: float = MODEL_LEVEL_FLOOR
-
-    def default_params(self):
-        return ConicalTankParams()
-
-    def default_x0(self):
-        return PLANTS["conical_tank"].x0
 
     def level(self, V, params):
         return _level_from_volume(V, params)

@@ -6,10 +6,10 @@ from typing import NamedTuple
 
 import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
 
 from .._spec.errors import ConfigError
-from .._spec.registry import call_user_code, cut
+from .._spec.text import cut
+from .._spec.user_code import call_user_code
 from .base import AbstractPlant
 
 
@@ -50,8 +50,12 @@ class ControlAffine(AbstractPlant):
         ``(p) -> c``: the terms of the parameters that F and G use (``b / J``, say), computed
         once per rollout before its loop; ``affine_terms`` and ``dynamics`` then receive
         ``c`` in place of ``p``. Arithmetic on the parameters inside ``affine_terms`` runs at
-        every step, where XLA:CPU compiled it into a loop 1.6 times slower for the DC motor
-        example (docs/extending.md); ``c`` is any pytree of arrays (a NamedTuple, say).
+        every step, and XLA:CPU compiles it into a slower loop (docs/extending.md); ``c`` is
+        any pytree of arrays (a NamedTuple, say).
+    input_bounds : (float, float) or callable, optional
+        The physical input range lo <= u <= hi before any controller limit, as two numbers
+        (``(0.0, inf)`` for a magnetic levitation's current squared) or ``(p) -> (lo, hi)``
+        of the parameters. Default unbounded.
 
     Notes
     -----
@@ -69,6 +73,7 @@ class ControlAffine(AbstractPlant):
     g_min: float = eqx.field(static=True)
     input_sign: float = eqx.field(static=True)
     prepare_fn: Callable | None = eqx.field(static=True)
+    bounds: tuple | Callable = eqx.field(static=True)
 
     def __init__(
         self,
@@ -82,6 +87,7 @@ class ControlAffine(AbstractPlant):
         dynamics: Callable | None = None,
         g_min: float | None = None,
         prepare: Callable | None = None,
+        input_bounds: tuple | Callable | None = None,
     ):
         where = f"plant {cut(repr(name))}"
         if not callable(affine_terms):
@@ -120,6 +126,7 @@ class ControlAffine(AbstractPlant):
         self.dynamics_fn = dynamics
         self.g_min = 0.0 if g_min is None else float(g_min)
         self.prepare_fn = prepare
+        self.bounds = _input_bounds(input_bounds, where)
         _, G = call_user_code(self.affine_terms, f"{name}: affine_terms", jnp.asarray(x0), params)
         self.input_sign = -1.0 if float(jnp.ravel(jnp.asarray(G))[0]) < 0 else 1.0
 
@@ -163,35 +170,28 @@ class ControlAffine(AbstractPlant):
     def gain_floor(self, params):
         return jnp.asarray(self.g_min)
 
+    def input_bounds(self, params):
+        if callable(self.bounds):
+            plain = params.params if isinstance(params, PreparedParams) else params
+            lo, hi = self.bounds(plain)
+        else:
+            lo, hi = self.bounds
+        return jnp.asarray(lo, dtype=float), jnp.asarray(hi, dtype=float)
 
-def check_plant(plant: AbstractPlant, params, x0, where: str) -> None:
-    """A user plant evaluated once at x0 under its default parameters: ``affine_terms`` gives
-    two finite scalars, ``dynamics`` a finite vector of one entry per state."""
-    n = len(plant.state_names)
-    if len(x0) != n:
-        raise ConfigError(f"{where}: default_x0 has {len(x0)} values for {n} states")
-    if plant.relative_degree not in (1, 2):
-        raise ConfigError(f"{where}: relative degree {plant.relative_degree}; smcjax needs 1 or 2")
-    x = call_user_code(plant.to_state, f"{where}: to_state", jnp.asarray(x0, dtype=float), params)
-    terms = call_user_code(plant.affine_terms, f"{where}: affine_terms", x, params)
-    if not (isinstance(terms, tuple) and len(terms) == 2):
-        raise ConfigError(f"{where}: affine_terms must return (F, G), got {cut(repr(terms))}")
-    for label, value in zip(("F", "G"), terms, strict=True):
-        shape = jnp.shape(value)
-        if shape != ():
-            raise ConfigError(
-                f"{where}: affine_terms must return two scalars; {label} has shape {shape}"
-            )
-        if not np.isfinite(float(value)):
-            raise ConfigError(
-                f"{where}: affine_terms at x0 = {tuple(x0)} gives {label} = {float(value)}, "
-                "not finite"
-            )
-    rate = call_user_code(plant.dynamics, f"{where}: dynamics", 0.0, x, 0.0, params)
-    if jnp.shape(rate) != (n,):
+
+def _input_bounds(bounds, where: str) -> tuple | Callable:
+    """``(lo, hi)`` floats with lo < hi (NaN refused; infinities allowed), or the callable."""
+    if bounds is None:
+        return (-math.inf, math.inf)
+    if callable(bounds):
+        return bounds
+    try:
+        lo, hi = (float(v) for v in bounds)
+    except (TypeError, ValueError):
         raise ConfigError(
-            f"{where}: dynamics must return one rate per state, shape ({n},); got "
-            f"{jnp.shape(rate)}"
-        )
-    if not np.all(np.isfinite(np.asarray(rate))):
-        raise ConfigError(f"{where}: dynamics at x0 = {tuple(x0)} is not finite")
+            f"{where}: input_bounds must be (lo, hi) numbers or a function (p) -> (lo, hi), "
+            f"got {cut(repr(bounds))}"
+        ) from None
+    if not lo < hi:
+        raise ConfigError(f"{where}: input_bounds needs lo < hi, got ({lo}, {hi})")
+    return (lo, hi)

@@ -1,14 +1,11 @@
 """The inverted pendulum: the theta-subsystem of the cart-pole (2.45, corrected)."""
 
-import jax.numpy as jnp
-
 from .._spec.parameters import PendulumParams as PendulumParams
-from .._spec.registry import PLANTS
 from ._cart_pole_equations import theta_affine_terms
-from .base import AbstractPlant
+from .base import AbstractNormalFormPlant
 
 
-class InvertedPendulum(AbstractPlant):
+class InvertedPendulum(AbstractNormalFormPlant, entry="inverted_pendulum"):
     """Reduced pendulum model, states ``theta`` [rad] (0 upright) and ``omega`` [rad/s].
 
     theta'' = [(M+m) m g l sin th - m^2 l^2 th'^2 sin th cos th - m l cos th u]
@@ -18,30 +15,11 @@ class InvertedPendulum(AbstractPlant):
     is the cart force [N]. G = -m l cos(theta)/D vanishes at theta = +-pi/2: every swing-up from
     hanging (theta = pi) crosses it; that is the "singularity" of Table 4.1. Default x0 = (pi/60,
     0), the stabilisation case (3 degrees from upright).
+
+    The dynamics are theta'' = F + G u + d with the law's own affine terms (the normal form),
+    so that the first Runge-Kutta stage at a sample shares the law's sin, cos and divides at
+    that state; the same theta'' as the cart-pole's (2.44) with b = 0 to rounding.
     """
-
-    name, state_names, relative_degree, input_sign = PLANTS["inverted_pendulum"].class_attributes()
-
-    def default_params(self):
-        return PendulumParams()
-
-    def default_x0(self):
-        return PLANTS["inverted_pendulum"].x0
-
-    def dynamics(self, t, x, u, params, d=0.0):
-        # theta'' = F + G u + d with the law's own affine terms: the first Runge-Kutta stage
-        # at a sample then shares the law's sin, cos and divides at that state (XLA otherwise
-        # evaluates sin and cos, libm calls per element and most of a step's time, once more
-        # for it; benchmarks/README.md, "Every example scenario"). The same theta'' as the
-        # cart-pole's (2.44) with b = 0 to rounding.
-        F, G = self.affine_terms(x, params)
-        return jnp.stack([x[1], F + G * u + d])
-
-    def output(self, x, params):
-        return x[0]
-
-    def output_rate(self, x, params):
-        return x[1]
 
     def gain_floor(self, params):
         return params.g_min

@@ -3,33 +3,14 @@
 import jax.numpy as jnp
 
 from .._spec.parameters import VanDerPolParams as VanDerPolParams
-from .._spec.registry import PLANTS
-from .base import AbstractPlant
+from .base import AbstractNormalFormPlant
 
 
-class VanDerPol(AbstractPlant):
+class VanDerPol(AbstractNormalFormPlant, entry="van_der_pol"):
     """States ``x1`` (the output y) and ``x2`` = x1'. G = b never vanishes.
 
     Default x0 = (pi/60, 0), as in the thesis's Example 2.
     """
-
-    name, state_names, relative_degree, input_sign = PLANTS["van_der_pol"].class_attributes()
-
-    def default_params(self):
-        return VanDerPolParams()
-
-    def default_x0(self):
-        return PLANTS["van_der_pol"].x0
-
-    def dynamics(self, t, x, u, params, d=0.0):
-        F, G = self.affine_terms(x, params)
-        return jnp.stack([x[1], F + G * u + d])
-
-    def output(self, x, params):
-        return x[0]
-
-    def output_rate(self, x, params):
-        return x[1]
 
     def gain_floor(self, params):
         return jnp.asarray(0.0)  # G = b never vanishes
