@@ -174,6 +174,26 @@ BAD_MODULES = {
         " states=('y',), params=P(), x0=(0.0,))\n",
         "gives F = inf, not finite",
     ),
+    "float() of the state": (
+        "mod:plant",
+        "import smcjax as sj\nfrom typing import NamedTuple\n"
+        "class P(NamedTuple):\n    a: float = 1.0\n"
+        "def terms(x, p):\n    return -p.a * float(x[0]), 1.0\n"
+        "plant = sj.plants.ControlAffine(terms, name='v', states=('y',), params=P(), x0=(0.5,))\n",
+        "cannot be traced by JAX: in terms (mod.py:6) `return -p.a * float(x[0]), 1.0`",
+    ),
+    "a Python if on the state": (
+        "mod:plant",
+        "import smcjax as sj\nfrom typing import NamedTuple\n"
+        "class P(NamedTuple):\n    a: float = 1.0\n"
+        "def terms(x, p):\n    if x[0] > 0:\n        return -p.a * x[0], 1.0\n"
+        "    return p.a * x[0], 1.0\n"
+        "plant = sj.plants.ControlAffine(terms, name='v', states=('y',), params=P(), x0=(0.5,))\n",
+        "as a Python bool (an if, and, or, not); write it with jax.numpy array operations: "
+        "jnp.where(condition, a, b)",
+    ),
+    "sys.exit(0) at import": ("mod:plant", "import sys\nsys.exit(0)\n", "called sys.exit(0)"),
+    "sys.exit(5) at import": ("mod:plant", "import sys\nsys.exit(5)\n", "called sys.exit(5)"),
 }
 
 
@@ -208,6 +228,92 @@ def test_a_bad_user_plant_through_the_cli_exits_2_without_a_traceback(folder):
     assert len(lines) == 1 and lines[0].startswith("smcjax: error: 'dc_motor:plnt'")
     assert "has no attribute 'plnt'" in lines[0] and "Traceback" not in done.stderr
     assert not (folder / "o.csv").exists()
+
+
+def test_a_user_module_that_exits_is_refused_by_the_cli_in_one_line(folder):
+    """``sys.exit(5)`` in the user's module is the user's bug, not the command's status."""
+    (folder / "dc_motor.py").write_text("import sys\nsys.exit(5)\n")
+    done = smcjax("simulate", folder / "dc_motor_position.toml", "--out", "o.csv", cwd=folder)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "dc_motor:plant: called sys.exit(5)" in lines[0]
+    assert not (folder / "o.csv").exists()
+
+
+LAW_WITH_A_PYTHON_IF = """\
+import equinox as eqx
+from smcjax.control import AbstractController, error_signals
+
+
+class Law(AbstractController):
+    name = "branchy"
+    gain_names = ("lam",)
+    positive_gains = ("lam",)
+    relative_degrees = (2,)
+    default_gains = {"lam": 1.0}
+    alpha: float = 0.5
+    switching: str = eqx.field(static=True, default="sat")
+    boundary: float = 0.05
+
+    def surface(self, sig, integral, gains):
+        return sig.de + gains["lam"] * sig.e
+
+    def control(self, t, x, integral, gains, plant, params, reference):
+        s = self.surface(error_signals(t, x, plant, params, reference), integral, gains)
+        if s > 0:
+            return plant.invert(x, -1.0, params), s
+        return plant.invert(x, 1.0, params), s
+"""
+
+
+def test_a_user_law_jax_cannot_trace_is_one_line_from_the_cli(tmp_path, capsys):
+    """The law is traced inside the rollout: the command names its line and the fix."""
+    from smcjax._cli.main import main
+
+    (tmp_path / "mylaw.py").write_text(LAW_WITH_A_PYTHON_IF)
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(
+        '[plant]\nname = "van_der_pol"\n[controller]\nname = "mylaw:Law"\n'
+        "gains = { lam = 2.0 }\n[simulation]\nt1 = 0.1\ndt = 0.01\n"
+    )
+    assert main(["simulate", str(scenario), "--out", str(tmp_path / "o.csv")]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "cannot be traced by JAX: in control (mylaw.py:20) `if s > 0:`" in line
+    assert "jnp.where(condition, a, b)" in line and not (tmp_path / "o.csv").exists()
+
+
+def test_input_bounds_clip_the_law_and_are_checked():
+    """``input_bounds`` is the physical range of u: a one-sided one clips the law's input."""
+
+    class P(NamedTuple):
+        a: float = 1.0
+
+    def terms(x, p):
+        return -p.a * x[0], 1.0
+
+    kwargs = dict(name="one_sided", states=("y",), params=P(), x0=(1.0,))
+    bounded = sj.plants.ControlAffine(terms, input_bounds=(0.0, float("inf")), **kwargs)
+    lo, hi = bounded.input_bounds(P())
+    assert (float(lo), float(hi)) == (0.0, float("inf"))
+    by_params = sj.plants.ControlAffine(terms, input_bounds=lambda p: (-p.a, 2 * p.a), **kwargs)
+    assert [float(v) for v in by_params.input_bounds(P(a=3.0))] == [-3.0, 6.0]
+    for bad in [(1.0, 0.0), (0.0, float("nan")), "ab", (1.0,)]:
+        with pytest.raises(sj.ConfigError, match="input_bounds"):
+            sj.plants.ControlAffine(terms, input_bounds=bad, **kwargs)
+    # Tracking y_d = 0 from y = 1 asks for u < 0: the plant limited to u >= 0 holds u on its
+    # bound 0, where the same plant unbounded goes negative.
+    gains = {"Kp": 5.0, "Ki": 1.0, "k": 2.0, "ksc": 0.1}
+    lowest = {}
+    for plant in (bounded, sj.plants.ControlAffine(terms, **{**kwargs, "name": "two_sided"})):
+        sj.register_plant(plant)
+        data = {
+            "plant": {"name": plant.name},
+            "controller": {"name": "pi_smc", "gains": gains},
+            "simulation": {"t1": 1.0, "dt": 0.01},
+        }
+        system, params, x0, config = sj.build_closed_loop(sj.scenario_from_dict(data))
+        lowest[plant.name] = float(np.min(sj.simulate(system, gains, params, x0, config).u))
+    assert lowest["one_sided"] == 0.0 and lowest["two_sided"] < -0.1
 
 
 def test_register_plant_makes_a_name_available():

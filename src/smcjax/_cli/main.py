@@ -9,6 +9,7 @@ import argparse
 import sys
 
 from .._spec.errors import ConfigError
+from .._spec.user_code import untraceable
 from .._version import __version__
 
 
@@ -44,6 +45,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("smcjax: interrupted", file=sys.stderr)
         return 130
+    except Exception as err:  # a user's law JAX cannot trace fails inside the rollout
+        problem = untraceable(err)
+        if problem is None:
+            raise
+        print(f"smcjax: error: {problem}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -65,6 +65,22 @@ def call_user_code(function, where: str, *args):
         ) from None
 
 
+def untraceable(err: BaseException) -> UserCodeError | None:
+    """The one-line error for JAX's tracer error ``err`` raised in a user's own code (a law
+    traced inside a rollout, say), or None when ``err`` is not one or no user frame raised it
+    (then it is smcjax's bug, and its traceback is kept)."""
+    if not _is_tracer_error(err):
+        return None
+    frames = [
+        frame
+        for frame in traceback.extract_tb(err.__traceback__)
+        if not frame.filename.startswith(_library_folders())
+    ]
+    if not frames:
+        return None
+    return UserCodeError(_tracing_message("your code", err, frames))
+
+
 def _is_tracer_error(err: BaseException) -> bool:
     kind = type(err)
     return kind.__name__ in _TRACER_ERRORS and kind.__module__.startswith("jax")
