@@ -24,9 +24,8 @@ from jax._src import dispatch
 if os.environ.get("SMCJAX_X64", "1") != "0":
     jax.config.update("jax_enable_x64", True)
 
-# Every program is kept, the eager operations' too: a second `smcjax tune` process spent a
-# tenth of its wall time compiling programs under 0.1 s each (benchmarks/results/
-# time_to_result.md: 0.70x the first process with a 0.1 s threshold, 0.60x with none).
+# Every program is kept, the eager operations' too: a second process would otherwise spend a
+# tenth of its wall time compiling small programs again (benchmarks/results/time_to_result.md).
 CACHE_MIN_COMPILE_S = 0.0
 
 

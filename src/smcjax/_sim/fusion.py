@@ -11,10 +11,9 @@ def computed_once(tree, finite):
     XLA:CPU's fusion copies a chain of cheap operations into every fusion that reads it,
     rather than keep its result, but never copies a divide. Where a term feeds several
     consumers and its chain is long (the conical tank's stage rate, the steps of its cube
-    root), this keeps it: the tank's loop took 1.4 to 1.6 times as long without it
-    (benchmarks/results/scenarios.md). Where the chain is short, keeping it costs more than
-    recomputing it (the same wrapper around every RK4 stage made the DC motor's loop 1.3
-    times slower), so it is applied per term, where measured.
+    root), this keeps it. Where the chain is short, keeping it costs more than recomputing
+    it, so it is applied per term, where measured (benchmarks/README.md, "Every example
+    scenario").
     """
     one = jnp.asarray(finite, dtype=float) * 0.0 + 1.0
     return jax.tree.map(lambda a: a / one, tree)

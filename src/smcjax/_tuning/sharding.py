@@ -30,10 +30,8 @@ from .._spec.errors import ConfigError
 
 BATCH_AXIS = "batch"
 # Rollout steps per device and call below which one more device does not reliably pay off:
-# about 20 ms of rollouts on one CPU core. On the shared 2-core machine
-# (benchmarks/results/sharding.md, best of 3 warm runs), 10,000 particles (10 M steps per
-# call) ran 1.82x to 1.99x faster on 2 devices in every run, 1,000 particles (1 M) 0.94x to
-# 1.71x from run to run: a batch shards from 1 M steps per device on.
+# about 20 ms of rollouts on one CPU core: below it the measured gain varied from run to run
+# (benchmarks/results/sharding.md), so a batch shards from 1 M steps per device on.
 MIN_STEPS_PER_DEVICE = 1_000_000
 
 

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 from .._spec.errors import ConfigError
 from .._spec.text import cut
 from .._spec.user_code import call_user_code
-from .base import AbstractPlant
+from .base import AbstractNormalFormPlant
 
 
 class PreparedParams(NamedTuple):
@@ -20,7 +20,7 @@ class PreparedParams(NamedTuple):
     coefficients: object
 
 
-class ControlAffine(AbstractPlant):
+class ControlAffine(AbstractNormalFormPlant):
     """A plant given by ``affine_terms(x, p) -> (F, G)`` with y^(r) = F + G u (3.4).
 
     Parameters
@@ -154,18 +154,10 @@ class ControlAffine(AbstractPlant):
         return jnp.asarray(F, dtype=float), jnp.asarray(G, dtype=float)
 
     def dynamics(self, t, x, u, params, d=0.0):
-        r = self.relative_degree
-        if self.dynamics_fn is not None:
-            rate = jnp.asarray(self.dynamics_fn(t, x, u, self._terms_of(params)), dtype=float)
-            return rate.at[r - 1].add(d)
-        F, G = self.affine_terms(x, params)
-        return jnp.concatenate([x[1:], jnp.stack([F + G * u + d])])
-
-    def output(self, x, params):
-        return x[0]
-
-    def output_rate(self, x, params):
-        return x[1]
+        if self.dynamics_fn is None:
+            return super().dynamics(t, x, u, params, d)
+        rate = jnp.asarray(self.dynamics_fn(t, x, u, self._terms_of(params)), dtype=float)
+        return rate.at[self.relative_degree - 1].add(d)
 
     def gain_floor(self, params):
         return jnp.asarray(self.g_min)
