@@ -53,7 +53,10 @@ def test_a_built_in_law_takes_its_facts_from_its_entry(name):
     ("data", "message"),
     [
         (_with(BASE, "plant", motor=True), "[plant] motor is a setting of cart_pole only"),
-        (_with(BASE, "controller", blend=0.5), "[controller] blend is a setting of pi_2smc_pd only"),
+        (
+            _with(BASE, "controller", blend=0.5),
+            "[controller] blend is a setting of pi_2smc_pd only",
+        ),
         (
             _with(
                 BASE,
