@@ -1,6 +1,7 @@
 """The two laws beyond the thesis (docs/derivations.md, "Beyond the thesis"): super-twisting
-rejects a Lipschitz disturbance exactly with a continuous control; nonsingular terminal SMC
-brings e to zero in finite time. Their reaching-law identities are in test_reaching_identity.
+brings s = e' + lam e and s' to zero in finite time against a Lipschitz disturbance, with a
+continuous control (e then decays exponentially); nonsingular terminal SMC brings e itself to
+zero in finite time. Their reaching-law identities are in test_reaching_identity.
 """
 
 import math
@@ -43,7 +44,9 @@ def vdp(controller: dict, *, x0, t1, dt=0.01, disturbance=None, reference=None, 
 # --- super-twisting ------------------------------------------------------------------------
 def test_super_twisting_rejects_d_10_sin_t_with_a_continuous_control():
     """|e| < 1e-3 against d = 10 sin t (|d'| <= 10 < k2), v estimates d, and u moves by a
-    bounded amount per step where the sign-switching 1-SMC holding the same surface chatters.
+    bounded amount per step where the sign-switching 1-SMC holding the same surface chatters:
+    at most 0.18 per step from 0.3 s on, as docs/derivations.md states, after steps above 1
+    in the reaching transient.
     """
     scenario = sj.load_scenario(STA)
     sol = simulate(scenario)
@@ -62,6 +65,52 @@ def test_super_twisting_rejects_d_10_sin_t_with_a_continuous_control():
     assert np.max(increments) < 1.0
     assert np.max(chattering) > 10.0
     assert np.sum(increments) < 0.05 * np.sum(chattering)
+    steps = np.abs(np.diff(u))
+    assert np.max(steps[ts[1:] >= 0.3]) <= 0.18
+    assert np.max(steps[ts[1:] < 0.3]) > 1.0
+
+
+# The gains and disturbance of the switching comparison in docs/derivations.md: L = |d'|max.
+STA_GAINS = {"lam": 10.0, "k1": 8.0, "k2": 20.0}
+STA_L = 10.0
+
+
+def sta_tracking(switching=None):
+    """Van der Pol tracking 0.1 sin t against d = 10 sin t under super-twisting, rk4 at
+    dt = 1e-3 for 5 s; ``switching`` None leaves the key out (the scenario's default)."""
+    controller = {"name": "super_twisting", "gains": dict(STA_GAINS), "u_limit": 200.0}
+    if switching is not None:
+        controller["switching"] = switching
+    disturbance = {"kind": "sine", "amplitude": STA_L, "omega": 1.0}
+    return vdp(controller, x0=[math.pi / 60, 0.0], t1=5.0, dt=1e-3, disturbance=disturbance)
+
+
+def test_super_twisting_with_sign_is_exact_where_sat_leaves_a_layer():
+    """The sign function is the super-twisting algorithm: max |e| over [3, 5] s is below 1e-6
+    (the step's O(T^2) on s; measured 2.3e-7). sat with phi = 0.05 is a boundary-layer
+    approximation: inside the layer w' = -k2 s / phi - d' holds s near -phi d' / k2, so |e|
+    settles near phi L / (k2 lam) = 2.5e-3, an error the step does not shrink."""
+    sign, sat = sta_tracking("sign"), sta_tracking("sat")
+    phi = sat.controller.boundary
+    assert phi == 0.05
+
+    def late_error(scenario):
+        sol = simulate(scenario)
+        ts, e = np.asarray(sol.ts), np.abs(np.asarray(sol.e))
+        return np.max(e[ts >= 3.0 - 1e-9])
+
+    assert late_error(sign) < 1e-6
+    layer = phi * STA_L / (STA_GAINS["k2"] * STA_GAINS["lam"])
+    assert late_error(sat) == pytest.approx(layer, rel=0.05)
+
+
+def test_super_twisting_defaults_to_the_sign_function():
+    """Without a ``switching`` key a super-twisting scenario is the exact algorithm (sign), so
+    that it gives the result pinned by the test above, not sat's boundary-layer error."""
+    scenario = sta_tracking()
+    assert scenario.controller.switching == "sign"
+    system, _, _, _ = scenario.build()
+    assert system.controller.switching == "sign"
 
 
 def test_super_twisting_sampled_updates_v_by_forward_euler():
@@ -103,9 +152,11 @@ def test_super_twisting_anti_windup_freezes_v_only_into_saturation():
 
 # --- nonsingular terminal SMC ----------------------------------------------------------------
 def test_terminal_reaches_zero_in_finite_time():
-    """Started on s = 0 (eps = 0), e follows e' = -(beta |e|)^(1/gamma) sign(e) and is zero
-    from T = gamma/(gamma - 1) |e0|^(1 - 1/gamma) / beta^(1/gamma) on, as derived; the linear
-    surface with the same initial e'/e only decays exponentially."""
+    """Started on s = 0 (eps = 0), e follows e' = -(beta |e|)^(1/gamma) sign(e) and over this
+    1.5 s run is a numerical zero from T = gamma/(gamma - 1) |e0|^(1 - 1/gamma) / beta^(1/gamma)
+    on, as derived (later, rk4's error on the non-Lipschitz law lets it creep up:
+    docs/derivations.md); the linear surface with the same initial e'/e only decays
+    exponentially."""
     beta, gamma, e0 = 2.0, 1.5, -0.2
     de0 = (beta * abs(e0)) ** (1 / gamma)
     T = gamma / (gamma - 1) * abs(e0) ** (1 - 1 / gamma) / beta ** (1 / gamma)

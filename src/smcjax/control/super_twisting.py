@@ -14,10 +14,13 @@ class SuperTwisting(AbstractController):
 
     From s' = y_d'' - y'' + lam e' the law demands y''* = y_d'' + lam e' + k1 |s|^(1/2) sw(s)
     - v. The discontinuity acts on v', so u is continuous; with ``switching = "sign"`` this is
-    the exact algorithm, which holds s = s' = 0 against any disturbance d with |d'| <= L
-    when k2 > L and k1 is large enough (docs/derivations.md gives the conditions). ``v`` is
-    the closed loop's integral state (``integrand``): on s = 0 it equals the disturbance the
-    model lacks. ``alpha`` is not used: the exponent is the algorithm's 1/2.
+    the exact algorithm, which brings s and s' to zero in finite time and holds them there
+    against any disturbance d with |d'| <= L when k2 > L and k1 is large enough
+    (docs/derivations.md, "Super-twisting", gives the conditions). On s = 0, e' = -lam e: e
+    then decays as exp(-lam t), it does not vanish in finite time. sat or tanh make it a
+    boundary-layer approximation whose |e| settles near phi L / (k2 lam) (sat), whatever the
+    step. ``v`` is the closed loop's integral state (``integrand``): on s = 0 it equals the
+    disturbance the model lacks. ``alpha`` is not used: the exponent is the algorithm's 1/2.
     """
 
     (

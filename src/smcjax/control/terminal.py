@@ -19,7 +19,11 @@ class Terminal(AbstractController):
     the nonsingular terminal law (with eps = 0, Phi'(e') = gamma |e'|^(gamma - 1)). On s = 0
     and eps = 0, e' = -(beta |e|)^(1/gamma) sign(e), which reaches e = 0 at
     T = gamma / (gamma - 1) |e0|^(1 - 1/gamma) / beta^(1/gamma). ``eps`` is the width in e'
-    of the smoothing that keeps the law differentiable. ``alpha`` is not used.
+    of the smoothing that keeps the law differentiable; with it a fixed-step rollout keeps
+    decaying to e = 0, where with eps = 0 the step's error on the non-Lipschitz equivalent
+    term lets e creep away again (docs/derivations.md, "Nonsingular terminal SMC", measures
+    both).
+    ``alpha`` is not used.
     """
 
     (
