@@ -11,9 +11,15 @@ accurate; the gains keep the fastest closed-loop pole near -50 1/s, where rk4 at
 well inside 1e-6 (with the thesis's Kp = 105, Kd = 0.8 the pole is -131 1/s and rk4's error
 in the first milliseconds is ~3e-6, shrinking 16x when dt halves: truncation, not a model
 difference).
+
+The nonsingular terminal example is checked where its step matters, over the reaching
+transient of its first 0.2 s, against Radau at its own dt and to a stated tolerance of its own
+(its test says why it is wider).
 """
 
 import math
+import tomllib
+from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -277,3 +283,65 @@ def test_conical_tank_pi_smc(run_scenario):
     _, got, u = smcjax_trace(run_scenario, data)
     assert_close(got, ref)
     assert_close(u, u_ref)
+
+
+# --- Van der Pol, nonsingular terminal SMC: the example's reaching transient --------------
+
+TERMINAL_EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "terminal_van_der_pol.toml"
+
+
+def test_terminal_example_reaching_transient(run_scenario):
+    """examples/terminal_van_der_pol.toml, at its own dt, over its first 0.2 s against Radau
+    (rtol 1e-10, atol 1e-12): states within 1e-5, u within 5e-3 (|u| reaches 19 there).
+
+    s = e + Phi(e') / beta, Phi(e') = e' (e'^2 + eps^2)^((gamma - 1)/2), and the law demands
+    y''* = y_d'' + beta e' / Phi'(e') + k sat(s / phi) (docs/derivations.md, "Nonsingular
+    terminal SMC"). Inside the layer, entered at 0.013 s, s decays at the rate
+    (k / (beta phi)) Phi'(e'), up to about 370 1/s while e' is near 0.37: sat's kink and that
+    rate make rk4's error larger than in the tests above (measured at dt = 1e-3: 1.6e-3 in u,
+    4.4e-6 in x2; at dt = 0.01, beyond rk4's stability bound in the layer, 9.3 in u). The
+    actuator limit stays inactive (checked), so the reference needs no clipping.
+    """
+    data = tomllib.loads(TERMINAL_EXAMPLE.read_text())
+    assert data["plant"] == {"name": "van_der_pol"}  # (2.47) with a = 2, mu = 3, b = 1
+    assert data["reference"] == {"kind": "sine", "amplitude": 0.1, "omega": 1.0}
+    assert data["disturbance"] == {"kind": "sine", "amplitude": 10.0, "omega": 1.0}
+    controller, simulation = data["controller"], data["simulation"]
+    assert controller["switching"] == "sat"
+    beta, gamma, k, eps = (controller["gains"][n] for n in ("beta", "gamma", "k", "eps"))
+    phi, u_limit, dt, t1 = controller["boundary"], controller["u_limit"], simulation["dt"], 0.2
+    a, mu, b = 2.0, 3.0, 1.0
+
+    def law(t, x1, x2):
+        yd, dyd, ddyd = 0.1 * math.sin(t), 0.1 * math.cos(t), -0.1 * math.sin(t)
+        e, de = yd - x1, dyd - x2
+        q = de * de + eps * eps
+        s = e + de * q ** ((gamma - 1) / 2) / beta
+        equivalent = beta * de * q ** ((3 - gamma) / 2) / (gamma * de * de + eps * eps)
+        target = ddyd + equivalent + k * min(max(s / phi, -1.0), 1.0)
+        F = -a * x1 + mu * (1 - x1**2) * x2
+        return e, F, (target - F) / b
+
+    def rhs(t, z):
+        x1, x2, _ = z
+        e, F, u = law(t, x1, x2)
+        return [x2, F + b * u + 10 * math.sin(t), e]
+
+    ts = np.arange(int(round(t1 / dt)) + 1) * dt
+    sol = solve_ivp(
+        rhs,
+        (0.0, t1),
+        [*simulation["x0"], 0.0],
+        method="Radau",
+        rtol=1e-10,
+        atol=1e-12,
+        dense_output=True,
+    )
+    assert sol.success
+    ref = sol.sol(ts).T
+    u_ref = np.array([law(t, x1, x2)[2] for t, (x1, x2, _) in zip(ts, ref, strict=True)])
+    assert np.max(np.abs(u_ref)) < u_limit, "the actuator limit must stay inactive"
+    got_ts, got, u = smcjax_trace(run_scenario, {**data, "simulation": {**simulation, "t1": t1}})
+    np.testing.assert_allclose(got_ts, ts, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(u, u_ref, rtol=0, atol=5e-3)
