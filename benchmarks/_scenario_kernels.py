@@ -606,7 +606,7 @@ def _continuous_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
         raise ValueError(f"no continuous kernel for plant {plant!r}")
     if ctl["name"] not in _CONTINUOUS_LAWS:
         raise ValueError(f"no continuous kernel for controller {ctl['name']!r}")
-    switching = ctl.get("switching", "sat")
+    switching = ctl["switching"]  # resolved by the schema (to_dict), each law's default
     kernel = _kernel(
         ("continuous", plant, ctl["name"], switching),
         lambda: _continuous_kernel(_CONTINUOUS_LAWS[ctl["name"]](_switch(switching)), terms),
