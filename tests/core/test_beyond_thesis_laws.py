@@ -109,7 +109,7 @@ def test_super_twisting_defaults_to_the_sign_function():
     that it gives the result pinned by the test above, not sat's boundary-layer error."""
     scenario = sta_tracking()
     assert scenario.controller.switching == "sign"
-    system, _, _, _ = scenario.build()
+    system, _, _, _ = sj.build_closed_loop(scenario)
     assert system.controller.switching == "sign"
 
 
