@@ -35,7 +35,7 @@ from smcjax.bridge import (
     TankParams,
     position_to_current,
 )
-from smcjax.bridge._modbus import (
+from smcjax.bridge.io.modbus import (
     HR_FAULT_SENSOR_UA,
     HR_VALVE_UA,
     IR_LEVEL_TRUE_CCM,

@@ -37,8 +37,8 @@ from dataclasses import dataclass
 
 from .._spec.errors import ConfigError
 from .._spec.tank import MODEL_LEVEL_FLOOR, model_level
-from ._gains import PiSmcGains, PiSmcSettings, TankParams
-from ._tank import sqrt0, surface_area
+from .gains import PiSmcGains, PiSmcSettings, TankParams
+from .tank import sqrt0, surface_area
 
 #: The inflow a non-finite law output is replaced by: zero, the valve closed (air-to-open).
 SAFE_INFLOW = 0.0

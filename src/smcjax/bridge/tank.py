@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 
-from ._gains import TankParams
+from .gains import TankParams
 
 
 def level_from_volume(volume: float, plant: TankParams) -> float:

@@ -25,11 +25,10 @@ import random
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
-from typing import Protocol
 
-from .._spec.errors import ConfigError
-from ._gains import TankParams
-from ._signals import (
+from ..._spec.errors import ConfigError
+from ..gains import TankParams
+from ..signals import (
     SAFE_VALVE_MA,
     DaqChannel,
     EqualPercentageValve,
@@ -37,41 +36,10 @@ from ._signals import (
     ValveLag,
     current_to_position,
 )
-from ._tank import level_from_volume, rk4_step, volume_from_level
+from ..tank import level_from_volume, rk4_step, volume_from_level
+from .base import ProcessIOError, ProcessTooSlowError
 
 FAULT_KINDS = ("sensor", "inflow", "io")
-
-
-class ProcessIOError(RuntimeError):
-    """The process could not be read or written (timeout, lost connection, dead card)."""
-
-
-class ProcessTooSlowError(RuntimeError):
-    """The simulated process cannot integrate as fast as its clock runs (``--speed``, dt)."""
-
-
-class ProcessIO(Protocol):
-    """What the real-time loop needs from a process, simulated or remote.
-
-    Every method may raise :class:`ProcessIOError`.
-    """
-
-    description: str
-
-    def connect(self) -> None:
-        """(Re)open the connection."""
-
-    def read_sensor_ma(self) -> float:
-        """The level transmitter's current as the DAQ reads it [mA]."""
-
-    def read_valve_ma(self) -> float:
-        """The valve command the process currently holds [mA] (for a bumpless start)."""
-
-    def write_valve_ma(self, current_ma: float) -> None:
-        """Send the valve command [mA]."""
-
-    def close(self) -> None:
-        """Release the connection; never raises."""
 
 
 @dataclass(frozen=True)

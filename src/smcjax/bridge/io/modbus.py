@@ -60,9 +60,10 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
-from .._spec.errors import ConfigError
-from ._process import Fault, ProcessIOError, ProcessTooSlowError, SimProcess
-from ._signals import SAFE_VALVE_MA
+from ..._spec.errors import ConfigError
+from ..signals import SAFE_VALVE_MA
+from .base import ProcessIOError, ProcessTooSlowError
+from .sim import Fault, SimProcess
 
 # Input registers.
 IR_LEVEL_UA = 0

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._gains import GainsFile, Reference
-from ._law import PiSmcLaw
-from ._tank import level_from_volume, rk4_step, volume_from_level
+from .gains import GainsFile, Reference
+from .law import PiSmcLaw
+from .tank import level_from_volume, rk4_step, volume_from_level
 
 
 @dataclass(frozen=True)
