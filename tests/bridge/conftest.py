@@ -25,3 +25,19 @@ def gains_file(tmp_path):
         return path
 
     return write
+
+
+@pytest.fixture
+def instant_clock(monkeypatch):
+    """``tank run`` on a virtual clock: a run of any length takes no wall time, and every
+    step runs at its deadline (no missed or late steps on a loaded machine). ``--speed`` is
+    still checked as the real clock checks it."""
+    import smcjax.bridge as bridge
+
+    real = bridge.ScaledClock
+
+    def make(speed: float = 1.0):
+        real(speed)
+        return bridge.VirtualClock()
+
+    monkeypatch.setattr(bridge, "ScaledClock", make)

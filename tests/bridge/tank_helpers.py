@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import io
 import os
 import socket
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -76,6 +79,45 @@ def gains_document(gains: dict | None = None, **scenario_kwargs) -> dict:
         "timing": {"compile_s": 1.0, "run_s": 0.5, "rollouts": 4500, "steps_per_rollout": 1000},
         "scenario": scenario,
     }
+
+
+@dataclass(frozen=True)
+class CliResult:
+    """What an in-process ``smcjax`` call returned and printed."""
+
+    code: int
+    out: str
+    err: str
+
+    @property
+    def errors(self) -> list[str]:
+        """The ``error:`` lines on stderr (``smcjax: error:`` or argparse's)."""
+        return [line for line in self.err.splitlines() if "error:" in line]
+
+
+def cli(*args) -> CliResult:
+    """Run ``smcjax ARGS`` in this process (argparse's exits caught), capturing its output."""
+    from smcjax._cli.main import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main([str(a) for a in args])
+        except SystemExit as exit_:
+            code = exit_.code if isinstance(exit_.code, int) else 1
+    return CliResult(code, out.getvalue(), err.getvalue())
+
+
+def assert_one_error_line(result: CliResult, *fragments: str) -> str:
+    """Exit 2 with exactly one short error line holding ``fragments``; the line."""
+    assert result.code == 2, (result.code, result.err)
+    assert "Traceback" not in result.err + result.out
+    lines = result.err.strip().splitlines()
+    assert len(lines) == 1 and "error:" in lines[0], result.err
+    assert len(lines[0]) < 400, lines[0]
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+    return lines[0]
 
 
 CLI = [sys.executable, "-m", "smcjax"]

@@ -6,7 +6,7 @@ import json
 import math
 
 import pytest
-from tank_helpers import gains_document, run_cli
+from tank_helpers import assert_one_error_line, cli, gains_document
 
 from smcjax._spec.errors import ConfigError
 from smcjax.bridge import (
@@ -181,17 +181,12 @@ def test_bad_input_through_the_cli_exits_2_with_one_line(name, tmp_path):
     content, extra, fragment = CLI_CASES[name]
     gains = _write(tmp_path, "GAINS.json", content)
     log = tmp_path / "run.csv"
-    done = run_cli("tank", "run", "--gains", gains, "--log", log, "--duration", "1", *extra)
-    assert done.returncode == 2, done.stderr
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1, done.stderr
-    assert lines[0].startswith("smcjax: error: ") and fragment in lines[0], lines[0]
-    assert "Traceback" not in done.stderr + done.stdout
+    done = cli("tank", "run", "--gains", gains, "--log", log, "--duration", "1", *extra)
+    line = assert_one_error_line(done, fragment)
+    assert line.startswith("smcjax: error: ")
     assert not log.exists()
 
 
 def test_missing_gains_file_through_the_cli(tmp_path):
-    done = run_cli("tank", "run", "--gains", tmp_path / "nope.json", "--log", tmp_path / "r.csv")
-    assert done.returncode == 2
-    assert done.stderr.strip().startswith("smcjax: error: ") and "no such" in done.stderr
-    assert "Traceback" not in done.stderr
+    done = cli("tank", "run", "--gains", tmp_path / "nope.json", "--log", tmp_path / "r.csv")
+    assert assert_one_error_line(done, "no such").startswith("smcjax: error: ")

@@ -32,7 +32,7 @@ SCRIPT = textwrap.dedent(
          "--duration", "3", "--speed", "100"]
     )
     assert args.func(args) == 0
-    bridge.ModbusProcessIO("127.0.0.1", 9, timeout=0.1).close()  # the Modbus client too
+    bridge.open_io("modbus://127.0.0.1:9", timeout=0.1).close()  # the Modbus client too
     from smcjax._cli import main
     main.build_parser()  # what `python -m smcjax tank ...` goes through
 

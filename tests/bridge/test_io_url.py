@@ -1,4 +1,5 @@
-"""``--io modbus://HOST:PORT``: families of bad URLs get one line and exit 2, never a traceback.
+"""``--io URL`` and ``open_io(url)``: families of bad URLs (unknown schemes, garbage hosts and
+ports) get one line and exit 2, never a traceback; the good ones open their backend.
 
 Found by fuzzing: ``modbus://host:²`` (``'²'.isdigit()`` is true, ``int('²')`` fails) and a
 host label over 63 characters (the resolver's IDNA codec raises) gave tracebacks.
@@ -9,16 +10,25 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import math
 import string
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from tank_helpers import gains_document
+from tank_helpers import assert_one_error_line, cli, gains_document
 
 from smcjax import ConfigError
 from smcjax._cli.main import main
-from smcjax.bridge import parse_modbus_url
+from smcjax.bridge import (
+    IoAddress,
+    ModbusProcessIO,
+    ProcessConfig,
+    SimIO,
+    open_io,
+    parse_io_url,
+    parse_modbus_url,
+)
 
 # A host-name label that starts with a letter (an all-digit name reads as an IPv4 address).
 LABEL = st.tuples(
@@ -139,3 +149,69 @@ def test_tank_serve_refuses_bad_hosts_with_exit_2(host):
         code = main(["tank", "serve", f"--host={host}", "--port", "70000"])
     lines = stderr.getvalue().splitlines()
     assert code == 2 and len(lines) == 1 and lines[0].startswith("smcjax: error: --host")
+
+
+# --------------------------------------------------------------------------- open_io(url)
+UNKNOWN_SCHEME = st.from_regex(r"\A[A-Za-z][A-Za-z0-9+.-]{0,12}\Z").filter(
+    lambda scheme: scheme not in ("sim", "modbus")
+)
+NOT_A_URL = st.one_of(
+    st.tuples(UNKNOWN_SCHEME, st.sampled_from([":", "://"]), st.text(max_size=30)).map("".join),
+    st.text(max_size=40).filter(lambda u: ":" not in u and u != "sim"),
+    st.tuples(st.sampled_from(["sim:", "sim://"]), st.text(min_size=1, max_size=20))
+    .map("".join)
+    .filter(lambda u: u not in ("sim:", "sim://")),  # the simulated rig has no address
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(url=NOT_A_URL)
+def test_open_io_refuses_unknown_schemes_in_one_line_with_the_valid_ones(url):
+    with pytest.raises(ConfigError) as caught:
+        open_io(url)
+    message = str(caught.value)
+    _assert_one_line(message)
+    assert message.startswith("--io ")
+    assert "valid: sim" in message
+
+
+@pytest.mark.parametrize("url", ["sim", "sim:", "sim://"])
+def test_the_simulated_rig_s_urls(url):
+    assert parse_io_url(url) == IoAddress("sim")
+    io_ = open_io(url, clock=lambda: 0.0, rig=ProcessConfig(level0=20.0))
+    assert isinstance(io_, SimIO) and io_.process.level == pytest.approx(20.0)
+    io_.connect()
+    assert io_.read_valve_ma() == 4.0
+
+
+@pytest.mark.parametrize(
+    ("url", "description"),
+    [
+        ("modbus://127.0.0.1:5020", "modbus://127.0.0.1:5020"),
+        ("modbus://localhost:502/", "modbus://localhost:502"),
+        ("modbus://[::1]:5020", "modbus://[::1]:5020"),
+    ],
+)
+def test_modbus_urls_open_a_client(url, description):
+    io_ = open_io(url, timeout=0.1)
+    try:
+        assert isinstance(io_, ModbusProcessIO) and io_.description == description
+    finally:
+        io_.close()
+
+
+@pytest.mark.parametrize("timeout", [0.0, -1.0, math.inf, math.nan])
+def test_a_bad_timeout_is_refused_whatever_the_backend(timeout):
+    for url in ("sim", "modbus://127.0.0.1:5020"):
+        with pytest.raises(ConfigError, match="--timeout"):
+            open_io(url, timeout=timeout)
+
+
+@settings(
+    max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(url=NOT_A_URL)
+def test_tank_run_refuses_unknown_schemes_with_exit_2(url, gains_path, tmp_path):
+    done = cli("tank", "run", "--gains", gains_path, f"--io={url}", "--log", tmp_path / "r.csv")
+    assert assert_one_error_line(done, "valid: sim").startswith("smcjax: error: --io ")
+    assert not (tmp_path / "r.csv").exists()

@@ -12,6 +12,9 @@ gains keep the sampled loop contracting (k Ts < 1); with the thesis's k = 35 at 
 s_{k+1} ~ (1 - k Ts) s_k = -2.5 s_k and the loop chatters between the pump's limits, where
 two correct float64 implementations separate from rounding alone (the difference grows by
 ~2.5 per sample), so no tolerance would be meaningful there.
+
+The summary of ``tank run`` reports an ISE and a TV(u) (:class:`TrackingMetrics`); fed the
+core's own trace, they give the core's ``ise`` and ``chattering``: one definition.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import numpy as np
 import pytest
 from tank_helpers import cli_env, gains_document
 
-from smcjax.bridge import load_gains, simulate_sampled
+from smcjax.bridge import TrackingMetrics, load_gains, simulate_sampled
 
 CASES = {
     "constant-sat": dict(
@@ -92,6 +95,7 @@ def core_runs(tmp_path_factory):
             "sampled",
             "--out",
             str(folder / "trace.csv"),
+            "--json",
         ]
         process = subprocess.Popen(
             command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=cli_env()
@@ -108,8 +112,9 @@ def core_runs(tmp_path_factory):
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_bridge_matches_core_sampled_simulation(case, core_runs):
     folder, document, process = core_runs[case]
-    _, stderr = process.communicate(timeout=300)
+    stdout, stderr = process.communicate(timeout=300)
     assert process.returncode == 0, stderr
+    core_metrics = json.loads(stdout)
     scenario = document["scenario"]
     core = np.genfromtxt(folder / "trace.csv", delimiter=",", names=True)
 
@@ -135,3 +140,12 @@ def test_bridge_matches_core_sampled_simulation(case, core_runs):
     assert np.any(bridge.u[rows] == u_max)
     if case == "step-leak-tanh":
         assert np.any(bridge.u[rows] == 0.0)
+
+    # The bridge's ISE and TV(u) on the core's grid and trace are the core's metrics.
+    tracking = TrackingMetrics()
+    for t, e, u in zip(core["t"], core["e"], core["u"], strict=True):
+        tracking.add_error(t, e)
+        tracking.add_command(u)
+    assert tracking.ise == pytest.approx(core_metrics["ise"], rel=1e-12)
+    assert tracking.tv_u == pytest.approx(core_metrics["chattering"], rel=1e-12)
+    assert tracking.ise_time == pytest.approx(scenario["simulation"]["t1"], rel=1e-12)

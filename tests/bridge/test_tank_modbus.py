@@ -1,7 +1,8 @@
 """The loop against a Modbus TCP peer: the register map, ``smcjax tank serve`` in another
-process, a server killed mid-run, a server restarted mid-run, and a peer that never answers.
+process, a server stopped mid-run, a server restarted mid-run, and a peer that never answers.
 
-Every port is a free loopback port (bound to port 0 on 127.0.0.1).
+Every server listens on a free loopback port (bound to port 0 on 127.0.0.1). ``tank run``
+runs in this process; ``tank serve`` runs in its own once, as a user runs it.
 """
 
 from __future__ import annotations
@@ -15,7 +16,15 @@ import time
 
 import numpy as np
 import pytest
-from tank_helpers import RIG_PARAMS, STABLE_GAINS, log_rows, start_cli, wait_for_line
+from tank_helpers import (
+    RIG_PARAMS,
+    STABLE_GAINS,
+    assert_one_error_line,
+    cli,
+    log_rows,
+    start_cli,
+    wait_for_line,
+)
 
 from smcjax.bridge import (
     EqualPercentageValve,
@@ -36,6 +45,7 @@ from smcjax.bridge import (
     position_to_current,
 )
 from smcjax.bridge.io.modbus import (
+    HR_FAULT_LEAK,
     HR_FAULT_SENSOR_UA,
     HR_VALVE_UA,
     IR_LEVEL_TRUE_CCM,
@@ -43,6 +53,7 @@ from smcjax.bridge.io.modbus import (
     IR_STATUS,
     IR_TIME_MS_HI,
     IR_TIME_MS_LO,
+    STATUS_LEAK_OPEN,
     STATUS_SENSOR_FAULT,
 )
 
@@ -85,6 +96,13 @@ def test_the_register_map():
         assert client.read_sensor_ma() > 3.8
         assert server.process.valve_command_ma == pytest.approx(12.5, abs=0.01)
         client.write_holding(HR_VALVE_UA, 4000)
+        # FAULT_LEAK opens the leak now, with the leak rule of --leak-at (0.2 discharge).
+        assert not client.read_inputs()[IR_STATUS] & STATUS_LEAK_OPEN
+        client.write_holding(HR_FAULT_LEAK, 1)
+        assert client.read_inputs()[IR_STATUS] & STATUS_LEAK_OPEN
+        plant = server.process.config.plant
+        assert plant.leak == pytest.approx(0.2 * RIG.discharge)
+        assert 0.0 < plant.leak_start <= server.process.time
     finally:
         client.close()
         server.stop()
@@ -178,13 +196,12 @@ def test_tank_run_against_tank_serve_in_another_process(gains_file, tmp_path):
     server, port = _serve(gains, "--level0", "30", "--valve0", f"{steady_ma:.4f}", speed="10")
     try:
         log = tmp_path / "run.csv"
-        run = start_cli(
+        done = cli(
             "tank", "run", "--gains", gains, "--io", f"modbus://127.0.0.1:{port}",
-            "--speed", "10", "--duration", "30", "--log", log,
+            "--speed", "10", "--duration", "15", "--log", log,
         )  # fmt: skip
-        stdout, stderr = run.communicate(timeout=120)
-        assert run.returncode == 0, stderr
-        assert "Traceback" not in stderr and "completed" in stdout
+        assert done.code == 0, done.err
+        assert "completed" in done.out
         data = np.genfromtxt(log, delimiter=",", names=True, dtype=None, encoding="utf-8")
         assert set(data["status"][:-1]) == {"ok"}
         assert data["valve_ma"][0] == pytest.approx(steady_ma, abs=0.05)  # bumpless
@@ -198,29 +215,30 @@ def test_tank_run_against_tank_serve_in_another_process(gains_file, tmp_path):
     assert server.returncode == 0
 
 
-def test_a_server_killed_mid_run_ends_the_run_with_exit_3(gains_file, tmp_path):
-    gains = gains_file()
-    server, port = _serve(gains)
+def test_a_server_stopped_mid_run_ends_the_run_with_exit_3(gains_file, tmp_path):
+    server = start_server(speed=20.0)
     log = tmp_path / "run.csv"
-    run = start_cli(
-        "tank", "run", "--gains", gains, "--io", f"modbus://127.0.0.1:{port}", "--speed", "20",
-        "--duration", "inf", "--lost-after", "4", "--timeout", "0.2", "--log", log,
-    )  # fmt: skip
-    try:
+
+    def stop_after_30_steps() -> None:
         deadline = time.monotonic() + 60.0
         while log_rows(log) < 30 and time.monotonic() < deadline:
-            assert run.poll() is None, run.stderr.read()
-            time.sleep(0.05)
-        server.kill()
-        server.wait(timeout=30)
-        stdout, stderr = run.communicate(timeout=60)
+            time.sleep(0.02)
+        server.stop()
+
+    helper = threading.Thread(target=stop_after_30_steps, daemon=True)
+    helper.start()
+    try:
+        done = cli(
+            "tank", "run", "--gains", gains_file(), "--io", f"modbus://127.0.0.1:{server.port}",
+            "--speed", "20", "--duration", "inf", "--lost-after", "4", "--timeout", "0.2",
+            "--log", log,
+        )  # fmt: skip
     finally:
-        for process in (run, server):
-            if process.poll() is None:
-                process.kill()
-    assert run.returncode == 3, stderr
-    assert "Traceback" not in stderr
-    assert f"smcjax: error: lost the process at modbus://127.0.0.1:{port}" in stderr
+        helper.join()
+        server.stop()
+    assert done.code == 3, done.err
+    assert "Traceback" not in done.err
+    assert f"smcjax: error: lost the process at modbus://127.0.0.1:{server.port}" in done.err
     summary = json.loads((tmp_path / "run.summary.json").read_text())
     assert summary["exit_reason"] == "process_lost" and summary["exit_code"] == 3
     data = np.genfromtxt(log, delimiter=",", names=True, dtype=None, encoding="utf-8")
@@ -232,12 +250,9 @@ def test_a_server_killed_mid_run_ends_the_run_with_exit_3(gains_file, tmp_path):
     assert len(data) == summary["steps"] + 1
 
 
-def test_serve_refuses_a_port_in_use(gains_file):
+def test_serve_refuses_a_port_in_use():
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
-        server = start_cli("tank", "serve", "--port", str(taken.getsockname()[1]))
-        _, stderr = server.communicate(timeout=60)
-    assert server.returncode == 2
-    assert stderr.strip().startswith("smcjax: error: cannot listen on 127.0.0.1:")
-    assert "Traceback" not in stderr
+        done = cli("tank", "serve", "--port", taken.getsockname()[1])
+    assert assert_one_error_line(done).startswith("smcjax: error: cannot listen on 127.0.0.1:")

@@ -6,12 +6,16 @@ every step to a CSV and printing a summary (also written as JSON next to the log
 ``smcjax tank serve`` puts the simulated rig behind the Modbus TCP register map of
 docs/tank-bridge.md, advancing its own time at ``--speed``.
 
-This module imports only the NumPy bridge (never JAX); pymodbus only for Modbus.
+This module parses the options and prints; what they mean, their checks and defaults are the
+bridge's (:class:`~smcjax.bridge.LoopConfig`, :class:`~smcjax.bridge.ProcessConfig`,
+:func:`~smcjax.bridge.open_io`). It imports only the NumPy bridge (never JAX); pymodbus only
+for Modbus.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import signal
 import sys
@@ -22,7 +26,17 @@ from pathlib import Path
 from typing import Any
 
 from .._spec.errors import ConfigError
+from .._spec.registry import quoted
 from .._spec.tank import MODEL_LEVEL_FLOOR
+from ..bridge import LoopConfig, ProcessConfig
+from ..bridge.io.modbus import DEFAULT_TIMEOUT_S
+from ..bridge.loop import HIGH_HIGH_PCT, HIGH_PCT, START_MODES
+from ..bridge.signals import DEFAULT_RANGEABILITY, SAFE_VALVE_MA
+from ._output import MAX_SEED, bounded_int
+
+#: The defaults the options show: the bridge's own.
+LOOP_DEFAULTS = LoopConfig()
+RIG_DEFAULTS = ProcessConfig()
 
 RUN_EPILOG = """\
 examples:
@@ -31,6 +45,7 @@ examples:
       --log run.csv
   smcjax tank run --gains GAINS.json --fault sensor:2.0@60:70 --speed 50 --log run.csv
   smcjax tank run --gains GAINS.json --io modbus://127.0.0.1:5020 --log run.csv
+  smcjax tank run --gains GAINS.json --speed 50 --json --log run.csv > summary.json
 
 Times (--duration, --period, --leak-at, --fault, --lost-after) are process seconds: at
 --speed X they pass X times faster than the wall clock. Exit codes: 0 completed or stopped
@@ -92,8 +107,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         "--io",
         default="sim",
         metavar="sim|modbus://HOST:PORT",
-        help="the process: the in-process simulator (default) or a Modbus TCP server "
-        "(HOST a name, an IPv4 or an [IPv6] address; PORT 1..65535)",
+        help="the process: the in-process simulator (default; also sim: or sim://) or a "
+        "Modbus TCP server (HOST a name, an IPv4 or an [IPv6] address; PORT 1..65535)",
     )
     run.add_argument(
         "--speed",
@@ -105,21 +120,22 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     run.add_argument(
         "--lost-after",
         type=float,
-        default=5.0,
+        default=LOOP_DEFAULTS.lost_after,
         metavar="S",
-        help="give up (exit 3) when the process has not answered for S s (5)",
+        help=f"give up (exit 3) when the process has not answered for S s "
+        f"({LOOP_DEFAULTS.lost_after:g})",
     )
     run.add_argument(
         "--timeout",
         type=float,
-        default=0.5,
+        default=DEFAULT_TIMEOUT_S,
         metavar="S",
-        help="Modbus connect/response timeout in wall seconds (0.5)",
+        help=f"Modbus connect/response timeout in wall seconds ({DEFAULT_TIMEOUT_S:g})",
     )
     run.add_argument(
         "--start",
-        choices=("auto", "bumpless", "cold"),
-        default="auto",
+        choices=START_MODES,
+        default=LOOP_DEFAULTS.start,
         help="how the law's integral starts: auto (default) is bumpless when the valve is "
         "open (taking over a running loop) and starts at 0 from a closed valve, as `smcjax "
         "simulate` does; bumpless always starts from the valve's command; cold always at 0. "
@@ -136,23 +152,23 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     run.add_argument(
         "--high-high",
         type=float,
-        default=95.0,
+        default=HIGH_HIGH_PCT,
         metavar="PCT",
-        help="close the valve at this level, %% of H (95)",
+        help=f"close the valve at this level, %% of H ({HIGH_HIGH_PCT:g})",
     )
     run.add_argument(
         "--high",
         type=float,
-        default=90.0,
+        default=HIGH_PCT,
         metavar="PCT",
-        help="release the high-high interlock below this level, %% of H (90)",
+        help=f"release the high-high interlock below this level, %% of H ({HIGH_PCT:g})",
     )
     run.add_argument(
         "--rangeability",
         type=float,
-        default=50.0,
+        default=DEFAULT_RANGEABILITY,
         metavar="R",
-        help="equal-percentage valve rangeability R_v (50)",
+        help=f"equal-percentage valve rangeability R_v ({DEFAULT_RANGEABILITY:g})",
     )
     run.add_argument(
         "--model-floor",
@@ -162,6 +178,11 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         help="the law's model uses max(h, CM) in A(h) and sqrt(h), so that it can "
         f"refill an empty tank, as `smcjax simulate` does; 0 is the printed law "
         f"({MODEL_LEVEL_FLOOR:g})",
+    )
+    run.add_argument(
+        "--json",
+        action="store_true",
+        help="print the summary as one JSON object on stdout (the start line goes to stderr)",
     )
     sim = run.add_argument_group("simulated rig (--io sim only)")
     _add_rig_arguments(sim)
@@ -190,9 +211,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     serve.add_argument(
         "--rangeability",
         type=float,
-        default=50.0,
+        default=DEFAULT_RANGEABILITY,
         metavar="R",
-        help="equal-percentage valve rangeability R_v (50)",
+        help=f"equal-percentage valve rangeability R_v ({DEFAULT_RANGEABILITY:g})",
     )
     _add_rig_arguments(serve)
 
@@ -202,18 +223,18 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _add_rig_arguments(group: Any) -> None:
+    # Defaults are None, so that `tank run --io modbus://...` can refuse any that is given.
     group.add_argument(
         "--level0",
         type=float,
         metavar="CM",
-        help="initial level (default: the scenario's x0, else 10)",
+        help=f"initial level (default: the scenario's x0, else {RIG_DEFAULTS.level0:g})",
     )
     group.add_argument(
         "--valve0",
         type=float,
-        default=4.0,
         metavar="MA",
-        help="valve command at power-up, 4 (closed) to 20 mA (4)",
+        help=f"valve command at power-up, 4 (closed) to 20 mA ({SAFE_VALVE_MA:g})",
     )
     group.add_argument(
         "--leak-at", type=float, metavar="S", help="open a leak at this process time"
@@ -228,32 +249,34 @@ def _add_rig_arguments(group: Any) -> None:
     group.add_argument(
         "--noise",
         type=float,
-        default=0.005,
         metavar="MA",
-        help="transmitter noise, standard deviation in mA (0.005)",
+        help=f"transmitter noise, standard deviation in mA ({RIG_DEFAULTS.sensor_noise_ma:g})",
     )
     group.add_argument(
         "--valve-tau",
         type=float,
-        default=1.0,
         metavar="S",
-        help="valve first-order lag time constant (1.0)",
+        help=f"valve first-order lag time constant ({RIG_DEFAULTS.valve_tau:g})",
     )
     group.add_argument(
         "--daq-bits",
         type=int,
-        default=12,
         metavar="N",
-        help="DAQ resolution over 0..20 mA, 0 = ideal (12)",
+        help=f"DAQ resolution, 0 = ideal ({RIG_DEFAULTS.daq_input.bits})",
     )
     group.add_argument(
         "--fault",
         action="append",
         default=[],
         metavar="KIND[:VALUE]@T0[:T1]",
-        help="inject a fault: sensor:MA, inflow:CM3S or io, e.g. sensor:2@30:40 (repeatable)",
+        help="inject a fault: sensor:MA (0 to 24), inflow:CM3S or io, e.g. sensor:2@30:40 "
+        "(repeatable)",
     )
-    group.add_argument("--seed", type=int, default=0, help="noise seed (0)")
+    group.add_argument(
+        "--seed",
+        type=bounded_int(0, MAX_SEED),
+        help=f"noise seed ({RIG_DEFAULTS.seed})",
+    )
     group.add_argument(
         "--rig-param",
         action="append",
@@ -264,16 +287,19 @@ def _add_rig_arguments(group: Any) -> None:
     )
 
 
-# ---------------------------------------------------------------------------------- helpers
-def _positive(value: float | None, option: str, *, allow_inf: bool = False) -> float | None:
-    if value is None:
-        return None
-    if math.isnan(value) or value <= 0.0 or (math.isinf(value) and not allow_inf):
-        raise ConfigError(
-            f"{option} must be a {'' if allow_inf else 'finite '}number > 0, got {value}"
-        )
-    return value
-
+#: The rig options, by flag and namespace name: `tank run --io modbus://...` refuses them.
+RIG_OPTIONS = (
+    ("--level0", "level0"),
+    ("--valve0", "valve0"),
+    ("--leak-at", "leak_at"),
+    ("--leak", "leak"),
+    ("--noise", "noise"),
+    ("--valve-tau", "valve_tau"),
+    ("--daq-bits", "daq_bits"),
+    ("--fault", "fault"),
+    ("--seed", "seed"),
+    ("--rig-param", "rig_param"),
+)
 
 #: The tank parameters ``--rig-param`` may change, and the range a value must lie in. H is
 #: not among them: the level transmitter spans the gains file's H on both sides.
@@ -286,10 +312,10 @@ def _parse_rig_params(specs: list[str]) -> dict[str, float]:
     low, high = RIG_PARAM_RANGE
     for spec in specs:
         name, sep, text = spec.partition("=")
-        shown = repr(spec if len(spec) <= 60 else spec[:60] + "...")
         if not sep or name not in RIG_PARAMS:
             raise ConfigError(
-                f"--rig-param {shown} is not NAME=VALUE with NAME one of {', '.join(RIG_PARAMS)}"
+                f"--rig-param {quoted(spec)} is not NAME=VALUE with NAME one of "
+                f"{', '.join(RIG_PARAMS)}"
             )
         try:
             value = float(text)
@@ -297,48 +323,19 @@ def _parse_rig_params(specs: list[str]) -> dict[str, float]:
             value = math.nan
         if not low <= value <= high:
             raise ConfigError(
-                f"--rig-param {shown}: {name} must be a number from {low:g} to {high:g}"
+                f"--rig-param {quoted(spec)}: {name} must be a number from {low:g} to {high:g}"
             )
         values[name] = value
     return values
 
 
-def _rig_plant(args: argparse.Namespace, plant: Any) -> Any:
-    """The simulated rig's tank: the scenario's, with --rig-param, --leak-at, --leak applied."""
-    plant = replace(plant, **_parse_rig_params(args.rig_param))
-    if args.leak is not None and (not math.isfinite(args.leak) or args.leak < 0.0):
-        raise ConfigError(f"--leak must be a finite number >= 0, got {args.leak}")
-    if args.leak_at is not None and (not math.isfinite(args.leak_at) or args.leak_at < 0.0):
-        raise ConfigError(f"--leak-at must be a finite time >= 0 s, got {args.leak_at}")
-    if args.leak_at is None and args.leak is None:
-        return plant
-    coefficient = (
-        args.leak
-        if args.leak is not None
-        else (plant.leak if plant.leak > 0.0 else 0.2 * plant.discharge)
-    )
-    start = args.leak_at if args.leak_at is not None else plant.leak_start
-    return replace(plant, leak=coefficient, leak_start=start)
-
-
 def _rig_config(args: argparse.Namespace, plant: Any, level0: float, dt: float) -> Any:
+    """The simulated rig of the rig options (the checks are the bridge's)."""
     from ..bridge import parse_fault, process_config_for
 
-    if not (args.noise >= 0.0 and math.isfinite(args.noise)):
-        raise ConfigError(f"--noise must be a finite number >= 0 mA, got {args.noise}")
-    if not (args.valve_tau >= 0.0 and math.isfinite(args.valve_tau)):
-        raise ConfigError(f"--valve-tau must be a finite number >= 0 s, got {args.valve_tau}")
-    if not 0 <= args.daq_bits <= 32:
-        raise ConfigError(f"--daq-bits must be 0 (ideal) to 32, got {args.daq_bits}")
-    if not (args.rangeability > 1.0 and math.isfinite(args.rangeability)):
-        raise ConfigError(f"--rangeability must be a finite number > 1, got {args.rangeability}")
-    if not 0.0 <= level0 <= plant.H:
-        raise ConfigError(f"--level0 {level0:g} cm is outside the tank, 0 to {plant.H:g} cm")
-    if not 0.0 <= args.valve0 <= 24.0:
-        raise ConfigError(f"--valve0 must be a current of 0 to 24 mA, got {args.valve0}")
     return process_config_for(
-        _rig_plant(args, plant),
-        level0=level0,
+        replace(plant, **_parse_rig_params(args.rig_param)),
+        level0=level0 if args.level0 is None else args.level0,
         dt=dt,
         sensor_noise_ma=args.noise,
         daq_bits=args.daq_bits,
@@ -347,7 +344,18 @@ def _rig_config(args: argparse.Namespace, plant: Any, level0: float, dt: float) 
         seed=args.seed,
         faults=[parse_fault(spec) for spec in args.fault],
         initial_valve_ma=args.valve0,
+        leak=args.leak,
+        leak_start=args.leak_at,
     )
+
+
+def _refuse_rig_options(args: argparse.Namespace) -> None:
+    given = [flag for flag, name in RIG_OPTIONS if getattr(args, name) not in (None, [])]
+    if given:
+        raise ConfigError(
+            f"{', '.join(given)} {'applies' if len(given) == 1 else 'apply'} to --io sim "
+            "only; give the rig's options to `smcjax tank serve` for a Modbus process"
+        )
 
 
 @contextmanager
@@ -385,94 +393,39 @@ def _open_log(path: Path):
 def run_command(args: argparse.Namespace) -> int:
     """``smcjax tank run``: the exit code (0, 3 process lost or not reached, 4 too slow)."""
     from ..bridge import (
-        LoopConfig,
         PiSmcLaw,
         RealTimeLoop,
-        Reference,
         ScaledClock,
-        SimIO,
-        SimProcess,
         StepLog,
-        check_setpoint,
         load_gains,
+        open_io,
+        parse_io_url,
         summary_path_for,
         write_summary,
     )
 
     config = load_gains(args.gains)
-    plant = config.plant
-    if args.setpoint is not None:
-        reference = Reference.constant(check_setpoint(args.setpoint, plant, what="--setpoint"))
-    else:
-        reference = config.reference
-        for level in reference.levels():
-            try:
-                check_setpoint(level, plant, what=f"{config.source}: reference level")
-            except ConfigError as exc:
-                raise ConfigError(f"{exc} (or give --setpoint)") from None
-    period = _positive(args.period, "--period") or config.simulation.sample_time
-    duration = _positive(args.duration, "--duration", allow_inf=True)
-    if duration is None:
-        duration = config.simulation.t1
-    speed = _positive(args.speed, "--speed")
-    lost_after = args.lost_after
-    if not (lost_after >= 0.0 and math.isfinite(lost_after)):
-        raise ConfigError(f"--lost-after must be a finite number >= 0 s, got {lost_after}")
-    _positive(args.timeout, "--timeout")
-    if not 0.0 < args.high < args.high_high <= 100.0:
-        raise ConfigError(
-            f"--high {args.high:g} and --high-high {args.high_high:g} need "
-            "0 < high < high-high <= 100 (% of H)"
-        )
-    if not (args.rangeability > 1.0 and math.isfinite(args.rangeability)):
-        raise ConfigError(f"--rangeability must be a finite number > 1, got {args.rangeability}")
-    loop_config = LoopConfig(
+    plant, simulation = config.plant, config.simulation
+    reference = config.run_reference(args.setpoint)
+    period = simulation.sample_time if args.period is None else args.period
+    loop_config = LoopConfig.for_plant(
+        plant,
+        high_high_pct=args.high_high,
+        high_pct=args.high,
         period=period,
-        duration=None if math.isinf(duration) else duration,
-        high_high_cm=args.high_high / 100.0 * plant.H,
-        high_cm=args.high / 100.0 * plant.H,
-        lost_after=lost_after,
+        duration=simulation.t1 if args.duration is None else args.duration,
+        lost_after=args.lost_after,
         start=args.start,
         rangeability=args.rangeability,
     )
-
-    clock = ScaledClock(speed)
-    if args.io == "sim":
-        level0 = config.simulation.x0 if args.level0 is None else args.level0
-        rig = _rig_config(args, plant, level0, config.simulation.dt)
-        io: Any = SimIO(SimProcess(rig), clock.now)
+    clock = ScaledClock(args.speed)
+    address = parse_io_url(args.io)
+    if address.scheme == "sim":
+        rig = _rig_config(args, plant, simulation.x0, simulation.dt)
     else:
-        from ..bridge import parse_modbus_url
-
-        host, port = parse_modbus_url(args.io)
-        sim_only = [
-            option
-            for option, value in (
-                ("--fault", args.fault),
-                ("--leak-at", args.leak_at),
-                ("--leak", args.leak),
-                ("--level0", args.level0),
-                ("--valve0", args.valve0 != 4.0),
-                ("--rig-param", args.rig_param),
-            )
-            if value
-        ]
-        if sim_only:
-            raise ConfigError(
-                f"{', '.join(sim_only)} apply to --io sim only; give them to `smcjax tank "
-                "serve` for a Modbus process"
-            )
-        try:
-            from ..bridge import ModbusProcessIO
-
-            io = ModbusProcessIO(host, port, timeout=args.timeout)
-        except ImportError:
-            raise ConfigError("--io modbus needs pymodbus; install smcjax[hardware]") from None
-
-    if not (args.model_floor >= 0.0 and args.model_floor < plant.H):
-        raise ConfigError(
-            f"--model-floor must be >= 0 and below H = {plant.H:g} cm, got {args.model_floor}"
-        )
+        _refuse_rig_options(args)
+        rig = None
+    io = open_io(address, clock=clock.now, rig=rig, timeout=args.timeout)
     law = PiSmcLaw(
         config.gains,
         config.settings,
@@ -481,18 +434,7 @@ def run_command(args: argparse.Namespace) -> int:
         sample_time=period,
         model_level_floor=args.model_floor,
     )
-    notes = []
-    if abs(period - config.simulation.sample_time) > 1e-12 * period:
-        notes.append(
-            f"period {period:g} s differs from the sample time the gains were tuned at "
-            f"({config.simulation.sample_time:g} s)"
-        )
-    if config.simulation.mode != "sampled":
-        notes.append(
-            f"the gains were tuned in {config.simulation.mode} mode; this loop samples every "
-            f'{period:g} s (tune with mode = "sampled" for gains meant for it)'
-        )
-    for note in notes:
+    for note in config.sampling_notes(period):
         print(f"smcjax tank: note: {note}", file=sys.stderr, flush=True)
 
     log_path = Path(args.log)
@@ -500,18 +442,23 @@ def run_command(args: argparse.Namespace) -> int:
         loop = RealTimeLoop(
             io, law, reference, plant, loop_config, log=StepLog(stream), clock=clock
         )
-        shown_duration = "until stopped" if loop_config.duration is None else f"{duration:g} s"
+        duration = loop_config.duration
+        shown_duration = "until stopped" if duration is None else f"{duration:g} s"
         print(
             f"smcjax tank run: {config.source} on {io.description}, period {period:g} s, "
-            f"{shown_duration}, speed {speed:g}; log {log_path}",
+            f"{shown_duration}, speed {clock.speed:g}; log {log_path}",
+            file=sys.stderr if args.json else sys.stdout,
             flush=True,
         )
         with _stop_on_signals(loop.request_stop):
             summary = loop.run()
     summary.log = str(log_path)
     summary_path = write_summary(summary, summary_path_for(log_path))
-    print(summary.format(), flush=True)
-    print(f"  summary {summary_path}", flush=True)
+    if args.json:
+        print(json.dumps(summary.to_dict()), flush=True)
+    else:
+        print(summary.format(), flush=True)
+        print(f"  summary {summary_path}", flush=True)
     if summary.exit_code != 0:
         print(f"smcjax: error: {summary.message}", file=sys.stderr, flush=True)
     return summary.exit_code
@@ -524,12 +471,10 @@ def serve_command(args: argparse.Namespace) -> int:
         EXIT_TOO_SLOW,
         ProcessTooSlowError,
         SimProcess,
-        TankParams,
         check_host,
         load_gains,
     )
 
-    speed = _positive(args.speed, "--speed")
     host = check_host(args.host, "--host")
     if not 0 <= args.port < 65536:
         raise ConfigError(f"--port must be 0..65535, got {args.port}")
@@ -537,9 +482,7 @@ def serve_command(args: argparse.Namespace) -> int:
         config = load_gains(args.gains)
         plant, level0, dt = config.plant, config.simulation.x0, config.simulation.dt
     else:
-        plant, level0, dt = TankParams(), 10.0, 0.01
-    if args.level0 is not None:
-        level0 = args.level0
+        plant, level0, dt = RIG_DEFAULTS.plant, RIG_DEFAULTS.level0, RIG_DEFAULTS.dt
     rig = _rig_config(args, plant, level0, dt)
     try:
         import pymodbus  # noqa: F401 - fail early with a clear message
@@ -547,7 +490,8 @@ def serve_command(args: argparse.Namespace) -> int:
         raise ConfigError("tank serve needs pymodbus; install smcjax[hardware]") from None
     from ..bridge import TankModbusServer
 
-    server = TankModbusServer(SimProcess(rig), host=host, port=args.port, speed=speed)
+    server = TankModbusServer(SimProcess(rig), host=host, port=args.port, speed=args.speed)
+    speed = server.speed
     stop = threading.Event()
 
     def ready(host: str, port: int) -> None:

@@ -1,19 +1,26 @@
 """The NumPy bridge: run gains tuned in JAX on a real (or simulated) conical-tank loop.
 
-Nothing here imports JAX: a lab PC needs only NumPy (and pymodbus for ``--io modbus``, which
-is imported only when used). The pieces, from file to valve:
+Nothing here imports JAX: a lab PC needs only NumPy (and pymodbus for ``--io modbus://...``,
+which is imported only when used). The pieces, from file to valve, one module each:
 
-* :func:`load_gains` reads and validates a ``GAINS.json`` (schema ``smcjax.gains/1``);
-* :class:`PiSmcLaw` is the tank's PI-type sliding-mode law (5.8)-(5.9), sampled, with
-  conditional-integration anti-windup and a bumpless start;
-* the signal chain (:class:`LevelTransmitter`, :class:`DaqChannel`,
+* ``gains``: :func:`load_gains` reads and validates a ``GAINS.json`` (schema
+  ``smcjax.gains/1``) through the JAX-free schema the core uses;
+* ``law``: :class:`PiSmcLaw` is the tank's PI-type sliding-mode law (5.8)-(5.9), sampled,
+  with conditional-integration anti-windup and a bumpless start;
+* ``signals``: the 4-20 mA signal chain (:class:`LevelTransmitter`, :class:`DaqChannel`,
   :class:`EqualPercentageValve`, the I/P converter, :class:`ValveLag`);
-* :class:`SimProcess` is the simulated rig, :class:`SimIO` connects it in-process and
-  :class:`TankModbusServer` / :class:`ModbusProcessIO` put it behind Modbus TCP;
-* :class:`RealTimeLoop` runs the law at a fixed rate with interlocks, a line-by-line log and
-  a summary;
-* :func:`simulate_sampled` is the ideal sampled closed loop, which reproduces the JAX core's
-  ``smcjax simulate --mode sampled``.
+* ``tank``: the cone's geometry and its volume balance (5.1)-(5.7);
+* ``io``: the process. :class:`ProcessIO` is what the loop needs from one (``io.base``);
+  :class:`SimProcess` is the simulated rig and :class:`SimIO` connects it in-process
+  (``io.sim``); :class:`TankModbusServer` / :class:`ModbusProcessIO` put it behind Modbus
+  TCP (``io.modbus``); :func:`open_io` picks one by URL, ``sim`` or
+  ``modbus://HOST:PORT`` (``io.url``);
+* ``loop``: :class:`RealTimeLoop` runs the law at a fixed rate with interlocks and a
+  line-by-line log, configured by :class:`LoopConfig`;
+* ``summary``: :class:`RunSummary`, what a run did (with its ISE and TV(u),
+  :class:`TrackingMetrics`), printed and written next to the log;
+* ``simulate``: :func:`simulate_sampled` is the ideal sampled closed loop, which reproduces
+  the JAX core's ``smcjax simulate --mode sampled``.
 
 See docs/tank-bridge.md for the signal chain, the register map and the faults.
 """
@@ -44,6 +51,11 @@ from .io.sim import SimIO as SimIO
 from .io.sim import SimProcess as SimProcess
 from .io.sim import parse_fault as parse_fault
 from .io.sim import process_config_for as process_config_for
+from .io.sim import with_leak as with_leak
+from .io.url import IO_SCHEMES as IO_SCHEMES
+from .io.url import IoAddress as IoAddress
+from .io.url import open_io as open_io
+from .io.url import parse_io_url as parse_io_url
 from .law import SAFE_INFLOW as SAFE_INFLOW
 from .law import LawStep as LawStep
 from .law import PiSmcLaw as PiSmcLaw
@@ -69,6 +81,7 @@ from .summary import EXIT_OK as EXIT_OK
 from .summary import EXIT_PROCESS_LOST as EXIT_PROCESS_LOST
 from .summary import EXIT_TOO_SLOW as EXIT_TOO_SLOW
 from .summary import RunSummary as RunSummary
+from .summary import TrackingMetrics as TrackingMetrics
 from .summary import summary_path_for as summary_path_for
 from .summary import write_summary as write_summary
 from .tank import level_from_volume as level_from_volume

@@ -31,6 +31,8 @@ from .._spec.parameters import ConicalTankParams, holdable_level, tank_model_par
 from .._spec.registry import CONTROLLERS, cut
 from .._spec.schema import (
     GAINS_SCHEMA,
+    REFERENCE_FIELDS,
+    ControllerSpec,
     check_gains_envelope,
     document_gains,
     read_json,
@@ -40,7 +42,6 @@ from .._spec.schema import scenario_from_dict as _scenario_from_dict
 SCHEMA = GAINS_SCHEMA
 PLANT_NAME = "conical_tank"
 CONTROLLER_NAME = "pi_smc"
-GAIN_NAMES = CONTROLLERS[CONTROLLER_NAME].gain_names
 REFERENCE_KINDS = ("constant", "step")
 #: The ``[simulation]`` the bridge assumes for a file without one: chapter 5's sampled loop.
 DEFAULT_SIMULATION = {"t1": 200.0, "dt": 0.01, "x0": [10.0], "sample_time": 0.1}
@@ -79,14 +80,11 @@ class PiSmcGains:
     k: float
     ksc: float
 
-    def as_dict(self) -> dict[str, float]:
-        """The gains as a plain dict, in the order of :data:`GAIN_NAMES`."""
-        return {name: getattr(self, name) for name in GAIN_NAMES}
-
 
 @dataclass(frozen=True)
 class PiSmcSettings:
-    """The law's static settings.
+    """The law's static settings; the defaults are the core's (``ControllerSpec``, a
+    scenario's ``[controller]``).
 
     Attributes
     ----------
@@ -100,24 +98,26 @@ class PiSmcSettings:
         Optional symmetric limit |u| <= u_limit intersected with the tank's [0, F_in_max].
     """
 
-    alpha: float = 0.5
-    switching: str = "sat"
-    boundary: float = 0.05
-    u_limit: float | None = None
+    alpha: float = ControllerSpec.alpha
+    switching: str = ControllerSpec.switching
+    boundary: float = ControllerSpec.boundary
+    u_limit: float | None = ControllerSpec.u_limit
 
 
 @dataclass(frozen=True)
 class Reference:
     """The level set-point h_d(t) [cm]: constant, or a step from ``initial`` to ``final``.
 
-    A step takes its final value at t >= time, as the JAX core does.
+    A step takes its final value at t >= time, as the JAX core does. The defaults are the
+    scenario schema's (``REFERENCE_FIELDS`` of :mod:`smcjax._spec.schema`): a constant 0, a
+    step from 0 to 1 at t = 0.
     """
 
     kind: str = "constant"
-    value: float = 0.0
-    initial: float = 0.0
-    final: float = 0.0
-    time: float = 0.0
+    value: float = REFERENCE_FIELDS["constant"]["value"]
+    initial: float = REFERENCE_FIELDS["step"]["initial"]
+    final: float = REFERENCE_FIELDS["step"]["final"]
+    time: float = REFERENCE_FIELDS["step"]["time"]
 
     @staticmethod
     def constant(value: float) -> Reference:
@@ -156,10 +156,10 @@ class SimulationSettings:
         The scenario's mode (``continuous`` or ``sampled``); the bridge always samples.
     """
 
-    t1: float = 200.0
-    dt: float = 0.01
-    x0: float = 10.0
-    sample_time: float = 0.1
+    t1: float = DEFAULT_SIMULATION["t1"]
+    dt: float = DEFAULT_SIMULATION["dt"]
+    x0: float = DEFAULT_SIMULATION["x0"][0]
+    sample_time: float = DEFAULT_SIMULATION["sample_time"]
     mode: str = "sampled"
 
     @property
@@ -196,6 +196,45 @@ class GainsFile:
         if self.settings.u_limit is not None:
             lo, hi = max(lo, -self.settings.u_limit), min(hi, self.settings.u_limit)
         return lo, hi
+
+    def run_reference(self, setpoint: float | None = None) -> Reference:
+        """The set-point a run follows: a constant ``setpoint`` [cm], else the file's reference.
+
+        Every level it takes must be one the true tank can hold (:func:`check_setpoint`).
+
+        Raises
+        ------
+        ConfigError
+            ``setpoint`` (``--setpoint``) or a level of the file's reference is out of reach.
+        """
+        if setpoint is not None:
+            return Reference.constant(check_setpoint(setpoint, self.plant, what="--setpoint"))
+        for level in self.reference.levels():
+            try:
+                check_setpoint(level, self.plant, what=f"{self.source}: reference level")
+            except ConfigError as exc:
+                raise ConfigError(f"{exc} (or give --setpoint)") from None
+        return self.reference
+
+    def sampling_notes(self, period: float) -> list[str]:
+        """What differs between a loop sampled every ``period`` s and the tuning's loop.
+
+        The gains were tuned at the scenario's sample time, in its mode; a loop at another
+        period, or gains tuned in continuous mode, may behave otherwise. Empty when neither.
+        """
+        sim = self.simulation
+        notes = []
+        if abs(period - sim.sample_time) > 1e-12 * period:
+            notes.append(
+                f"period {period:g} s differs from the sample time the gains were tuned at "
+                f"({sim.sample_time:g} s)"
+            )
+        if sim.mode != "sampled":
+            notes.append(
+                f"the gains were tuned in {sim.mode} mode; this loop samples every "
+                f'{period:g} s (tune with mode = "sampled" for gains meant for it)'
+            )
+        return notes
 
 
 def load_gains(path: str | Path) -> GainsFile:

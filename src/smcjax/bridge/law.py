@@ -116,7 +116,8 @@ class PiSmcLaw:
     output_limits : tuple of float, optional
         ``(lo, hi)`` [cm^3/s]; default [0, F_in_max] intersected with [-u_limit, u_limit].
     model_level_floor : float, optional
-        The model terms A(h) and sqrt(h) of (5.9) use max(h, floor) [cm]; default
+        The model terms A(h) and sqrt(h) of (5.9) use max(h, floor) [cm], 0 <= floor < H;
+        default
         ``smcjax._spec.tank.MODEL_LEVEL_FLOOR`` (1 cm), the JAX core's ``ConicalTank``
         floor. The printed inverse (floor 0) gives u = 0 at an empty tank whatever s is
         (A(0) = 0, sqrt(0) = 0), so an emptied tank would never be refilled; the floor keeps
@@ -143,11 +144,14 @@ class PiSmcLaw:
         self.gains = gains
         self.settings = settings if settings is not None else PiSmcSettings()
         self.plant = plant if plant is not None else TankParams()
-        if not sample_time > 0.0:
-            raise ConfigError(f"sample time must be > 0 s, got {sample_time}")
+        if not (sample_time > 0.0 and math.isfinite(sample_time)):
+            raise ConfigError(f"sample time must be a finite number > 0 s, got {sample_time}")
         self.sample_time = float(sample_time)
-        if not (model_level_floor >= 0.0 and math.isfinite(model_level_floor)):
-            raise ConfigError(f"model level floor must be >= 0 cm, got {model_level_floor}")
+        if not 0.0 <= model_level_floor < self.plant.H:
+            raise ConfigError(
+                f"model level floor (--model-floor) must be >= 0 and below the tank's height "
+                f"H = {self.plant.H:g} cm, got {model_level_floor}"
+            )
         self.model_level_floor = float(model_level_floor)
         if output_limits is None:
             lo, hi = 0.0, self.plant.F_in_max

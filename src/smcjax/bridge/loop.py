@@ -56,19 +56,29 @@ from dataclasses import dataclass
 from typing import IO, Any
 
 from .._spec.errors import ConfigError
-from .gains import Reference, TankParams
+from .._spec.registry import quoted
+from .gains import DEFAULT_SIMULATION, Reference, TankParams
 from .io.base import ProcessIO, ProcessIOError, ProcessTooSlowError
 from .law import PiSmcLaw
 from .signals import (
+    DEFAULT_RANGEABILITY,
     SAFE_VALVE_MA,
     EqualPercentageValve,
     LevelTransmitter,
+    check_rangeability,
     current_to_position,
     current_to_pressure,
     is_namur_failure,
     position_to_current,
 )
-from .summary import EXIT_OK, EXIT_PROCESS_LOST, EXIT_TOO_SLOW, RunSummary, percentiles
+from .summary import (
+    EXIT_OK,
+    EXIT_PROCESS_LOST,
+    EXIT_TOO_SLOW,
+    RunSummary,
+    TrackingMetrics,
+    percentiles,
+)
 
 LOG_COLUMNS = (
     "k",
@@ -103,6 +113,10 @@ STATUSES = (
 
 #: How the law's integral (re)starts: see :class:`LoopConfig`.
 START_MODES = ("auto", "bumpless", "cold")
+#: The interlock's default limits [% of the tank's height H]: close at high-high, release
+#: below high.
+HIGH_HIGH_PCT = 95.0
+HIGH_PCT = 90.0
 
 #: The longest a stop request waits while the loop sleeps towards its next deadline [wall s].
 _STOP_POLL_S = 0.05
@@ -116,7 +130,7 @@ class ScaledClock:
 
     def __init__(self, speed: float = 1.0) -> None:
         if not (speed > 0.0 and math.isfinite(speed)):
-            raise ConfigError(f"speed must be a finite number > 0, got {speed}")
+            raise ConfigError(f"speed (--speed) must be a finite number > 0, got {speed}")
         self.speed = float(speed)
         self._origin = time.monotonic()
 
@@ -164,20 +178,23 @@ class VirtualClock:
 
 @dataclass(frozen=True)
 class LoopConfig:
-    """Settings of a real-time run.
+    """Settings of a real-time run, validated when made.
 
     Attributes
     ----------
     period : float
-        Sample period Ts [s of process time].
+        Sample period Ts [s of process time], a finite number > 0.
     duration : float or None
-        Run length [s]: round(duration / period) steps; None runs until stopped.
+        Run length [s], > 0: round(duration / period) steps (at least one); None (or inf)
+        runs until stopped.
     high_high_cm, high_cm : float
-        Interlock: close the valve at level >= high_high_cm, release below high_cm.
+        Interlock: close the valve at level >= high_high_cm, release below high_cm
+        (< high_high_cm). :meth:`for_plant` gives them in % of the tank's height.
     lost_after : float
-        End the run (exit code 3) if the process has not answered for this long [s].
+        End the run (exit code 3) if the process has not answered for this long [s], a
+        finite number >= 0.
     max_backoff : float
-        Longest wait between reconnection attempts [s].
+        Longest wait between reconnection attempts [s], > 0.
     start : str
         How the law's integral starts, and restarts after a fault (:data:`START_MODES`):
         ``auto`` (default) is bumpless when the valve is open (taking over a running loop)
@@ -187,45 +204,87 @@ class LoopConfig:
         ``cold`` never does. A bumpless integral is clipped to
         :meth:`PiSmcLaw.integral_range`.
     rangeability : float
-        R_v of the valve, for the inverse characteristic.
+        R_v of the valve, for the inverse characteristic (a finite number > 1).
     max_overruns : int
         End the run (exit code 4) after this many consecutive steps whose own work (I/O and
         law) took longer than a period: the loop cannot keep its period.
+
+    Raises
+    ------
+    ConfigError
+        A value outside the range given above (one line naming it, and its ``tank run``
+        option where it has one).
     """
 
-    period: float = 0.1
-    duration: float | None = 200.0
-    high_high_cm: float = 0.95 * 70.0
-    high_cm: float = 0.90 * 70.0
+    period: float = DEFAULT_SIMULATION["sample_time"]
+    duration: float | None = DEFAULT_SIMULATION["t1"]
+    high_high_cm: float = HIGH_HIGH_PCT / 100.0 * TankParams().H
+    high_cm: float = HIGH_PCT / 100.0 * TankParams().H
     lost_after: float = 5.0
     max_backoff: float = 2.0
     start: str = "auto"
-    rangeability: float = 50.0
+    rangeability: float = DEFAULT_RANGEABILITY
     max_overruns: int = 50
 
     def __post_init__(self) -> None:
         if not (self.period > 0.0 and math.isfinite(self.period)):
-            raise ConfigError(f"period must be a finite number > 0 s, got {self.period}")
+            raise ConfigError(
+                f"period (--period) must be a finite number > 0 s, got {self.period}"
+            )
+        if self.duration is not None and math.isinf(self.duration) and self.duration > 0.0:
+            object.__setattr__(self, "duration", None)  # inf: until stopped, as None
         if self.duration is not None and not self.duration > 0.0:
-            raise ConfigError(f"duration must be > 0 s, got {self.duration}")
+            raise ConfigError(
+                f"duration (--duration) must be > 0 s (inf: until stopped), got {self.duration}"
+            )
         if not self.high_cm < self.high_high_cm:
             raise ConfigError(
                 f"the high limit ({self.high_cm:g} cm) must be below the high-high limit "
                 f"({self.high_high_cm:g} cm)"
             )
-        if not self.lost_after >= 0.0:
-            raise ConfigError(f"lost-after must be >= 0 s, got {self.lost_after}")
+        if not (self.lost_after >= 0.0 and math.isfinite(self.lost_after)):
+            raise ConfigError(
+                f"--lost-after must be a finite number >= 0 s, got {self.lost_after}"
+            )
+        if not (self.max_backoff > 0.0 and math.isfinite(self.max_backoff)):
+            raise ConfigError(f"max_backoff must be a finite number > 0 s, got {self.max_backoff}")
+        if self.start not in START_MODES:
+            raise ConfigError(
+                f"unknown start {quoted(self.start)}; valid: {', '.join(START_MODES)}"
+            )
+        check_rangeability(self.rangeability)
         if not self.max_overruns >= 1:
             raise ConfigError(f"max_overruns must be >= 1, got {self.max_overruns}")
-        if self.start not in START_MODES:
-            raise ConfigError(f"unknown start {self.start!r}; valid: {', '.join(START_MODES)}")
 
     @staticmethod
-    def for_plant(plant: TankParams, **kwargs: Any) -> LoopConfig:
-        """Default interlock limits at 95 % / 90 % of the tank's height H."""
-        kwargs.setdefault("high_high_cm", 0.95 * plant.H)
-        kwargs.setdefault("high_cm", 0.90 * plant.H)
-        return LoopConfig(**kwargs)
+    def for_plant(
+        plant: TankParams,
+        *,
+        high_high_pct: float = HIGH_HIGH_PCT,
+        high_pct: float = HIGH_PCT,
+        **kwargs: Any,
+    ) -> LoopConfig:
+        """The interlock limits in % of the tank's height H (``--high-high``, ``--high``).
+
+        Parameters
+        ----------
+        plant : TankParams
+            The tank.
+        high_high_pct, high_pct : float
+            0 < high_pct < high_high_pct <= 100 (defaults 95 and 90).
+        **kwargs
+            The other :class:`LoopConfig` fields.
+        """
+        if not 0.0 < high_pct < high_high_pct <= 100.0:
+            raise ConfigError(
+                f"--high {high_pct:g} and --high-high {high_high_pct:g} need "
+                "0 < high < high-high <= 100 (% of H)"
+            )
+        return LoopConfig(
+            high_high_cm=high_high_pct / 100.0 * plant.H,
+            high_cm=high_pct / 100.0 * plant.H,
+            **kwargs,
+        )
 
 
 class StepLog:
@@ -261,7 +320,8 @@ class RealTimeLoop:
     Parameters
     ----------
     io : ProcessIO
-        The process: :class:`~smcjax.bridge.SimIO` or :class:`~smcjax.bridge.ModbusProcessIO`.
+        The process: :class:`~smcjax.bridge.SimIO` or :class:`~smcjax.bridge.ModbusProcessIO`
+        (:func:`~smcjax.bridge.open_io` makes either from a URL).
     law : PiSmcLaw
         The controller; its ``sample_time`` should equal ``config.period``.
     reference : Reference
@@ -328,6 +388,7 @@ class RealTimeLoop:
         compute: list[float] = []
         io_times: list[float] = []
         counts: dict[str, int] = {}
+        tracking = TrackingMetrics()
         n_steps = None if cfg.duration is None else max(1, round(cfg.duration / period))
 
         connected = False
@@ -458,6 +519,9 @@ class RealTimeLoop:
                     }
                 )
                 self._write(row)
+                tracking.add_error(t_run, setpoint - row.get("level_cm", math.nan))
+                if status != "io_lost":  # a step that reached the process sent its command
+                    tracking.add_command(inflow)
                 counts[status] = counts.get(status, 0) + 1
                 lateness.append(row["lateness_s"])
                 compute.append(compute_time)
@@ -523,6 +587,9 @@ class RealTimeLoop:
         summary.io_s = percentiles(io_times)
         summary.final_level_cm = last_level
         summary.final_setpoint_cm = last_setpoint
+        summary.ise_cm2s = tracking.ise
+        summary.ise_time_s = tracking.ise_time
+        summary.tv_u_cm3s = tracking.tv_u
         summary.wall_s = time.perf_counter() - wall_start
         return summary
 

@@ -54,6 +54,43 @@ PSI_LOW = 3.0
 PSI_HIGH = 15.0
 #: The valve command that closes an air-to-open valve: the safe position.
 SAFE_VALVE_MA = LOOP_LOW_MA
+#: The top of the simulated rig's analog input [mA]: past NAMUR's failed-high 21 mA.
+DAQ_INPUT_HIGH_MA = 24.0
+#: The rangeability R_v of the rig's equal-percentage trim.
+DEFAULT_RANGEABILITY = 50.0
+
+
+def check_rangeability(value: float) -> float:
+    """``value`` as R_v if it is a finite number > 1, the only equal-percentage trims.
+
+    The one check of a valve's rangeability: the valve itself, the loop's inverse
+    characteristic (:class:`~smcjax.bridge.LoopConfig`) and the simulated rig's valve
+    (:class:`~smcjax.bridge.ProcessConfig`) use it.
+
+    Raises
+    ------
+    ConfigError
+        Not a finite number > 1.
+    """
+    if not (value > 1.0 and math.isfinite(value)):
+        raise ConfigError(
+            f"valve rangeability R_v (--rangeability) must be a finite number > 1, got {value}"
+        )
+    return float(value)
+
+
+def check_valve_current(value: float, what: str) -> float:
+    """``value`` if it is a valve command inside the 4-20 mA loop, else a ConfigError.
+
+    4 mA closes the valve, 20 mA opens it fully; a command outside that range is not one the
+    I/P converter is specified for. ``what`` names the quantity in the one-line message.
+    """
+    if not LOOP_LOW_MA <= value <= LOOP_HIGH_MA:
+        raise ConfigError(
+            f"{what} must be {LOOP_LOW_MA:g} to {LOOP_HIGH_MA:g} mA ({LOOP_LOW_MA:g}: closed, "
+            f"{LOOP_HIGH_MA:g}: fully open), got {value}"
+        )
+    return float(value)
 
 
 def is_namur_failure(current_ma: float) -> bool:
@@ -107,7 +144,9 @@ class DaqChannel:
 
     def __post_init__(self) -> None:
         if self.bits < 0 or self.bits > 32:
-            raise ConfigError(f"DAQ resolution must be 0 (ideal) to 32 bits, got {self.bits}")
+            raise ConfigError(
+                f"DAQ resolution (--daq-bits) must be 0 (ideal) to 32 bits, got {self.bits}"
+            )
         if not self.high > self.low:
             raise ConfigError(f"DAQ range needs high > low, got [{self.low}, {self.high}]")
 
@@ -144,13 +183,12 @@ class EqualPercentageValve:
     """
 
     max_flow: float
-    rangeability: float = 50.0
+    rangeability: float = DEFAULT_RANGEABILITY
 
     def __post_init__(self) -> None:
         if not self.max_flow > 0.0:
             raise ConfigError(f"valve max flow must be > 0, got {self.max_flow}")
-        if not self.rangeability > 1.0:
-            raise ConfigError(f"valve rangeability must be > 1, got {self.rangeability}")
+        check_rangeability(self.rangeability)
 
     @property
     def min_controllable_flow(self) -> float:

@@ -2,7 +2,8 @@
 
 The summary (schema ``smcjax.tank-run/1``) counts the steps, overruns, missed deadlines and
 statuses, gives the lateness and the compute and I/O times as p50/p99/max, the final level,
-and how the run ended: its exit reason and code (:data:`EXIT_OK`, :data:`EXIT_PROCESS_LOST`,
+how well the level tracked and how much the command moved (:class:`TrackingMetrics`), and
+how the run ended: its exit reason and code (:data:`EXIT_OK`, :data:`EXIT_PROCESS_LOST`,
 :data:`EXIT_TOO_SLOW`).
 """
 
@@ -18,6 +19,8 @@ import numpy as np
 
 from .._spec.files import write_text
 
+SCHEMA = "smcjax.tank-run/1"
+
 #: Exit codes of a run: completed or stopped on request; the process lost, never reached or
 #: not reached at the end; the loop (or the simulated rig) could not keep its period.
 EXIT_OK = 0
@@ -25,7 +28,52 @@ EXIT_PROCESS_LOST = 3
 EXIT_TOO_SLOW = 4
 
 
+class TrackingMetrics:
+    """The integral square error and the total variation of u, accumulated step by step.
+
+    The definitions are the JAX core's (``ise`` and ``chattering`` of docs/metrics.md),
+    applied to what the loop sees, its samples:
+
+    * ISE = int e^2 dt, e = h_d - h, by the trapezoidal rule over the sample instants t_k
+      (the core's weights: half an interval at each end, whole ones inside), with h_k the
+      level the law used. An interval is counted only if both its samples had a level: a
+      sensor fault or a lost process leaves a gap, and :attr:`ise_time` says how many
+      seconds the ISE covers.
+    * TV(u) = sum |u_k - u_{k-1}| over the inflows u_k [cm^3/s] the loop commanded, in the
+      order sent (after limits and interlocks; steps that could not reach the process sent
+      nothing and are not counted). The final safe stop is not part of the run.
+    """
+
+    __slots__ = ("ise", "ise_time", "tv_u", "_last_error", "_last_command")
+
+    def __init__(self) -> None:
+        self.ise = 0.0
+        self.ise_time = 0.0
+        self.tv_u = 0.0
+        self._last_error: tuple[float, float] | None = None  # (t, e^2) of the last sample
+        self._last_command: float | None = None
+
+    def add_error(self, t: float, error: float) -> None:
+        """The tracking error [cm] at the sample instant ``t`` [s] (NaN: no level, a gap)."""
+        if not math.isfinite(error):
+            self._last_error = None
+            return
+        square = error * error
+        if self._last_error is not None:
+            t_last, square_last = self._last_error
+            self.ise += 0.5 * (t - t_last) * (square + square_last)
+            self.ise_time += t - t_last
+        self._last_error = (t, square)
+
+    def add_command(self, inflow: float) -> None:
+        """The inflow [cm^3/s] a step commanded."""
+        if self._last_command is not None:
+            self.tv_u += abs(inflow - self._last_command)
+        self._last_command = inflow
+
+
 def percentiles(values: list[float]) -> dict[str, float]:
+    """p50, p99 and max of ``values`` (NaN for none)."""
     if not values:
         return {"p50": math.nan, "p99": math.nan, "max": math.nan}
     array = np.asarray(values, dtype=np.float64)
@@ -38,7 +86,11 @@ def percentiles(values: list[float]) -> dict[str, float]:
 
 @dataclass
 class RunSummary:
-    """What a run did, printed at its end and written next to the log as JSON."""
+    """What a run did, printed at its end and written next to the log as JSON.
+
+    ``ise_cm2s``, ``ise_time_s`` and ``tv_u_cm3s`` are the run's :class:`TrackingMetrics`:
+    the ISE [cm^2 s], the seconds it covers, and TV(u) [cm^3/s].
+    """
 
     steps: int = 0
     overruns: int = 0
@@ -57,10 +109,13 @@ class RunSummary:
     wall_s: float = 0.0
     final_level_cm: float = math.nan
     final_setpoint_cm: float = math.nan
+    ise_cm2s: float = 0.0
+    ise_time_s: float = 0.0
+    tv_u_cm3s: float = 0.0
     safe_stop_sent: bool = False
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict (schema ``smcjax.tank-run/1``; non-finite numbers become null)."""
+        """A JSON-ready dict (schema :data:`SCHEMA`; non-finite numbers become null)."""
 
         def clean(value: Any) -> Any:
             if isinstance(value, float) and not math.isfinite(value):
@@ -71,7 +126,7 @@ class RunSummary:
 
         return clean(
             {
-                "schema": "smcjax.tank-run/1",
+                "schema": SCHEMA,
                 "io": self.io,
                 "log": self.log,
                 "period_s": self.period_s,
@@ -85,6 +140,9 @@ class RunSummary:
                 "status_counts": self.status_counts,
                 "final_level_cm": self.final_level_cm,
                 "final_setpoint_cm": self.final_setpoint_cm,
+                "ise_cm2s": self.ise_cm2s,
+                "ise_time_s": self.ise_time_s,
+                "tv_u_cm3s": self.tv_u_cm3s,
                 "wall_s": self.wall_s,
                 "safe_stop_sent": self.safe_stop_sent,
                 "exit_reason": self.exit_reason,
@@ -117,6 +175,8 @@ class RunSummary:
             f"io p50 {ms(self.io_s, 'p50', 1e6)} us (wall time)",
             f"  final level {self.final_level_cm:.3f} cm, set-point "
             f"{self.final_setpoint_cm:.3f} cm; {valve}; log {self.log}",
+            f"  ISE {self.ise_cm2s:.6g} cm^2 s over {self.ise_time_s:.6g} s, TV(u) "
+            f"{self.tv_u_cm3s:.6g} cm^3/s",
         ]
         if self.message:
             lines.append(f"  {self.message}")

@@ -9,6 +9,9 @@ from __future__ import annotations
 
 from typing import Protocol
 
+#: The process URLs :func:`smcjax.bridge.open_io` takes, as the one-line messages list them.
+IO_URLS = "sim, modbus://HOST:PORT (PORT 1..65535)"
+
 
 class ProcessIOError(RuntimeError):
     """The process could not be read or written (timeout, lost connection, dead card)."""

@@ -61,9 +61,11 @@ from dataclasses import replace
 from typing import Any
 
 from ..._spec.errors import ConfigError
+from ..._spec.registry import quoted
+from ..loop import ScaledClock
 from ..signals import SAFE_VALVE_MA
-from .base import ProcessIOError, ProcessTooSlowError
-from .sim import Fault, SimProcess
+from .base import IO_URLS, ProcessIOError, ProcessTooSlowError
+from .sim import Fault, SimProcess, with_leak
 
 # Input registers.
 IR_LEVEL_UA = 0
@@ -106,6 +108,8 @@ REGISTER_MAP: tuple[tuple[str, int, str, str, str], ...] = (
 )
 
 DEFAULT_DEVICE_ID = 1
+#: The client's connect and response timeout [wall s] (``--timeout``).
+DEFAULT_TIMEOUT_S = 0.5
 
 
 def _u16(value: float) -> int:
@@ -129,12 +133,13 @@ def quiet_pymodbus(level: int = logging.CRITICAL) -> None:
 #: One label of a host name (RFC 1123): 1 to 63 ASCII letters, digits and hyphens, neither
 #: first nor last a hyphen.
 _HOST_LABEL = re.compile(r"[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?")
-_QUOTE_LIMIT = 60
 
 
-def _quoted(text: str) -> str:
-    """``text`` for an error line: repr (escapes control characters), cut to a bounded length."""
-    return repr(text if len(text) <= _QUOTE_LIMIT else text[:_QUOTE_LIMIT] + "...")
+def check_timeout(timeout: float) -> float:
+    """``timeout`` [wall s] if it is a finite number > 0 (``--timeout``), else a ConfigError."""
+    if not (timeout > 0.0 and math.isfinite(timeout)):
+        raise ConfigError(f"--timeout must be a finite number > 0 s, got {timeout}")
+    return float(timeout)
 
 
 def check_host(host: str, what: str) -> str:
@@ -149,21 +154,21 @@ def check_host(host: str, what: str) -> str:
         try:
             return str(ipaddress.IPv6Address(host))
         except ValueError:
-            raise ConfigError(f"{what}: {_quoted(host)} is not an IPv6 address") from None
+            raise ConfigError(f"{what}: {quoted(host)} is not an IPv6 address") from None
     if host.replace(".", "").isdecimal():
         try:
             return str(ipaddress.IPv4Address(host))
         except ValueError:
-            raise ConfigError(f"{what}: {_quoted(host)} is not an IPv4 address") from None
+            raise ConfigError(f"{what}: {quoted(host)} is not an IPv4 address") from None
     if len(host) > 253:
         raise ConfigError(f"{what}: the host name has {len(host)} characters (at most 253)")
     for label in host.split("."):
         if len(label) > 63:
             raise ConfigError(
-                f"{what}: the host label {_quoted(label)} has {len(label)} characters; {valid}"
+                f"{what}: the host label {quoted(label)} has {len(label)} characters; {valid}"
             )
         if not _HOST_LABEL.fullmatch(label):
-            raise ConfigError(f"{what}: {_quoted(label)} is not a host-name label; {valid}")
+            raise ConfigError(f"{what}: {quoted(label)} is not a host-name label; {valid}")
     return host
 
 
@@ -173,8 +178,8 @@ def parse_modbus_url(url: str) -> tuple[str, int]:
     Anything else is a :class:`ConfigError` with one line that names the problem (the URL
     quoted, cut to a bounded length).
     """
-    what = f"--io {_quoted(url)}"
-    usage = f"{what} is not valid; valid: sim, modbus://HOST:PORT (PORT 1..65535)"
+    what = f"--io {quoted(url)}"
+    usage = f"{what} is not valid; valid: {IO_URLS}"
     if not url.startswith("modbus://"):
         raise ConfigError(usage)
     rest = url[len("modbus://") :]
@@ -186,7 +191,7 @@ def parse_modbus_url(url: str) -> tuple[str, int]:
             raise ConfigError(usage)
         host = check_host(host, what)
         if ":" not in host:
-            raise ConfigError(f"{what}: {_quoted(host)} in brackets is not an IPv6 address")
+            raise ConfigError(f"{what}: {quoted(host)} in brackets is not an IPv6 address")
     else:
         host, sep, port_text = rest.rpartition(":")
         if not sep:
@@ -194,7 +199,7 @@ def parse_modbus_url(url: str) -> tuple[str, int]:
         host = check_host(host, what)
     # str.isdigit() accepts '²' and other digits int() refuses: ASCII digits only.
     if not (port_text.isascii() and port_text.isdigit()) or len(port_text) > 5:
-        raise ConfigError(f"{what}: the port {_quoted(port_text)} is not a number 1..65535")
+        raise ConfigError(f"{what}: the port {quoted(port_text)} is not a number 1..65535")
     port = int(port_text)
     if not 0 < port < 65536:
         raise ConfigError(f"{what}: port must be 1..65535, got {port}")
@@ -215,16 +220,24 @@ class ModbusProcessIO:
     """
 
     def __init__(
-        self, host: str, port: int, *, timeout: float = 0.5, device_id: int = DEFAULT_DEVICE_ID
+        self,
+        host: str,
+        port: int,
+        *,
+        timeout: float = DEFAULT_TIMEOUT_S,
+        device_id: int = DEFAULT_DEVICE_ID,
     ) -> None:
         from pymodbus.client import ModbusTcpClient
 
         quiet_pymodbus()
         self.host, self.port, self.device_id = host, int(port), device_id
-        self.description = f"modbus://{host}:{port}"
+        shown = f"[{host}]" if ":" in host else host  # an IPv6 address, as the URL writes it
+        self.description = f"modbus://{shown}:{port}"
         # pymodbus's own retries would block the loop for several timeouts; the loop retries
         # with its own back-off instead.
-        self._client = ModbusTcpClient(host, port=self.port, timeout=timeout, retries=0)
+        self._client = ModbusTcpClient(
+            host, port=self.port, timeout=check_timeout(timeout), retries=0
+        )
         self._counter = 0
         self.last_input_registers: list[int] = []
 
@@ -327,13 +340,11 @@ class TankModbusServer:
         tick: float = 0.02,
         max_wall_s: float = 1.0,
     ) -> None:
-        if not (speed > 0.0 and math.isfinite(speed)):
-            raise ConfigError(f"speed must be a finite number > 0, got {speed}")
+        self.clock = ScaledClock(speed)
         self.process = process
-        self.host, self.port, self.speed, self.tick = host, int(port), float(speed), tick
+        self.host, self.port, self.speed, self.tick = host, int(port), self.clock.speed, tick
         self.max_wall_s = float(max_wall_s)
         self.too_slow: ProcessTooSlowError | None = None
-        self._origin = time.monotonic()
         self._leak_forced = False
         self._sensor_fault: Fault | None = None
         self._inflow_fault: Fault | None = None
@@ -344,7 +355,7 @@ class TankModbusServer:
     # ----------------------------------------------------------- process side
     def process_time(self) -> float:
         """Process time since the server was made [s]."""
-        return (time.monotonic() - self._origin) * self.speed
+        return self.clock.now()
 
     def _advance(self) -> None:
         """Integrate up to the process time; once too slow, the rig's time stands still."""
@@ -400,11 +411,8 @@ class TankModbusServer:
                 )
             elif register == HR_FAULT_LEAK and value and not self._leak_forced:
                 self._leak_forced = True
-                plant = process.config.plant
-                leak = plant.leak if plant.leak > 0.0 else 0.2 * plant.discharge
-                process.config = replace(
-                    process.config, plant=replace(plant, leak=leak, leak_start=now)
-                )
+                plant = with_leak(process.config.plant, start=now)
+                process.config = replace(process.config, plant=plant)
         # Register faults come before the scheduled ones, so they win while set.
         process.faults = [
             fault for fault in (self._sensor_fault, self._inflow_fault) if fault is not None

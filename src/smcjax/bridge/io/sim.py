@@ -25,21 +25,33 @@ import random
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 from ..._spec.errors import ConfigError
+from ..._spec.registry import quoted
 from ..gains import TankParams
 from ..signals import (
+    DAQ_INPUT_HIGH_MA,
+    DEFAULT_RANGEABILITY,
+    LOOP_HIGH_MA,
     SAFE_VALVE_MA,
     DaqChannel,
     EqualPercentageValve,
     LevelTransmitter,
     ValveLag,
+    check_rangeability,
+    check_valve_current,
     current_to_position,
 )
 from ..tank import level_from_volume, rk4_step, volume_from_level
 from .base import ProcessIOError, ProcessTooSlowError
 
 FAULT_KINDS = ("sensor", "inflow", "io")
+#: The currents a forced transmitter reading may take [mA]: the simulated DAQ input's range,
+#: from 0 mA (a broken wire) to past NAMUR's failed-high 21 mA.
+SENSOR_FAULT_RANGE_MA = (0.0, DAQ_INPUT_HIGH_MA)
+#: The leak a rig opens when no coefficient is given, as a fraction of ``discharge``.
+DEFAULT_LEAK_FRACTION = 0.2
 
 
 @dataclass(frozen=True)
@@ -52,9 +64,10 @@ class Fault:
         ``sensor``: the transmitter reads ``value`` mA; ``inflow``: an extra ``value`` cm^3/s
         flows in; ``io``: the process does not answer.
     start, end : float
-        The window [s]; ``end`` may be ``inf``.
+        The window [s]: 0 <= start < end; ``end`` may be ``inf``.
     value : float
-        The forced current [mA] or extra inflow [cm^3/s]; unused by ``io``.
+        The forced current, :data:`SENSOR_FAULT_RANGE_MA` [mA], or the extra inflow, >= 0
+        [cm^3/s]; unused by ``io``.
     """
 
     kind: str
@@ -64,9 +77,24 @@ class Fault:
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
-            raise ConfigError(f"unknown fault kind {self.kind!r}; valid: {', '.join(FAULT_KINDS)}")
+            raise ConfigError(
+                f"unknown fault kind {quoted(self.kind)}; valid: {', '.join(FAULT_KINDS)}"
+            )
+        if not (self.start >= 0.0 and math.isfinite(self.start)):
+            raise ConfigError(f"fault start must be a finite time >= 0 s, got {self.start}")
         if not self.end > self.start:
             raise ConfigError(f"fault window needs end > start, got {self.start}..{self.end}")
+        low, high = SENSOR_FAULT_RANGE_MA
+        if self.kind == "sensor" and not low <= self.value <= high:
+            raise ConfigError(
+                f"a sensor fault's current must be {low:g} to {high:g} mA (<= 3.6 or >= 21: a "
+                f"NAMUR failure signal), got {self.value}"
+            )
+        if self.kind == "inflow" and not (self.value >= 0.0 and math.isfinite(self.value)):
+            raise ConfigError(
+                f"an inflow fault's extra inflow must be a finite number >= 0 cm^3/s, "
+                f"got {self.value}"
+            )
 
     def active(self, t: float) -> bool:
         """True while the fault is on at process time ``t``."""
@@ -78,11 +106,12 @@ def parse_fault(spec: str) -> Fault:
 
     Examples: ``sensor:2.0@30:40`` (the transmitter reads 2 mA from 30 s to 40 s, a broken
     wire), ``sensor:22@30`` (a failed-high transmitter from 30 s on), ``inflow:300@50:80``
-    (an extra 300 cm^3/s), ``io@60:62`` (the process unreachable for 2 s).
+    (an extra 300 cm^3/s), ``io@60:62`` (the process unreachable for 2 s). A value or window
+    that :class:`Fault` refuses is refused with the spec quoted.
     """
     usage = (
-        f"fault {spec!r} is not KIND[:VALUE]@START[:END]; kinds: sensor:MA, inflow:CM3S, io "
-        "(e.g. sensor:2.0@30:40)"
+        f"--fault {quoted(spec)} is not KIND[:VALUE]@START[:END]; kinds: sensor:MA, "
+        "inflow:CM3S, io (e.g. sensor:2.0@30:40)"
     )
     head, at, window = spec.partition("@")
     if not at:
@@ -95,55 +124,113 @@ def parse_fault(spec: str) -> Fault:
         value = float(value_text) if value_text else 0.0
     except ValueError:
         raise ConfigError(usage) from None
-    if kind in ("sensor", "inflow") and not value_text:
-        raise ConfigError(usage)
-    if not (math.isfinite(start) and math.isfinite(value)) or start < 0.0:
-        raise ConfigError(usage)
-    return Fault(kind=kind, start=start, end=end, value=value)
+    if kind in FAULT_KINDS and (kind == "io") == bool(value_text):
+        raise ConfigError(usage)  # sensor and inflow need a value, io takes none
+    try:
+        return Fault(kind=kind, start=start, end=end, value=value)
+    except ConfigError as err:
+        raise ConfigError(f"--fault {quoted(spec)}: {err}") from None
+
+
+def with_leak(
+    plant: TankParams, *, coefficient: float | None = None, start: float | None = None
+) -> TankParams:
+    """The tank with a leak, outflow ``coefficient`` sqrt(h) cm^3/s, open from ``start`` [s].
+
+    The one rule for a leak asked for without all its values (``--leak``, ``--leak-at``, the
+    served rig's FAULT_LEAK register): the coefficient defaults to the plant's own leak, else
+    :data:`DEFAULT_LEAK_FRACTION` times its ``discharge``; the start to the plant's
+    ``leak_start``.
+
+    Raises
+    ------
+    ConfigError
+        A coefficient or a start that is not a finite number >= 0.
+    """
+    if coefficient is not None and not (coefficient >= 0.0 and math.isfinite(coefficient)):
+        raise ConfigError(
+            f"leak coefficient (--leak) must be a finite number >= 0, got {coefficient}"
+        )
+    if start is not None and not (start >= 0.0 and math.isfinite(start)):
+        raise ConfigError(
+            f"leak opening time (--leak-at) must be a finite time >= 0 s, got {start}"
+        )
+    if coefficient is None:
+        coefficient = plant.leak if plant.leak > 0.0 else DEFAULT_LEAK_FRACTION * plant.discharge
+    return replace(
+        plant, leak=coefficient, leak_start=plant.leak_start if start is None else start
+    )
+
+
+def _finite_at_least_zero(value: float, what: str, unit: str) -> None:
+    if not (value >= 0.0 and math.isfinite(value)):
+        raise ConfigError(f"{what} must be a finite number >= 0 {unit}, got {value}")
 
 
 @dataclass(frozen=True)
 class ProcessConfig:
-    """The simulated rig's configuration.
+    """The simulated rig's configuration, validated when made.
 
     Attributes
     ----------
     plant : TankParams
         The tank, including its leak and the leak's opening time.
     level0 : float
-        Initial level [cm].
+        Initial level [cm], 0 to H.
     dt : float
-        Internal integration step [s] (RK4 on the volume, the inflow held over a step).
+        Internal integration step [s] (RK4 on the volume, the inflow held over a step), > 0.
     sensor_noise_ma : float
-        Standard deviation of the transmitter's white noise [mA].
+        Standard deviation of the transmitter's white noise [mA], >= 0.
     daq_input : DaqChannel
         The analog input that reads the transmitter (12 bits over 0..24 mA: the range must
         reach past 21 mA, or a failed-high transmitter reads as a full tank).
     daq_output : DaqChannel
         The analog output that drives the I/P converter (12 bits over 0..20 mA).
     valve_tau : float
-        Time constant of the valve's first-order lag [s].
+        Time constant of the valve's first-order lag [s], >= 0 (0: no lag).
     rangeability : float
-        R_v of the equal-percentage trim; the valve passes F_in_max fully open.
+        R_v > 1 of the equal-percentage trim; the valve passes F_in_max fully open.
     initial_valve_ma : float
-        Valve command at power-up [mA] (4 mA: closed).
+        Valve command at power-up [mA], 4 (closed) to 20.
     seed : int or None
         Seed of the noise generator.
     faults : tuple of Fault
         Scheduled faults.
+
+    Raises
+    ------
+    ConfigError
+        A value outside the range given above (one line naming it, and its ``tank run``
+        option where it has one).
     """
 
     plant: TankParams = field(default_factory=TankParams)
     level0: float = 10.0
     dt: float = 0.01
     sensor_noise_ma: float = 0.005
-    daq_input: DaqChannel = field(default_factory=lambda: DaqChannel(bits=12, high=24.0))
+    daq_input: DaqChannel = field(
+        default_factory=lambda: DaqChannel(bits=12, high=DAQ_INPUT_HIGH_MA)
+    )
     daq_output: DaqChannel = field(default_factory=DaqChannel)
     valve_tau: float = 1.0
-    rangeability: float = 50.0
+    rangeability: float = DEFAULT_RANGEABILITY
     initial_valve_ma: float = SAFE_VALVE_MA
     seed: int | None = 0
     faults: tuple[Fault, ...] = ()
+
+    def __post_init__(self) -> None:
+        height = self.plant.H
+        if not 0.0 <= self.level0 <= height:
+            raise ConfigError(
+                f"initial level (--level0) {self.level0:g} cm is outside the tank, "
+                f"0 to {height:g} cm"
+            )
+        if not (self.dt > 0.0 and math.isfinite(self.dt)):
+            raise ConfigError(f"the rig's dt must be a finite number > 0 s, got {self.dt}")
+        _finite_at_least_zero(self.sensor_noise_ma, "transmitter noise (--noise)", "mA")
+        _finite_at_least_zero(self.valve_tau, "valve time constant (--valve-tau)", "s")
+        check_rangeability(self.rangeability)
+        check_valve_current(self.initial_valve_ma, "the valve command at power-up (--valve0)")
 
     def ideal(self) -> ProcessConfig:
         """The same rig with an ideal sensor, DAQ and valve (no noise, quantisation or lag)."""
@@ -179,12 +266,6 @@ class SimProcess:
     def __init__(self, config: ProcessConfig | None = None) -> None:
         self.config = config if config is not None else ProcessConfig()
         plant = self.config.plant
-        if not 0.0 <= self.config.level0 <= plant.H:
-            raise ConfigError(
-                f"initial level {self.config.level0:g} cm is outside the tank, 0 to {plant.H:g} cm"
-            )
-        if not self.config.dt > 0.0:
-            raise ConfigError(f"process dt must be > 0 s, got {self.config.dt}")
         self.transmitter = LevelTransmitter(span_cm=plant.H)
         self.valve = EqualPercentageValve(plant.F_in_max, self.config.rangeability)
         self.time = 0.0
@@ -355,26 +436,36 @@ def process_config_for(
     plant: TankParams,
     *,
     level0: float,
-    dt: float = 0.01,
-    sensor_noise_ma: float = 0.005,
-    daq_bits: int = 12,
-    valve_tau: float = 1.0,
-    rangeability: float = 50.0,
-    seed: int | None = 0,
+    daq_bits: int | None = None,
+    leak: float | None = None,
+    leak_start: float | None = None,
     faults: Iterable[Fault] = (),
-    initial_valve_ma: float = SAFE_VALVE_MA,
+    **options: Any,
 ) -> ProcessConfig:
-    """A :class:`ProcessConfig` from the command line's options (DAQ: 0..24 mA in, 0..20 out)."""
-    return ProcessConfig(
-        plant=plant,
-        level0=level0,
-        dt=dt,
-        sensor_noise_ma=sensor_noise_ma,
-        daq_input=DaqChannel(bits=daq_bits, low=0.0, high=24.0),
-        daq_output=DaqChannel(bits=daq_bits, low=0.0, high=20.0),
-        valve_tau=valve_tau,
-        rangeability=rangeability,
-        seed=seed,
-        faults=tuple(faults),
-        initial_valve_ma=initial_valve_ma,
-    )
+    """A :class:`ProcessConfig` from the command line's rig options (``--level0`` ...).
+
+    An option given as None takes the :class:`ProcessConfig` default.
+
+    Parameters
+    ----------
+    plant : TankParams
+        The simulated tank.
+    level0 : float
+        Initial level [cm].
+    daq_bits : int, optional
+        Resolution of both DAQ channels (input 0..24 mA, output 0..20 mA); default 12.
+    leak, leak_start : float, optional
+        Open a leak (:func:`with_leak`) when either is given.
+    faults : iterable of Fault
+        Scheduled faults.
+    **options
+        The other :class:`ProcessConfig` fields: ``dt``, ``sensor_noise_ma``,
+        ``valve_tau``, ``rangeability``, ``initial_valve_ma``, ``seed``.
+    """
+    given = {name: value for name, value in options.items() if value is not None}
+    if daq_bits is not None:
+        given["daq_input"] = DaqChannel(bits=daq_bits, low=0.0, high=DAQ_INPUT_HIGH_MA)
+        given["daq_output"] = DaqChannel(bits=daq_bits, low=0.0, high=LOOP_HIGH_MA)
+    if leak is not None or leak_start is not None:
+        plant = with_leak(plant, coefficient=leak, start=leak_start)
+    return ProcessConfig(plant=plant, level0=level0, faults=tuple(faults), **given)
