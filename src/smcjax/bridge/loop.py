@@ -48,30 +48,36 @@ Log
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 from typing import IO, Any
 
-import numpy as np
-
 from .._spec.errors import ConfigError
-from .._spec.files import write_text
-from ._gains import Reference, TankParams
-from ._law import PiSmcLaw
-from ._process import ProcessIO, ProcessIOError, ProcessTooSlowError
-from ._signals import (
+from .._spec.registry import quoted
+from .gains import DEFAULT_SIMULATION, Reference, TankParams
+from .io.base import ProcessIO, ProcessIOError, ProcessTooSlowError
+from .law import PiSmcLaw
+from .signals import (
+    DEFAULT_RANGEABILITY,
     SAFE_VALVE_MA,
     EqualPercentageValve,
     LevelTransmitter,
+    check_rangeability,
     current_to_position,
     current_to_pressure,
     is_namur_failure,
     position_to_current,
+)
+from .summary import (
+    EXIT_OK,
+    EXIT_PROCESS_LOST,
+    EXIT_TOO_SLOW,
+    RunSummary,
+    TrackingMetrics,
+    percentiles,
 )
 
 LOG_COLUMNS = (
@@ -107,12 +113,10 @@ STATUSES = (
 
 #: How the law's integral (re)starts: see :class:`LoopConfig`.
 START_MODES = ("auto", "bumpless", "cold")
-
-#: Exit codes of a run: completed or stopped on request; the process lost, never reached or
-#: not reached at the end; the loop (or the simulated rig) could not keep its period.
-EXIT_OK = 0
-EXIT_PROCESS_LOST = 3
-EXIT_TOO_SLOW = 4
+#: The interlock's default limits [% of the tank's height H]: close at high-high, release
+#: below high.
+HIGH_HIGH_PCT = 95.0
+HIGH_PCT = 90.0
 
 #: The longest a stop request waits while the loop sleeps towards its next deadline [wall s].
 _STOP_POLL_S = 0.05
@@ -126,7 +130,7 @@ class ScaledClock:
 
     def __init__(self, speed: float = 1.0) -> None:
         if not (speed > 0.0 and math.isfinite(speed)):
-            raise ConfigError(f"speed must be a finite number > 0, got {speed}")
+            raise ConfigError(f"speed (--speed) must be a finite number > 0, got {speed}")
         self.speed = float(speed)
         self._origin = time.monotonic()
 
@@ -174,20 +178,23 @@ class VirtualClock:
 
 @dataclass(frozen=True)
 class LoopConfig:
-    """Settings of a real-time run.
+    """Settings of a real-time run, validated when made.
 
     Attributes
     ----------
     period : float
-        Sample period Ts [s of process time].
+        Sample period Ts [s of process time], a finite number > 0.
     duration : float or None
-        Run length [s]: round(duration / period) steps; None runs until stopped.
+        Run length [s], > 0: round(duration / period) steps (at least one); None (or inf)
+        runs until stopped.
     high_high_cm, high_cm : float
-        Interlock: close the valve at level >= high_high_cm, release below high_cm.
+        Interlock: close the valve at level >= high_high_cm, release below high_cm
+        (< high_high_cm). :meth:`for_plant` gives them in % of the tank's height.
     lost_after : float
-        End the run (exit code 3) if the process has not answered for this long [s].
+        End the run (exit code 3) if the process has not answered for this long [s], a
+        finite number >= 0.
     max_backoff : float
-        Longest wait between reconnection attempts [s].
+        Longest wait between reconnection attempts [s], > 0.
     start : str
         How the law's integral starts, and restarts after a fault (:data:`START_MODES`):
         ``auto`` (default) is bumpless when the valve is open (taking over a running loop)
@@ -197,153 +204,87 @@ class LoopConfig:
         ``cold`` never does. A bumpless integral is clipped to
         :meth:`PiSmcLaw.integral_range`.
     rangeability : float
-        R_v of the valve, for the inverse characteristic.
+        R_v of the valve, for the inverse characteristic (a finite number > 1).
     max_overruns : int
         End the run (exit code 4) after this many consecutive steps whose own work (I/O and
         law) took longer than a period: the loop cannot keep its period.
+
+    Raises
+    ------
+    ConfigError
+        A value outside the range given above (one line naming it, and its ``tank run``
+        option where it has one).
     """
 
-    period: float = 0.1
-    duration: float | None = 200.0
-    high_high_cm: float = 0.95 * 70.0
-    high_cm: float = 0.90 * 70.0
+    period: float = DEFAULT_SIMULATION["sample_time"]
+    duration: float | None = DEFAULT_SIMULATION["t1"]
+    high_high_cm: float = HIGH_HIGH_PCT / 100.0 * TankParams().H
+    high_cm: float = HIGH_PCT / 100.0 * TankParams().H
     lost_after: float = 5.0
     max_backoff: float = 2.0
     start: str = "auto"
-    rangeability: float = 50.0
+    rangeability: float = DEFAULT_RANGEABILITY
     max_overruns: int = 50
 
     def __post_init__(self) -> None:
         if not (self.period > 0.0 and math.isfinite(self.period)):
-            raise ConfigError(f"period must be a finite number > 0 s, got {self.period}")
+            raise ConfigError(
+                f"period (--period) must be a finite number > 0 s, got {self.period}"
+            )
+        if self.duration is not None and math.isinf(self.duration) and self.duration > 0.0:
+            object.__setattr__(self, "duration", None)  # inf: until stopped, as None
         if self.duration is not None and not self.duration > 0.0:
-            raise ConfigError(f"duration must be > 0 s, got {self.duration}")
+            raise ConfigError(
+                f"duration (--duration) must be > 0 s (inf: until stopped), got {self.duration}"
+            )
         if not self.high_cm < self.high_high_cm:
             raise ConfigError(
                 f"the high limit ({self.high_cm:g} cm) must be below the high-high limit "
                 f"({self.high_high_cm:g} cm)"
             )
-        if not self.lost_after >= 0.0:
-            raise ConfigError(f"lost-after must be >= 0 s, got {self.lost_after}")
+        if not (self.lost_after >= 0.0 and math.isfinite(self.lost_after)):
+            raise ConfigError(
+                f"--lost-after must be a finite number >= 0 s, got {self.lost_after}"
+            )
+        if not (self.max_backoff > 0.0 and math.isfinite(self.max_backoff)):
+            raise ConfigError(f"max_backoff must be a finite number > 0 s, got {self.max_backoff}")
+        if self.start not in START_MODES:
+            raise ConfigError(
+                f"unknown start {quoted(self.start)}; valid: {', '.join(START_MODES)}"
+            )
+        check_rangeability(self.rangeability)
         if not self.max_overruns >= 1:
             raise ConfigError(f"max_overruns must be >= 1, got {self.max_overruns}")
-        if self.start not in START_MODES:
-            raise ConfigError(f"unknown start {self.start!r}; valid: {', '.join(START_MODES)}")
 
     @staticmethod
-    def for_plant(plant: TankParams, **kwargs: Any) -> LoopConfig:
-        """Default interlock limits at 95 % / 90 % of the tank's height H."""
-        kwargs.setdefault("high_high_cm", 0.95 * plant.H)
-        kwargs.setdefault("high_cm", 0.90 * plant.H)
-        return LoopConfig(**kwargs)
+    def for_plant(
+        plant: TankParams,
+        *,
+        high_high_pct: float = HIGH_HIGH_PCT,
+        high_pct: float = HIGH_PCT,
+        **kwargs: Any,
+    ) -> LoopConfig:
+        """The interlock limits in % of the tank's height H (``--high-high``, ``--high``).
 
-
-def _percentiles(values: list[float]) -> dict[str, float]:
-    if not values:
-        return {"p50": math.nan, "p99": math.nan, "max": math.nan}
-    array = np.asarray(values, dtype=np.float64)
-    return {
-        "p50": float(np.percentile(array, 50)),
-        "p99": float(np.percentile(array, 99)),
-        "max": float(array.max()),
-    }
-
-
-@dataclass
-class RunSummary:
-    """What a run did, printed at its end and written next to the log as JSON."""
-
-    steps: int = 0
-    overruns: int = 0
-    missed: int = 0
-    status_counts: dict[str, int] = field(default_factory=dict)
-    lateness_s: dict[str, float] = field(default_factory=dict)
-    compute_s: dict[str, float] = field(default_factory=dict)
-    io_s: dict[str, float] = field(default_factory=dict)
-    exit_reason: str = "completed"
-    exit_code: int = EXIT_OK
-    message: str = ""
-    period_s: float = 0.0
-    speed: float = 1.0
-    io: str = ""
-    log: str = ""
-    wall_s: float = 0.0
-    final_level_cm: float = math.nan
-    final_setpoint_cm: float = math.nan
-    safe_stop_sent: bool = False
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict (schema ``smcjax.tank-run/1``; non-finite numbers become null)."""
-
-        def clean(value: Any) -> Any:
-            if isinstance(value, float) and not math.isfinite(value):
-                return None
-            if isinstance(value, dict):
-                return {key: clean(item) for key, item in value.items()}
-            return value
-
-        return clean(
-            {
-                "schema": "smcjax.tank-run/1",
-                "io": self.io,
-                "log": self.log,
-                "period_s": self.period_s,
-                "speed": self.speed,
-                "steps": self.steps,
-                "overruns": self.overruns,
-                "missed_deadlines": self.missed,
-                "lateness_s": self.lateness_s,
-                "compute_s": self.compute_s,
-                "io_s": self.io_s,
-                "status_counts": self.status_counts,
-                "final_level_cm": self.final_level_cm,
-                "final_setpoint_cm": self.final_setpoint_cm,
-                "wall_s": self.wall_s,
-                "safe_stop_sent": self.safe_stop_sent,
-                "exit_reason": self.exit_reason,
-                "exit_code": self.exit_code,
-                "message": self.message,
-            }
+        Parameters
+        ----------
+        plant : TankParams
+            The tank.
+        high_high_pct, high_pct : float
+            0 < high_pct < high_high_pct <= 100 (defaults 95 and 90).
+        **kwargs
+            The other :class:`LoopConfig` fields.
+        """
+        if not 0.0 < high_pct < high_high_pct <= 100.0:
+            raise ConfigError(
+                f"--high {high_pct:g} and --high-high {high_high_pct:g} need "
+                "0 < high < high-high <= 100 (% of H)"
+            )
+        return LoopConfig(
+            high_high_cm=high_high_pct / 100.0 * plant.H,
+            high_cm=high_pct / 100.0 * plant.H,
+            **kwargs,
         )
-
-    def format(self) -> str:
-        """A few lines for the terminal."""
-
-        def ms(stats: dict[str, float], key: str, scale: float = 1e3) -> str:
-            value = stats.get(key, math.nan)
-            return "n/a" if not math.isfinite(value) else f"{value * scale:.3f}"
-
-        counts = ", ".join(f"{k} {v}" for k, v in sorted(self.status_counts.items())) or "none"
-        valve = (
-            "valve commanded closed"
-            if self.safe_stop_sent
-            else "the valve could NOT be commanded closed (process unreachable)"
-        )
-        lines = [
-            f"tank run: {self.exit_reason} after {self.steps} steps "
-            f"(period {self.period_s:g} s, speed {self.speed:g}, io {self.io})",
-            f"  overruns {self.overruns}, missed deadlines {self.missed}; statuses: {counts}",
-            f"  lateness p50 {ms(self.lateness_s, 'p50')} ms, p99 {ms(self.lateness_s, 'p99')} "
-            f"ms, max {ms(self.lateness_s, 'max')} ms (process time)",
-            f"  compute p50 {ms(self.compute_s, 'p50', 1e6)} us, p99 "
-            f"{ms(self.compute_s, 'p99', 1e6)} us, max {ms(self.compute_s, 'max', 1e6)} us; "
-            f"io p50 {ms(self.io_s, 'p50', 1e6)} us (wall time)",
-            f"  final level {self.final_level_cm:.3f} cm, set-point "
-            f"{self.final_setpoint_cm:.3f} cm; {valve}; log {self.log}",
-        ]
-        if self.message:
-            lines.append(f"  {self.message}")
-        return "\n".join(lines)
-
-
-def summary_path_for(log_path: str | Path) -> Path:
-    """``run.csv`` -> ``run.summary.json`` (next to the log)."""
-    path = Path(log_path)
-    return (
-        path.with_name(path.stem + ".summary.json")
-        if path.suffix
-        else Path(f"{path}.summary.json")
-    )
 
 
 class StepLog:
@@ -379,7 +320,8 @@ class RealTimeLoop:
     Parameters
     ----------
     io : ProcessIO
-        The process: :class:`~smcjax.bridge.SimIO` or :class:`~smcjax.bridge.ModbusProcessIO`.
+        The process: :class:`~smcjax.bridge.SimIO` or :class:`~smcjax.bridge.ModbusProcessIO`
+        (:func:`~smcjax.bridge.open_io` makes either from a URL).
     law : PiSmcLaw
         The controller; its ``sample_time`` should equal ``config.period``.
     reference : Reference
@@ -446,6 +388,7 @@ class RealTimeLoop:
         compute: list[float] = []
         io_times: list[float] = []
         counts: dict[str, int] = {}
+        tracking = TrackingMetrics()
         n_steps = None if cfg.duration is None else max(1, round(cfg.duration / period))
 
         connected = False
@@ -576,6 +519,9 @@ class RealTimeLoop:
                     }
                 )
                 self._write(row)
+                tracking.add_error(t_run, setpoint - row.get("level_cm", math.nan))
+                if status != "io_lost":  # a step that reached the process sent its command
+                    tracking.add_command(inflow)
                 counts[status] = counts.get(status, 0) + 1
                 lateness.append(row["lateness_s"])
                 compute.append(compute_time)
@@ -636,11 +582,14 @@ class RealTimeLoop:
                 )
 
         summary.status_counts = counts
-        summary.lateness_s = _percentiles(lateness)
-        summary.compute_s = _percentiles(compute)
-        summary.io_s = _percentiles(io_times)
+        summary.lateness_s = percentiles(lateness)
+        summary.compute_s = percentiles(compute)
+        summary.io_s = percentiles(io_times)
         summary.final_level_cm = last_level
         summary.final_setpoint_cm = last_setpoint
+        summary.ise_cm2s = tracking.ise
+        summary.ise_time_s = tracking.ise_time
+        summary.tv_u_cm3s = tracking.tv_u
         summary.wall_s = time.perf_counter() - wall_start
         return summary
 
@@ -745,9 +694,3 @@ class RealTimeLoop:
 
 def _print_stderr(message: str) -> None:
     print(f"smcjax tank: {message}", file=sys.stderr, flush=True)
-
-
-def write_summary(summary: RunSummary, path: str | Path) -> Path:
-    """Write the summary as JSON (atomically: a failed write keeps the earlier file) and
-    return the path."""
-    return write_text(path, json.dumps(summary.to_dict(), indent=2) + "\n")
