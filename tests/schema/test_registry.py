@@ -1,6 +1,7 @@
 """The registry: each built-in's facts written once, each plant's and law's own rules in its
 entry, and a plant that is one file plus one entry (the double integrator)."""
 
+import keyword
 import math
 
 import numpy as np
@@ -79,7 +80,7 @@ def test_a_built_in_law_takes_its_facts_from_its_entry(name):
             _with(TANK, "simulation", x0=[80.0]),
             "the tank's initial level 80.0 cm must be in [0, 70.0] cm",
         ),
-        (_with(TANK, "reference", value=30.0), "tank set-point 30.0 cm cannot be held"),
+        (_with(TANK, "reference", value=30.0), "tank set-point 30 cm cannot be held"),
     ],
 )
 def test_each_entry_s_own_rules_are_one_line(data, message):
@@ -99,7 +100,12 @@ def test_the_super_twisting_algorithm_defaults_to_the_sign_function():
     assert sj.scenario_from_dict(smoothed).controller.switching == "sat"
 
 
-@given(st.dictionaries(st.from_regex(r"[a-z]{1,6}", fullmatch=True), st.floats(-1e6, 1e6)))
+FIELD_NAMES = st.from_regex(r"[a-z][a-z0-9_]{0,5}", fullmatch=True).filter(
+    lambda name: not keyword.iskeyword(name)
+)
+
+
+@given(st.dictionaries(FIELD_NAMES, st.floats(-1e6, 1e6)))
 def test_a_parameter_record_has_the_defaults_it_was_given(defaults):
     record = parameter_record("P", defaults)
     assert record()._fields == tuple(defaults)

@@ -15,6 +15,7 @@ module, so it must never import JAX or NumPy: :func:`model_level` takes the ``ma
 caller's array library.
 """
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -61,27 +62,34 @@ def tank_model_params(params):
     return params._replace(leak=0.0)
 
 
-def check_setpoint(level: float, params, *, leak: bool, what: str = "tank set-point") -> None:
-    """A tank set-point must lie in [0, H] and below what the largest inflow can hold, the
-    leak's outflow counted when ``leak`` (it opens during the run)."""
-    if level < 0:
-        raise ConfigError(f"{what} {level} cm is below 0 cm")
-    if level > params.H:
-        raise ConfigError(f"{what} {level} cm is above the tank's height {params.H} cm")
-    reachable = holdable_level(params, leak=leak)
-    if level > reachable:
+def check_setpoint(level, params, *, leak: bool, what: str = "tank set-point") -> float:
+    """A tank set-point must be finite, in [0, H], and at most what the largest inflow can hold,
+    the leak's outflow counted when ``leak`` (it opens during the run); returns it as a float.
+    One rule for a scenario's reference and the bridge's ``--setpoint``."""
+    value = float(level)
+    limit = holdable_level(params, leak=leak)
+    reachable = f"reachable: 0 to {limit:.4g} cm"
+    if not math.isfinite(value):
+        raise ConfigError(f"{what} {level} cm is not a finite number; {reachable}")
+    if value < 0.0:
+        raise ConfigError(f"{what} {value:g} cm is below an empty tank; {reachable}")
+    if value > params.H:
+        raise ConfigError(
+            f"{what} {value:g} cm is above the tank's height H = {params.H:g} cm; {reachable}"
+        )
+    if value > limit:
         if leak and params.leak > 0:
             raise ConfigError(
-                f"{what} {level} cm cannot be held once the leak opens: the largest inflow "
+                f"{what} {value:g} cm cannot be held once the leak opens: the largest inflow "
                 f"F_in_max = {params.F_in_max:.4g} cm^3/s against the outflow (discharge + leak) "
                 f"sqrt(h) = ({params.discharge:.4g} + {params.leak:.4g}) sqrt(h) holds at most "
-                f"{reachable:.4g} cm (F_in_max/(discharge + leak))^2"
+                f"{limit:.4g} cm (F_in_max/(discharge + leak))^2"
             )
         raise ConfigError(
-            f"{what} {level} cm cannot be held: the largest inflow "
-            f"F_in_max = {params.F_in_max:.4g} cm^3/s holds at most {reachable:.4g} cm "
-            f"(F_in_max/discharge)^2"
+            f"{what} {value:g} cm cannot be held: the largest inflow F_in_max = "
+            f"{params.F_in_max:.4g} cm^3/s holds at most {limit:.4g} cm (F_in_max/discharge)^2"
         )
+    return value
 
 
 def check_initial_level(params, x0) -> None:

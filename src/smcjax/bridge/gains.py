@@ -21,7 +21,6 @@ the nominal parameters, without the leak, which the controller never knows.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,6 +37,7 @@ from .._spec.schema import (
     read_json,
 )
 from .._spec.schema import scenario_from_dict as _scenario_from_dict
+from .._spec.tank import check_setpoint as tank_check_setpoint
 from .._spec.tank import holdable_level, tank_model_params
 from .._spec.text import cut
 
@@ -361,29 +361,13 @@ def parse_gains(document: Any, *, source: str = "GAINS.json") -> GainsFile:
 
 
 def check_setpoint(level: float, plant: TankParams, *, what: str = "setpoint") -> float:
-    """Refuse a set-point the tank cannot hold.
-
-    A level below 0, above H, or above (F_in_max/discharge)^2 (the level at which the full
-    inflow equals the outflow, (5.5)) can never be reached; the message gives the reachable
-    range.
+    """Refuse a set-point the tank cannot hold: below 0, above H, or above
+    (F_in_max/discharge)^2, the level at which the full inflow equals the outflow (5.5); the
+    message gives the reachable range (the schema's rule, ``smcjax._spec.tank``).
 
     Returns
     -------
     float
         ``level`` as a float.
     """
-    value = float(level)
-    limit = plant.max_holdable_level
-    reachable = f"reachable: 0 to {limit:.4g} cm"
-    if not math.isfinite(value):
-        raise ConfigError(f"{what} {level} cm is not a finite number; {reachable}")
-    if value < 0.0:
-        raise ConfigError(f"{what} {value:g} cm is below an empty tank; {reachable}")
-    if value > plant.H:
-        raise ConfigError(f"{what} {value:g} cm is above the tank's height H; {reachable}")
-    if value > limit:
-        raise ConfigError(
-            f"{what} {value:g} cm is above the level the maximum inflow can hold, "
-            f"(F_in_max/discharge)^2 = {limit:.4g} cm; {reachable}"
-        )
-    return value
+    return tank_check_setpoint(level, plant, leak=False, what=what)

@@ -305,11 +305,11 @@ def parse_controller(table: dict, plant: PlantSpec, base: str | None = None) -> 
     check_gain_values(info, gains)
     if info.check_gains is not None:
         info.check_gains(gains, degree)
-    alpha = number(table.get("alpha", 0.5), "controller.alpha")
+    alpha = number(table.get("alpha", ControllerSpec.alpha), "controller.alpha")
     if not 0.0 <= alpha <= 2.0:
         raise ConfigError(f"controller.alpha must be in [0, 2] (3.16), got {alpha}")
     switching = choice(table.get("switching", info.switching), SWITCHING_NAMES, "switching")
-    boundary = physical(table.get("boundary", 0.05), "controller.boundary")
+    boundary = physical(table.get("boundary", ControllerSpec.boundary), "controller.boundary")
     if boundary <= 0:
         raise ConfigError(f"controller.boundary (phi) must be positive, got {boundary}")
     u_limit = table.get("u_limit")
@@ -382,8 +382,8 @@ def parse_simulation(table: dict, plant: PlantSpec) -> SimulationSpec:
     check_keys(table, allowed, "simulation", required=("t1", "dt"))
     t1 = physical(table["t1"], "simulation.t1")
     dt = physical(table["dt"], "simulation.dt")
-    solver = choice(table.get("solver", "rk4"), SOLVERS, "solver")
-    mode = choice(table.get("mode", "continuous"), MODES, "mode")
+    solver = choice(table.get("solver", SimulationSpec.solver), SOLVERS, "solver")
+    mode = choice(table.get("mode", SimulationSpec.mode), MODES, "mode")
     sample_time = table.get("sample_time")
     sample_time = None if sample_time is None else physical(sample_time, "simulation.sample_time")
     check_time_grid(t1, dt, mode, sample_time, solver, where="simulation.")
@@ -399,10 +399,10 @@ def parse_simulation(table: dict, plant: PlantSpec) -> SimulationSpec:
     x0 = tuple(physical(v, "simulation.x0") for v in x0)
     if info.check_state is not None:
         info.check_state(plant.parameters(), x0)
-    band = number(table.get("band", 0.02), "simulation.band")
+    band = number(table.get("band", SimulationSpec.band), "simulation.band")
     if not 0.0 < band <= 1.0:
         raise ConfigError(f"simulation.band must be a fraction in (0, 1], got {band}")
-    hf_tau = physical(table.get("hf_tau", 0.1), "simulation.hf_tau")
+    hf_tau = physical(table.get("hf_tau", SimulationSpec.hf_tau), "simulation.hf_tau")
     if not hf_tau >= 1e-12:
         raise ConfigError(
             f"simulation.hf_tau (the chattering filter's time constant) must be at least "
