@@ -46,8 +46,9 @@ def child(steps: int, corners: int, variant: str, run: bool) -> dict:
     import numpy as np
 
     import smcjax as sj
-    from smcjax import _resources, _simulate
+    from smcjax._sim import simulate as _simulate
     from smcjax._spec.schema import scenario_from_dict
+    from smcjax._tuning import resources as _resources
     from smcjax._tuning.cost import make_cost
     from smcjax._tuning.robust import robust_cost
 
@@ -90,7 +91,7 @@ def swarm_forward(repeats: int = 15) -> dict:
     import numpy as np
 
     import smcjax as sj
-    from smcjax import _simulate
+    from smcjax._sim import simulate as _simulate
     from smcjax._tuning.cost import make_cost
 
     scenario = sj.load_scenario(ROOT.parent / "examples" / "conical_tank_leak.toml")

@@ -21,9 +21,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import smcjax
-from smcjax import _atomic
 from smcjax._cli import _output
 from smcjax._cli.main import build_parser, main
+from smcjax._spec import files as _atomic
 from smcjax._spec.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
