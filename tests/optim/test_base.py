@@ -1,4 +1,4 @@
-"""Search box, coordinate transforms, boundary handling, NaN rule and state (de)serialisation."""
+"""Boundary handling, NaN rule and state (de)serialisation (the box: ``test_bounds.py``)."""
 
 import jax
 
@@ -42,31 +42,6 @@ def boxes(draw):
             upper.append(low + draw(st.floats(1e-3, 1e3)))
             log_scale.append(False)
     return np.array(lower), np.array(upper), np.array(log_scale)
-
-
-def test_bounds_validation():
-    with pytest.raises(ConfigError, match="lower < upper"):
-        Bounds([0.0, 1.0], [1.0, 1.0])
-    with pytest.raises(ConfigError, match="one shape"):
-        Bounds([0.0, 0.0], [1.0])
-    with pytest.raises(ConfigError, match="finite"):
-        Bounds([0.0], [np.inf])
-    with pytest.raises(ConfigError, match="lower > 0"):
-        Bounds([0.0, 1.0], [1.0, 2.0], log_scale=[True, False])
-    with pytest.raises(ConfigError, match="log_scale"):
-        Bounds([1.0, 1.0], [2.0, 2.0], log_scale=[True])
-
-
-def test_coordinate_transforms():
-    bounds = Bounds([1e-2, -3.0], [1e3, 3.0], log_scale=[True, False])
-    np.testing.assert_allclose(bounds.search_lower, [-2.0, -3.0])
-    np.testing.assert_allclose(bounds.search_upper, [3.0, 3.0])
-    x = jnp.array([[5.0, -1.5], [1e-2, 3.0]])
-    z = bounds.to_search_space(x)
-    np.testing.assert_allclose(z, [[np.log10(5.0), -1.5], [-2.0, 3.0]])
-    np.testing.assert_allclose(bounds.to_real_space(z), x, rtol=1e-14)
-    # The un-logged upper limit is clipped back onto it, whatever the rounding of 10**z.
-    assert np.all(bounds.to_real_space(bounds.search_upper) <= bounds.upper)
 
 
 def test_sanitise_fitness():

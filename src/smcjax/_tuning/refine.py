@@ -8,8 +8,9 @@ Bounds
     The gains stay inside their ``[tuning]`` bounds by a logistic reparametrisation: each tuned
     gain is g = c^-1(c(lo) + (c(hi) - c(lo)) sigmoid(z)), where c is log10 for the gains in
     ``log_scale`` and the identity for the others (the swarm's search coordinates,
-    :class:`smcjax.optim.Bounds`), and the optimiser moves the unconstrained z. A start gain
-    on a bound is moved 1e-6 of the box inside it.
+    :class:`smcjax.optim.Bounds`), and the optimiser moves the unconstrained z
+    (``Bounds.from_unconstrained``). A start gain on a bound is moved 1e-6 of the box inside
+    it (``Bounds.to_unconstrained``).
 Gradient
     ``gradient="reverse"`` (default) is plain ``jax.value_and_grad``: it stores every step's
     residuals (about 4 MiB for a 10,000-step rollout) and replays the scan backwards, and
@@ -77,7 +78,6 @@ DEFAULT_LEARNING_RATES = {
 }
 GRADIENT_MODES = ("forward", "reverse")
 SURROGATE_SWITCHING = "tanh"
-_EDGE = 1e-6  # how far inside the box (as a fraction) a start gain on a bound is moved
 
 
 @dataclasses.dataclass
@@ -257,10 +257,7 @@ def _run(
     same_cost = surrogate_cost is None
     surrogate_cost = real_cost if same_cost else surrogate_cost
     transformation = make_gradient_transformation(optimizer, settings["lr"], settings["clip_norm"])
-    width = bounds.search_upper - bounds.search_lower
-
-    def to_gains(z):
-        return bounds.to_real_space(bounds.search_lower + width * jax.nn.sigmoid(z))
+    to_gains = bounds.from_unconstrained
 
     def objective(z):
         return surrogate_cost(to_gains(z))
@@ -396,9 +393,7 @@ def refine(
         surrogate_fn = real_cost
 
     start_vector = jnp.asarray([start[n] for n in names])
-    width = bounds.search_upper - bounds.search_lower
-    fraction = (bounds.to_search_space(start_vector) - bounds.search_lower) / width
-    z_start = jax.scipy.special.logit(jnp.clip(fraction, _EDGE, 1.0 - _EDGE))
+    z_start = bounds.to_unconstrained(start_vector)
     # Plain functions become pytrees too (traced into a new program on every call).
     real_cost, surrogate_fn = (
         f if f is None or isinstance(f, eqx.Module) else jax.tree_util.Partial(f)
