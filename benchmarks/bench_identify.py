@@ -35,7 +35,8 @@ import optax
 import optimistix as optx
 
 import smcjax as sj
-from smcjax._identify import ExperimentLog, _build_problem
+from smcjax._identify import ExperimentLog
+from smcjax._identify.fit import _build_problem
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests" / "identify"))

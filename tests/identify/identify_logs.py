@@ -115,3 +115,24 @@ def write_csv(path, columns: dict) -> None:
         writer.writerow(names)
         for row in zip(*columns.values(), strict=True):
             writer.writerow([v if isinstance(v, str) else repr(float(v)) for v in row])
+
+
+#: The shipped user plant (examples/dc_motor.py): its defaults, and a heavier, more damped arm.
+MOTOR_START = {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "mgl": 0.05}
+MOTOR_TRUTH = {"J": 0.012, "b": 0.13}
+
+
+def motor_log(seed=0, duration=2.0, period=0.01, noise=0.002, truth=None):
+    """``(t, u, y)``: the arm angle of J theta'' = -b theta' + K (u - K theta') / R
+    - mgl sin(theta) under voltage steps in [-10, 10] V held 0.2 to 0.6 s, angle noise."""
+    p = {**MOTOR_START, **MOTOR_TRUTH, **(truth or {})}
+    rng = np.random.default_rng(seed)
+    t = _sample_times(rng, duration, period, 0.0)
+    u = _steps(rng, t.size, -10.0, 10.0, (20, 60))
+
+    def rhs(_, x, volts):
+        torque = -p["b"] * x[1] + p["K"] * (volts - p["K"] * x[1]) / p["R"]
+        return [x[1], (torque - p["mgl"] * np.sin(x[0])) / p["J"]]
+
+    x = _integrate(rhs, t, u, [0.0, 0.0])
+    return t, u, x[:, 0] + rng.normal(0.0, noise, t.size)

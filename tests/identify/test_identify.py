@@ -1,6 +1,7 @@
 """``smcjax.identify``: parameters recovered from noisy synthetic logs within their standard
 errors (the tank and Van der Pol, of relative degree 2), the issue's done-when case, the log
-formats, undetermined parameters, and the refusals of bad logs (hypothesis families)."""
+formats, undetermined parameters, optima on a bound, the quality of a fit (good fits pass it,
+the reported bad ones fail it), and the refusals of bad logs (hypothesis families)."""
 
 import tempfile
 from pathlib import Path
@@ -21,9 +22,10 @@ from identify_logs import (
 )
 
 import smcjax as sj
-from smcjax._identify import UNDETERMINED, ExperimentLog, read_log
+from smcjax._identify import AT_BOUND, UNDETERMINED, ExperimentLog, read_log
 from smcjax._spec.errors import ConfigError
 
+ROOT = Path(__file__).resolve().parents[2]
 HYPOTHESIS = settings(
     max_examples=30,
     deadline=None,
@@ -50,6 +52,9 @@ def test_tank_parameters_recovered_within_their_standard_errors():
         result = sj.identify(TANK, _log(t, u, y), "R,discharge")
         assert not result.undetermined and not result.at_bound
         assert result.rmse == pytest.approx(0.02, rel=0.2)  # the noise level
+        # A right model: residuals the size of the noise and white, no warning.
+        assert not result.quality.poor, result.quality.warning()
+        assert result.quality.noise == pytest.approx(0.02, rel=0.2)
         scores.extend(_z_scores(result, TANK_TRUTH))
     scores = np.array(scores)
     assert np.all(np.abs(scores) < 3.5), scores
@@ -67,6 +72,7 @@ def test_done_when_case_tank_log_of_300_s():
         assert abs(result.params[name] - truth) < 0.02 * truth
         assert abs(result.params[name] - truth) < 3.0 * result.stderr[name]
     assert result.fitted_scenario.plant.params["R"] == result.params["R"]
+    assert not result.quality.poor, result.quality.warning()
 
 
 @pytest.mark.parametrize("fit_x0", [False, True])
@@ -86,6 +92,7 @@ def test_van_der_pol_relative_degree_2(fit_x0):
             assert set(result.params) == {"a", "mu"}
         scores.extend(_z_scores(result, truth))
         assert result.rmse == pytest.approx(0.01, rel=0.25)
+        assert not result.quality.poor, result.quality.warning()
     assert np.all(np.abs(np.array(scores)) < 3.5), scores
 
 
@@ -122,6 +129,111 @@ def test_a_fit_that_does_not_converge_is_refused():
         sj.identify(TANK, _log(t, u, y), "R,discharge", max_steps=1)
 
 
+# ------------------------------------------------------------ bounds, insensitive parameters
+@settings(max_examples=4, deadline=None, database=None)
+@given(st.floats(12.5, 18.2))
+def test_an_optimum_beyond_the_box_is_held_on_its_bound(upper):
+    """The truth (R = 18.4) above the box of R (from a start of 12): the fit succeeds with R
+    held on its upper bound, reported there (no standard error), the others fitted with it
+    held."""
+    t, u, y, _ = tank_log(seed=0, duration=20.0)
+    scenario = sj.scenario_from_dict(tank_scenario(R=12.0))
+    result = sj.identify(scenario, _log(t, u, y), "R,discharge", bounds={"R": (10.0, upper)})
+    assert result.at_bound == ("R",)
+    assert result.params["R"] == upper
+    assert result.stderr["R"] == AT_BOUND and isinstance(result.stderr["discharge"], float)
+    assert result.correlation["discharge"]["R"] is None
+    assert result.quality.poor and result.quality.at_bound == {"R": ("upper", upper)}
+    assert f"R held on its upper bound {upper:g}" in result.quality.warning()
+    assert result.to_json()["stderr"]["R"] == "at bound"
+
+
+def test_an_optimum_below_the_box_is_held_on_its_lower_bound():
+    t, u, y, _ = tank_log(seed=0, duration=20.0)
+    scenario = sj.scenario_from_dict(tank_scenario(discharge=70.0))
+    result = sj.identify(scenario, _log(t, u, y), "R,discharge", bounds={"discharge": (62, 90)})
+    assert result.at_bound == ("discharge",) and result.params["discharge"] == 62.0
+    assert result.quality.at_bound == {"discharge": ("lower", 62.0)}
+
+
+def test_an_optimum_inside_the_box_is_not_held():
+    """The truth inside a box whose bound is near it: free, as without the bound."""
+    t, u, y, _ = tank_log(seed=0, duration=20.0)
+    free = sj.identify(TANK, _log(t, u, y), "R,discharge")
+    boxed = sj.identify(TANK, _log(t, u, y), "R,discharge", bounds={"R": (10.0, 18.6)})
+    assert not boxed.at_bound and not boxed.quality.poor
+    assert boxed.params["R"] == pytest.approx(free.params["R"], rel=1e-7)
+
+
+def test_a_constant_input_at_equilibrium_leaves_r_undetermined():
+    """At equilibrium the level does not depend on R (the area only sets how fast it moves):
+    R is undetermined and kept at its start, the discharge coefficient is fitted."""
+    rng = np.random.default_rng(0)
+    t = np.arange(200) * 0.1
+    u = np.full(t.size, TANK_START["discharge"] * np.sqrt(20.0))
+    y = 20.0 + rng.normal(0.0, 0.02, t.size)
+    scenario = sj.scenario_from_dict(tank_scenario(x0=20.0))
+    result = sj.identify(scenario, _log(t, u, y), "R,discharge")
+    assert result.undetermined == ("R",) and result.stderr["R"] == UNDETERMINED
+    assert 0.0 <= result.insensitive["R"] < 1.0
+    assert result.params["R"] == TANK_START["R"]
+    error = result.params["discharge"] - TANK_START["discharge"]
+    assert abs(error) < 3.0 * result.stderr["discharge"]
+    assert not result.at_bound and not result.quality.poor
+
+
+# -------------------------------------------------------------------------- fit quality
+def test_an_unmodelled_leak_is_a_poor_fit():
+    """The reported case: the rig's outflow is 66 sqrt(h), the model's 55 sqrt(h), and only R
+    is fitted. R comes out wrong with a small standard error; the quality says why."""
+    t, u, y, _ = tank_log(seed=0, duration=20.0, truth={"discharge": 66.0})
+    result = sj.identify(TANK, _log(t, u, y), "R")
+    assert abs(result.params["R"] - TANK_TRUTH["R"]) > 5.0 * result.stderr["R"]
+    quality = result.quality
+    assert quality.poor and not quality.noise_given
+    assert quality.rmse_over_noise > quality.rmse_over_noise_limit
+    assert abs(quality.lag1) > quality.lag1_limit
+    warning = quality.warning()
+    assert "\n" not in warning and "times the noise" in warning and "not white" in warning
+    assert result.to_json()["quality"]["poor"] is True
+
+
+def test_a_given_noise_level_judges_the_residuals():
+    t, u, y, _ = tank_log(seed=0, duration=20.0)
+    right = sj.identify(TANK, _log(t, u, y), "R,discharge", noise=0.02)
+    assert right.quality.noise_given and right.quality.noise == 0.02
+    assert right.quality.rmse_over_noise == pytest.approx(1.0, rel=0.2)
+    assert not right.quality.poor
+    smaller = sj.identify(TANK, _log(t, u, y), "R,discharge", noise=0.002)
+    assert smaller.params == right.params  # the noise level judges the fit, not changes it
+    assert smaller.quality.poor and "(given; limit 2)" in smaller.quality.warning()
+
+
+@HYPOTHESIS
+@given(st.sampled_from([0.0, -0.02, float("nan"), float("inf"), -float("inf")]))
+def test_a_noise_level_that_is_no_positive_number_is_refused(noise):
+    t, u, y, _ = tank_log(seed=0, duration=2.0)
+    with pytest.raises(ConfigError, match="the noise level must be a positive number") as info:
+        sj.identify(TANK, _log(t, u, y), "R", noise=noise)
+    assert "\n" not in str(info.value)
+
+
+def test_the_van_der_pol_example_of_the_help_is_a_poor_fit(tmp_path):
+    """`smcjax identify --help`'s Van der Pol line on a trace of the shipped tracking example:
+    its disturbance (10 sin t) moved the plant and is not replayed, so the replay runs off to
+    the limit cycle; the fit is wrong and the quality says so."""
+    from smcjax._cli._output import write_trace_csv
+
+    scenario = sj.load_scenario(ROOT / "examples" / "van_der_pol_tracking.toml").replace(t1=4.0)
+    system, params, x0, config = scenario.build()
+    solution = sj.simulate(system, scenario.controller.gains, params, x0, config)
+    path = tmp_path / "trace.csv"
+    write_trace_csv(path, system.plant.state_names, solution)
+    result = sj.identify(scenario, path, "a,mu", fit_x0=True)
+    quality = result.quality
+    assert quality.poor and quality.rmse_over_noise > 100 and abs(quality.lag1) > 0.9
+
+
 def test_simulate_trace_is_read_and_its_parameters_recovered_exactly(tmp_path):
     """A sampled-mode trace holds u between grid points: the replay is the same RK4."""
     from smcjax._cli._output import write_trace_csv
@@ -138,6 +250,8 @@ def test_simulate_trace_is_read_and_its_parameters_recovered_exactly(tmp_path):
     assert result.log.kind == "simulate"
     assert result.log.columns == ("t", "u", "h")
     assert result.params["discharge"] == pytest.approx(60.0, rel=1e-8)
+    # Residuals at the rounding level: nothing to judge, no warning.
+    assert result.quality.exact and not result.quality.poor
 
 
 def test_tank_run_log_columns_and_its_closing_safe_stop_row(tmp_path):
@@ -307,7 +421,7 @@ def test_an_unreadable_log(tmp_path):
     ],
 )
 def test_the_measured_state_is_found_through_the_plant_interface(plant, x0, index):
-    from smcjax._identify import _observed_component
+    from smcjax._identify.replay import observed_component
 
     model = getattr(sj.plants, plant)()
-    assert _observed_component(model, model.default_params(), x0) == index
+    assert observed_component(model, model.default_params(), x0) == index

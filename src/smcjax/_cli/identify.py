@@ -3,6 +3,9 @@
 import argparse
 import json
 import math
+import sys
+import threading
+import time
 
 from .._spec.errors import ConfigError
 
@@ -16,6 +19,10 @@ examples:
 The log is a `smcjax tank run` log, a `smcjax simulate` trace, or any CSV with the columns
 named by --time, --input and --output; the input is held between samples. FITTED.toml is
 SCENARIO.toml with the fitted values in [plant] params, ready for `smcjax tune`.
+
+A poor fit (residuals over twice the noise, residuals not white, a parameter held on its
+bound; docs/identify.md, "Fit quality") is written all the same (exit 0) with a one-line
+warning on stderr: its standard errors do not hold.
 """
 
 
@@ -62,12 +69,21 @@ def register(sub) -> None:
     p.add_argument(
         "--max-steps", type=int, default=200, help="Levenberg-Marquardt steps (default 200)"
     )
+    p.add_argument(
+        "--noise",
+        type=float,
+        metavar="SIGMA",
+        help="the output's noise level (standard deviation) to judge the residuals against "
+        "(default: estimated from the residuals)",
+    )
     p.add_argument("--plot", metavar="FIG.png", help="fitted vs measured output")
     p.add_argument(
         "--json",
         action="store_true",
-        help='print {"params", "stderr", "correlation", "rmse", "iterations"} as the last line',
+        help='print {"params", "stderr", "correlation", "rmse", "iterations", "quality"} as '
+        "the last line",
     )
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=run)
 
 
@@ -98,6 +114,80 @@ def _log_scale(value):
     return tuple(n.strip() for n in value.split(",") if n.strip())
 
 
+class FitProgress:
+    """A progress line on stderr every ``every`` seconds while a fit runs: its current stage
+    (``identify(progress=...)``) and the time since it began. A fit shorter than ``every``
+    prints nothing; on a terminal the line is rewritten in place.
+
+    The compiled solve gives no sign of life until it returns, so the line comes from a
+    thread beside it.
+    """
+
+    def __init__(self, every: float = 5.0, stream=None):
+        self.every = every
+        self.stream = stream or sys.stderr
+        self.tty = getattr(self.stream, "isatty", lambda: False)()
+        self.stage = "starting"
+        self.written = False
+        self.begin = time.perf_counter()
+        self.done = threading.Event()
+        self.thread = threading.Thread(target=self._run, name="identify-progress", daemon=True)
+        self.thread.start()
+
+    def __call__(self, stage: str) -> None:
+        self.stage = stage
+
+    def _run(self) -> None:
+        while not self.done.wait(self.every):
+            text = f"identify: {self.stage}, {time.perf_counter() - self.begin:.0f} s"
+            self.stream.write(("\r\033[K" + text) if self.tty else text + "\n")
+            self.stream.flush()
+            self.written = True
+
+    def close(self) -> None:
+        """Stop the line (and end it on a terminal)."""
+        self.done.set()
+        self.thread.join()
+        if self.tty and self.written:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _unfound_modules(scenario, out) -> list:
+    """The ``"module:attribute"`` plant or controller names of ``scenario`` found beside its
+    file but not beside ``out``: FITTED.toml loads them only with that folder on sys.path."""
+    from pathlib import Path
+
+    from .._spec.registry import module_beside
+
+    if scenario.source is None:
+        return []
+    here, there = Path(scenario.source).resolve().parent, Path(out).resolve().parent
+    names = (scenario.plant.name, scenario.controller.name)
+    return [
+        name
+        for name in names
+        if ":" in name and module_beside(name, here) and not module_beside(name, there)
+    ]
+
+
+def _stderr_text(result, name) -> str:
+    from .._identify import AT_BOUND, UNDETERMINED
+
+    err, value = result.stderr[name], result.params[name]
+    if err == UNDETERMINED and name in result.insensitive:
+        return (
+            "undetermined: the output hardly depends on it (held a factor 2 away, the fit is "
+            f"worse by {result.insensitive[name]:.2g} of the residual variance); kept at its start"
+        )
+    if err == UNDETERMINED:
+        return "undetermined: the data fix only a combination of it with others"
+    if err == AT_BOUND:
+        side, _ = result.quality.at_bound[name]
+        return f"held on its {side} bound: the data want it beyond; widen --bounds"
+    return f"+- {err:.3g} ({100.0 * err / abs(value):.2g} %)" if value else f"+- {err:.3g}"
+
+
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -105,6 +195,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.max_steps < 1:
         raise ConfigError(f"--max-steps must be at least 1, got {args.max_steps}")
+    if args.noise is not None and not (math.isfinite(args.noise) and args.noise > 0):
+        raise ConfigError(f"--noise must be a positive number, got {args.noise:g}")
     from ._output import FIGURE_FORMATS, check_distinct, check_output_file
 
     check_output_file(args.out, "--out")
@@ -114,21 +206,28 @@ def run(args: argparse.Namespace) -> int:
     bounds = parse_bounds(args.bounds)
     scenario = load_scenario(args.scenario)
 
-    from .._identify import UNDETERMINED, identify, plot_identification
+    from .._identify import identify, plot_identification
     from ._output import to_python
 
-    result = identify(
-        scenario,
-        args.log,
-        args.fit,
-        bounds=bounds,
-        log_scale=_log_scale(args.log_scale),
-        fit_x0=args.fit_x0,
-        time_column=args.time,
-        input_column=args.input,
-        output_column=args.output,
-        max_steps=args.max_steps,
-    )
+    progress = None if args.quiet else FitProgress()
+    try:
+        result = identify(
+            scenario,
+            args.log,
+            args.fit,
+            bounds=bounds,
+            log_scale=_log_scale(args.log_scale),
+            fit_x0=args.fit_x0,
+            time_column=args.time,
+            input_column=args.input,
+            output_column=args.output,
+            noise=args.noise,
+            max_steps=args.max_steps,
+            progress=progress,
+        )
+    finally:
+        if progress is not None:
+            progress.close()
     result.write_toml(out)
     if args.plot:
         plot_identification(result, args.plot, title=Path(args.log).name)
@@ -141,20 +240,30 @@ def run(args: argparse.Namespace) -> int:
     )
     width = max(len(n) for n in result.params)
     for name, value in result.params.items():
-        err = result.stderr[name]
         start = result.start[name]
-        if err == UNDETERMINED:
-            text = "undetermined: the data fix only a combination of it with others"
-        else:
-            text = f"+- {err:.3g} ({100.0 * err / abs(value):.2g} %)" if value else f"+- {err:.3g}"
-        print(f"  {name:<{width}}  {value:.8g}  {text}  (start {start:.6g})")
-    for name in result.at_bound:
-        lo, hi = result.bounds[name]
-        print(f"  warning: {name} ended on its bound [{lo:g}, {hi:g}]; widen --bounds")
+        print(f"  {name:<{width}}  {value:.8g}  {_stderr_text(result, name)}  (start {start:.6g})")
+    quality = result.quality
     print(f"  rmse {result.rmse:.6g}, {result.iterations} iterations")
+    if quality.exact:
+        print("  residuals at the rounding level: the model reproduces the log exactly")
+    else:
+        how = "given" if quality.noise_given else "estimated from the residuals"
+        print(
+            f"  noise {quality.noise:.3g} ({how}): rmse {quality.rmse_over_noise:.3g} times it "
+            f"(limit {quality.rmse_over_noise_limit:g}); residuals "
+            f"{'white' if quality.white else 'not white'} (lag-1 autocorrelation "
+            f"{quality.lag1:.3f}, limit {quality.lag1_limit:.3f})"
+        )
     t = result.timing
     print(f"  compile {t['compile_s']:.2f} s, run {t['run_s']:.2f} s")
     print(f"wrote {out}")
+    for name in _unfound_modules(scenario, out):
+        print(
+            f"  note: {out.name} names {name!r}, whose module is beside {args.scenario}, not "
+            f"beside {out}: load it with that folder on PYTHONPATH"
+        )
+    if quality.poor:
+        print(f"smcjax: warning: {quality.warning()}", file=sys.stderr)
     if args.json:
         print(json.dumps(to_python(result.to_json())))
     return 0
