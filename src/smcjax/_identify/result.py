@@ -25,7 +25,8 @@ class IdentifyResult:
         them): ready for :func:`smcjax.tune`.
     params, start : dict
         Fitted and start values of the fitted parameters; with ``fit_x0``, also the fitted
-        initial states, as ``"x0.<state>"``.
+        initial states, as ``"x0.<state>"``. One held on a bound is the bound; an
+        insensitive one (``insensitive``) keeps its start.
     stderr : dict
         Standard error of each, ``"undetermined"`` or ``"at bound"``.
     correlation : dict of dict
