@@ -225,7 +225,7 @@ def test_the_van_der_pol_example_of_the_help_is_a_poor_fit(tmp_path):
     from smcjax._cli._output import write_trace_csv
 
     scenario = sj.load_scenario(ROOT / "examples" / "van_der_pol_tracking.toml").replace(t1=4.0)
-    system, params, x0, config = scenario.build()
+    system, params, x0, config = sj.build_closed_loop(scenario)
     solution = sj.simulate(system, scenario.controller.gains, params, x0, config)
     path = tmp_path / "trace.csv"
     write_trace_csv(path, system.plant.state_names, solution)
