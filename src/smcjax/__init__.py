@@ -58,6 +58,7 @@ if TYPE_CHECKING:
     from ._identify import IdentifyResult as IdentifyResult
     from ._identify import identify as identify
     from ._identify import read_log as read_log
+    from ._sim.build import build_closed_loop as build_closed_loop
     from ._sim.closed_loop import ClosedLoop as ClosedLoop
     from ._sim.metrics import METRIC_NAMES as METRIC_NAMES
     from ._sim.simulate import SimulationConfig as SimulationConfig

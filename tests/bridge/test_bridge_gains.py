@@ -139,7 +139,7 @@ def test_setpoints_outside_the_reachable_range_are_refused_with_the_limit():
     limit = (416.6667 / 55.0) ** 2
     with pytest.raises(ConfigError, match=f"{limit:.4g} cm"):
         check_setpoint(60.0, rig)
-    with pytest.raises(ConfigError, match="below an empty tank"):
+    with pytest.raises(ConfigError, match="below 0 cm, an empty tank"):
         check_setpoint(-1.0, rig)
     with pytest.raises(ConfigError, match="above the tank's height"):
         check_setpoint(71.0, TankParams(F_in_max=1e6))
@@ -165,7 +165,7 @@ CLI_CASES = {
     "a NaN gain": (_document_with(BAD_DOCUMENTS["a NaN gain"][0]), [], "not finite"),
     "an infinite gain": (_document_with(BAD_DOCUMENTS["an infinite gain"][0]), [], "not finite"),
     "unreachable --setpoint": (gains_document(), ["--setpoint", "60"], "57.39 cm"),
-    "negative --setpoint": (gains_document(), ["--setpoint", "-2"], "below an empty tank"),
+    "negative --setpoint": (gains_document(), ["--setpoint", "-2"], "below 0 cm, an empty tank"),
     "unreachable file reference": (
         gains_document(params={"F_in_max": 111.111}),
         [],

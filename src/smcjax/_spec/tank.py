@@ -72,7 +72,7 @@ def check_setpoint(level, params, *, leak: bool, what: str = "tank set-point") -
     if not math.isfinite(value):
         raise ConfigError(f"{what} {level} cm is not a finite number; {reachable}")
     if value < 0.0:
-        raise ConfigError(f"{what} {value:g} cm is below an empty tank; {reachable}")
+        raise ConfigError(f"{what} {value:g} cm is below 0 cm, an empty tank; {reachable}")
     if value > params.H:
         raise ConfigError(
             f"{what} {value:g} cm is above the tank's height H = {params.H:g} cm; {reachable}"

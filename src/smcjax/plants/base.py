@@ -181,7 +181,7 @@ class AbstractNormalFormPlant(AbstractPlant):
 
     def dynamics(self, t, x, u, params, d=0.0):
         F, G = self.affine_terms(x, params)
-        return jnp.concatenate([x[1:], jnp.stack([F + G * u + d])])
+        return jnp.stack([*(x[i] for i in range(1, x.shape[0])), F + G * u + d])
 
     def output(self, x, params):
         return x[0]
