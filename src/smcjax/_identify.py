@@ -34,6 +34,7 @@ Uncertainty
 
 import csv
 import dataclasses
+import io
 import math
 import time
 from pathlib import Path
@@ -47,7 +48,7 @@ import optimistix as optx
 from . import _jax_setup  # noqa: F401  (float64 before any array)
 from ._sim.solvers import rk4_step
 from ._spec.errors import ConfigError
-from ._spec.files import write_text
+from ._spec.files import read_input, write_text
 from ._spec.schema import parse_toml, read_text
 
 SINGULAR_TOLERANCE = 1e-10
@@ -127,13 +128,14 @@ def read_log(path, *, time=None, input=None, output=None, output_state=None) -> 
     Raises
     ------
     ConfigError
-        Unreadable file, missing or non-numeric columns, NaN or infinite values (the line is
-        named), time not strictly increasing, fewer than two samples.
+        Unreadable file, not a regular file (a FIFO or a device: refused before it is
+        opened, since reading it could block), missing or non-numeric columns, NaN or
+        infinite values (the line is named), time not strictly increasing, fewer than two
+        samples.
     """
     source = str(path)
     try:
-        with open(path, newline="", encoding="utf-8") as handle:
-            rows = list(csv.reader(handle))
+        rows = list(csv.reader(io.StringIO(read_input(path, "log").decode("utf-8"), newline="")))
     except OSError as err:
         raise ConfigError(f"cannot read log {source!r}: {err.strerror}") from None
     except UnicodeDecodeError:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from . import registry
 from .errors import ConfigError
+from .files import read_input
 from .parameters import holdable_level
 from .registry import cut, quoted
 
@@ -55,10 +56,10 @@ MAX_CORNER_PARAMETERS = 12
 
 # --- reading files ------------------------------------------------------------------------
 def read_text(path, what: str) -> str:
-    """A file's text, which must be UTF-8."""
+    """A regular file's text (:func:`~smcjax._spec.files.read_input`), which must be UTF-8."""
     source = quoted(str(path))
     try:
-        data = Path(path).read_bytes()
+        data = read_input(path, what)
     except FileNotFoundError:
         raise ConfigError(f"cannot read {what} {source}: no such {what}") from None
     except OSError as err:

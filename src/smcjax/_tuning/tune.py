@@ -18,6 +18,7 @@ single iterations, so any iteration count needs at most two programs.
 import dataclasses
 import functools
 import hashlib
+import io
 import json
 import sys
 import time
@@ -32,7 +33,7 @@ import numpy as np
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
 from .._jax_setup import compile_events
 from .._spec.errors import ConfigError
-from .._spec.files import atomic_write
+from .._spec.files import atomic_write, read_input
 from .._spec.schema import GAINS_SCHEMA as GAINS_SCHEMA
 from .._spec.schema import gains_document
 from .._version import __version__
@@ -174,11 +175,16 @@ def _load_checkpoint(path: Path, fingerprint, template):
 
     Any damage (empty, truncated, flipped bytes, another format, a pickle, missing fields,
     wrong shapes) or a checkpoint of another run raises :class:`ConfigError`; the file is
-    never unpickled.
+    never unpickled, and anything but a regular file (a FIFO would block the read) is refused
+    before it is opened.
     """
     where = f"checkpoint {str(path)!r}"
     try:
-        data = np.load(path, allow_pickle=False)
+        content = read_input(path, "checkpoint")
+    except OSError as err:
+        raise ConfigError(f"cannot read {where}: {err.strerror or err}") from None
+    try:
+        data = np.load(io.BytesIO(content), allow_pickle=False)
         if not isinstance(data, np.lib.npyio.NpzFile):  # a plain .npy array
             raise ConfigError(f"{where} is not an smcjax tuning checkpoint (a plain array)")
         with data:
