@@ -1,8 +1,10 @@
 """Helpers shared by the commands: trace CSV, metric tables, JSON, and the checks of output
 paths and numeric arguments that run before any work starts.
 
-Every output is written atomically (:mod:`smcjax._spec.files`): a failed command leaves the
-earlier file intact.
+Every output is written by :mod:`smcjax._spec.files`: a file atomically (a failed command
+leaves the earlier file intact), written through symlinks; a character device or a FIFO
+streamed to, never replaced; ``-`` to standard output, with the command's report then on
+standard error (:func:`report_stream`).
 """
 
 import argparse
@@ -10,13 +12,23 @@ import csv
 import json
 import math
 import os
+import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from .._spec.errors import ConfigError
-from .._spec.files import atomic_write, write_text
+from .._spec.files import (
+    STDOUT,
+    STREAMED_KINDS,
+    atomic_write,
+    is_stdout,
+    output_kind,
+    resolve,
+    same_file,
+    write_text,
+)
 
 # Figure formats matplotlib's Agg/vector backends write (FigureCanvasBase.filetypes), listed
 # here so that a bad --plot suffix is refused before any work without importing matplotlib;
@@ -141,29 +153,43 @@ def _checked(check):
 
 @_checked
 def check_output_file(path, option: str, *, formats: tuple | None = None) -> Path:
-    """Check, before any work, that ``path`` can be written as a file; return it.
+    """Check, before any work, that ``path`` can be written; return it.
 
-    Refused with :class:`ConfigError`: an empty path, an existing folder, a folder that
-    cannot be written or created, a name the operating system refuses, and (given
-    ``formats``) a suffix not in ``formats``. What only fails at the end (a full disk) is
-    reported by the atomic write, which keeps the earlier file.
+    Accepted: a new or existing writable file (symlinks followed: the temporary file of the
+    atomic write goes beside the file the link resolves to, so that folder is the one
+    checked), a character device or a FIFO (streamed to, never replaced) and ``-`` (standard
+    output). Refused with :class:`ConfigError`: an empty path, a folder, a block device or a
+    socket, a file that cannot be written, a folder that cannot be written or created, a name
+    the operating system refuses (a symlink loop, too long, ...), and (given ``formats``) a
+    suffix not in ``formats``; a stream without a suffix takes PNG. What only fails at the
+    end (a full disk) is reported by the atomic write, which keeps the earlier file.
     """
     if path is None:
         return None
     if not str(path).strip():
         raise ConfigError(f"{option} must name a file, got an empty path")
-    target = Path(path)
-    if target.is_dir():
+    kind = output_kind(path)
+    if kind == "folder":
         raise ConfigError(f"{option} {_quoted(path)} is a folder; give a file name")
+    streamed = kind == "stdout" or kind in STREAMED_KINDS
+    if not streamed and kind not in ("file", "missing"):
+        raise ConfigError(
+            f"{option} {_quoted(path)} is a {kind}; give a file, a character device, a FIFO "
+            f"or {STDOUT} (standard output)"
+        )
     if formats is not None:
-        suffix = target.suffix.lower().lstrip(".")
-        if suffix not in formats:
+        suffix = Path(path).suffix.lower().lstrip(".")
+        if suffix not in formats and not (streamed and not suffix):
             raise ConfigError(
                 f"{option} {_quoted(path)}: unsupported figure format {suffix or '(none)'!r};"
                 f" valid: {', '.join(formats)}"
             )
-    _probe_folder(target.parent, option, path)
-    return target
+    if not streamed:
+        target = resolve(path)
+        if kind == "file":  # one that open(path, "w") could not write is not replaced either
+            os.close(os.open(target, os.O_WRONLY))
+        _probe_folder(target.parent, option, path)
+    return Path(path)
 
 
 @_checked
@@ -178,16 +204,50 @@ def check_output_folder(path, option: str) -> Path:
     return target
 
 
-def check_distinct(**paths) -> None:
-    """Refuse two options naming one file (the second write would replace the first)."""
-    seen = {}
-    for option, path in paths.items():
-        if path is None:
+def check_paths(inputs: dict, outputs: dict) -> None:
+    """Refuse, before any work, an output that names an input and two outputs naming one file.
+
+    Parameters
+    ----------
+    inputs, outputs : dict
+        What each path is (``"scenario"``, ``"--out"``, ...) -> the path, or None where not
+        given.
+
+    Raises
+    ------
+    ConfigError
+        An output is one of the inputs (:func:`~smcjax._spec.files.same_file`: resolved
+        symlinks, hard links, any spelling of the path), so that writing it would replace what
+        the command reads; or two outputs name one file, so that the second write would
+        replace the first (a character device such as /dev/null may take several).
+    """
+    written = [(option, path) for option, path in outputs.items() if path is not None]
+    for option, path in written:
+        if is_stdout(path):
             continue
-        key = os.path.abspath(path)
-        if key in seen:
-            raise ConfigError(f"{seen[key]} and {option} name the same file {_quoted(path)}")
-        seen[key] = option
+        for what, source in inputs.items():
+            if source is not None and same_file(path, source):
+                raise ConfigError(
+                    f"{option} {_quoted(path)} is the {what} {_quoted(source)}: writing it "
+                    "would replace the input; give another file"
+                )
+    for index, (option, path) in enumerate(written):
+        for other, earlier in written[:index]:
+            if same_file(path, earlier) and _kind(path) != "character device":
+                raise ConfigError(f"{other} and {option} name the same file {_quoted(path)}")
+
+
+def _kind(path) -> str:
+    try:
+        return output_kind(path)
+    except (OSError, ValueError):
+        return "missing"
+
+
+def report_stream(*outputs):
+    """Where a command prints its report: standard error when one of its ``outputs`` is ``-``
+    (standard output), so that the report never mixes with the output; else standard output."""
+    return sys.stderr if any(is_stdout(path) for path in outputs) else sys.stdout
 
 
 def bounded_int(minimum: int, maximum: int):

@@ -25,6 +25,19 @@ COMPARED = (
 )
 
 
+#: The files the demo writes to its folder.
+OUTPUTS = (
+    "gains.json",
+    "metrics.md",
+    "metrics.json",
+    "response.png",
+    "convergence.png",
+    "trace_thesis.csv",
+    "trace_mpso.csv",
+    "tune.ckpt.npz",
+)
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "demo",
@@ -58,9 +71,19 @@ def run(args: argparse.Namespace) -> int:
     from .._tuning.cost import objective_value
     from .._tuning.tune import ProgressLine, tune
     from ..plot import plot_convergence, plot_response
-    from ._output import check_output_folder, dump_json, metrics_dict, write_trace_csv
+    from ._output import (
+        check_output_folder,
+        check_paths,
+        dump_json,
+        metrics_dict,
+        write_trace_csv,
+    )
 
     out = check_output_folder(args.out, "--out")
+    check_paths(
+        inputs={"--scenario": args.scenario},
+        outputs={f"--out {name}": out / name for name in OUTPUTS},
+    )
     path = Path(args.scenario) if args.scenario else default_scenario_path()
     scenario = load_scenario(path)
     out.mkdir(parents=True, exist_ok=True)

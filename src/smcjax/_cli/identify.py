@@ -105,12 +105,14 @@ def run(args: argparse.Namespace) -> int:
 
     if args.max_steps < 1:
         raise ConfigError(f"--max-steps must be at least 1, got {args.max_steps}")
-    from ._output import FIGURE_FORMATS, check_distinct, check_output_file
+    from ._output import FIGURE_FORMATS, check_output_file, check_paths, report_stream
 
     check_output_file(args.out, "--out")
     check_output_file(args.plot, "--plot", formats=FIGURE_FORMATS)
-    check_distinct(**{"--out": args.out, "--plot": args.plot})
-    out = Path(args.out)
+    check_paths(
+        inputs={"scenario": args.scenario, "--log": args.log},
+        outputs={"--out": args.out, "--plot": args.plot},
+    )
     bounds = parse_bounds(args.bounds)
     scenario = load_scenario(args.scenario)
 
@@ -129,15 +131,14 @@ def run(args: argparse.Namespace) -> int:
         output_column=args.output,
         max_steps=args.max_steps,
     )
-    result.write_toml(out)
-    if args.plot:
-        plot_identification(result, args.plot, title=Path(args.log).name)
-
+    # The fit first: a FITTED.toml or figure that cannot be written leaves it on screen.
+    report = report_stream(args.out, args.plot)
     log = result.log
     print(
         f"identified {', '.join(result.params)} of {scenario.plant.name} from {log.source} "
         f"({KINDS[log.kind]}: {len(log)} samples over {log.t[-1] - log.t[0]:g} s; time, "
-        f"input, output: {', '.join(log.columns)})"
+        f"input, output: {', '.join(log.columns)})",
+        file=report,
     )
     width = max(len(n) for n in result.params)
     for name, value in result.params.items():
@@ -147,14 +148,20 @@ def run(args: argparse.Namespace) -> int:
             text = "undetermined: the data fix only a combination of it with others"
         else:
             text = f"+- {err:.3g} ({100.0 * err / abs(value):.2g} %)" if value else f"+- {err:.3g}"
-        print(f"  {name:<{width}}  {value:.8g}  {text}  (start {start:.6g})")
+        print(f"  {name:<{width}}  {value:.8g}  {text}  (start {start:.6g})", file=report)
     for name in result.at_bound:
         lo, hi = result.bounds[name]
-        print(f"  warning: {name} ended on its bound [{lo:g}, {hi:g}]; widen --bounds")
-    print(f"  rmse {result.rmse:.6g}, {result.iterations} iterations")
+        print(
+            f"  warning: {name} ended on its bound [{lo:g}, {hi:g}]; widen --bounds", file=report
+        )
+    print(f"  rmse {result.rmse:.6g}, {result.iterations} iterations", file=report)
     t = result.timing
-    print(f"  compile {t['compile_s']:.2f} s, run {t['run_s']:.2f} s")
-    print(f"wrote {out}")
+    print(f"  compile {t['compile_s']:.2f} s, run {t['run_s']:.2f} s", file=report)
+    report.flush()
+    result.write_toml(args.out)
+    if args.plot:
+        plot_identification(result, args.plot, title=Path(args.log).name)
+    print(f"wrote {args.out}", file=report)
     if args.json:
-        print(json.dumps(to_python(result.to_json())))
+        print(json.dumps(to_python(result.to_json())), file=report)
     return 0

@@ -47,9 +47,10 @@ def run(args: argparse.Namespace) -> int:
     from .._tuning.robust import format_robust_report, robust_cost, robust_report
     from .._tuning.sharding import device_mesh, parse_devices
     from .._tuning.tune import compile_counts
-    from ._output import check_output_file, dump_json
+    from ._output import check_output_file, check_paths, dump_json, report_stream
 
     check_output_file(args.out, "--out")
+    check_paths(inputs={"gains file": args.gains}, outputs={"--out": args.out})
     document = read_gains_document(args.gains)
     devices = parse_devices(args.devices)
     if devices != "auto" and devices > 1 and not args.robust:
@@ -92,8 +93,8 @@ def run(args: argparse.Namespace) -> int:
     out = result.to_json()
     if args.robust:
         out["robust"] = robust_report(result.scenario, result.gains)
-    dump_json(out, args.out)
-
+    # The result first: a REFINED.json that cannot be written leaves the gains on screen.
+    report = report_stream(args.out)
     objective = result.scenario.tuning.objective
     what = (
         f"[robust] {result.scenario.robust['aggregate']} {objective}" if args.robust else objective
@@ -101,25 +102,33 @@ def run(args: argparse.Namespace) -> int:
     change = 100.0 * (1.0 - result.final_cost / result.start_cost) if result.start_cost else 0.0
     print(
         f"refined {', '.join(result.names)} with {result.optimizer} ({result.steps} steps, "
-        f"{result.gradient}-mode gradient)"
+        f"{result.gradient}-mode gradient)",
+        file=report,
     )
     if result.surrogate is not None:
         print(
             f"  gradient of the {result.surrogate['switching']} surrogate (phi = "
-            f"{result.surrogate['boundary']:g}); the costs are the sign law's"
+            f"{result.surrogate['boundary']:g}); the costs are the sign law's",
+            file=report,
         )
     for name, value in result.gains.items():
-        print(f"  {name:<6} {value:.8g}")
-    print(f"  cost ({what}) {result.start_cost:.8g} -> {result.final_cost:.8g} ({change:.2f} %)")
+        print(f"  {name:<6} {value:.8g}", file=report)
+    print(
+        f"  cost ({what}) {result.start_cost:.8g} -> {result.final_cost:.8g} ({change:.2f} %)",
+        file=report,
+    )
     if not result.improved:
-        print("  no step improved on the start: the start gains are kept")
+        print("  no step improved on the start: the start gains are kept", file=report)
     t = result.timing
     devices = cost_fn.costs.devices if args.robust else 1
     print(
         f"  compile {t['compile_s']:.2f} s ({compile_counts(t)}), run {t['run_s']:.2f} s on "
-        f"{devices} device{'s' if devices > 1 else ''}"
+        f"{devices} device{'s' if devices > 1 else ''}",
+        file=report,
     )
     if args.robust:
-        print(format_robust_report(out["robust"]))
-    print(f"wrote {args.out}")
+        print(format_robust_report(out["robust"]), file=report)
+    report.flush()
+    dump_json(out, args.out)
+    print(f"wrote {args.out}", file=report)
     return 0

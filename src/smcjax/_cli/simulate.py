@@ -26,11 +26,14 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ._output import FIGURE_FORMATS, check_distinct, check_output_file
+    from ._output import FIGURE_FORMATS, check_output_file, check_paths, report_stream
 
     check_output_file(args.out, "--out")
     check_output_file(args.plot, "--plot", formats=FIGURE_FORMATS)
-    check_distinct(**{"--out": args.out, "--plot": args.plot})
+    check_paths(
+        inputs={"scenario": args.scenario, "--gains file": args.gains},
+        outputs={"--out": args.out, "--plot": args.plot},
+    )
     scenario = load_scenario(args.scenario)
     if args.gains:
         document = read_gains_document(args.gains)
@@ -47,7 +50,6 @@ def run(args: argparse.Namespace) -> int:
 
     system, params, x0, config = scenario.build()
     solution = simulate(system, scenario.controller.gains, params, x0, config)
-    write_trace_csv(args.out, system.plant.state_names, solution)
     metrics = metrics_dict(solution.metrics)
     metrics["cost"] = float(
         objective_value(
@@ -55,16 +57,23 @@ def run(args: argparse.Namespace) -> int:
         )
     )
     metrics["objective"] = scenario.tuning.objective
+    # The metrics first: a trace or figure that cannot be written leaves them on screen.
+    report = report_stream(args.out, args.plot)
+    if args.json:
+        print(json.dumps(to_python(metrics)), file=report)
+    else:
+        print(format_metrics(metrics), file=report)
+        if metrics["diverged"]:
+            print(
+                f"warning: the rollout diverged at t = {metrics['divergence_time']:.6g} s",
+                file=report,
+            )
+    report.flush()
+    write_trace_csv(args.out, system.plant.state_names, solution)
     if args.plot:
         from ..plot import plot_response
 
         plot_response(
             solution, system.plant.state_names, args.plot, title=Path(args.scenario).stem
         )
-    if args.json:
-        print(json.dumps(to_python(metrics)))
-    else:
-        print(format_metrics(metrics))
-        if metrics["diverged"]:
-            print(f"warning: the rollout diverged at t = {metrics['divergence_time']:.6g} s")
     return 0

@@ -373,17 +373,28 @@ def _stop_on_signals(stop: Any):
             signal.signal(signum, old)
 
 
-def _open_log(path: Path):
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        return path.open("w", encoding="utf-8", newline="\n", buffering=1)
-    except OSError as exc:
-        raise ConfigError(f"cannot write the log {path}: {exc.strerror or exc}") from None
+def _check_log_paths(args: argparse.Namespace) -> Path | None:
+    """Check ``--log`` and the summary beside it before anything runs; return the summary's
+    path, or None where the log is a stream (``-``, a device, a FIFO): no file is beside it."""
+    from .._spec.files import STREAMED_KINDS, output_kind
+    from ..bridge import summary_path_for
+    from ._output import check_output_file, check_paths
+
+    check_output_file(args.log, "--log")
+    streamed = output_kind(args.log) == "stdout" or output_kind(args.log) in STREAMED_KINDS
+    summary = None if streamed else summary_path_for(args.log)
+    check_output_file(summary, "the run summary")
+    check_paths(
+        inputs={"--gains file": args.gains},
+        outputs={"--log": args.log, "the run summary": summary},
+    )
+    return summary
 
 
 # ------------------------------------------------------------------------------ tank run
 def run_command(args: argparse.Namespace) -> int:
     """``smcjax tank run``: the exit code (0, 3 process lost or not reached, 4 too slow)."""
+    from .._spec.files import open_log
     from ..bridge import (
         LoopConfig,
         PiSmcLaw,
@@ -395,10 +406,12 @@ def run_command(args: argparse.Namespace) -> int:
         StepLog,
         check_setpoint,
         load_gains,
-        summary_path_for,
         write_summary,
     )
+    from ._output import report_stream
 
+    summary_file = _check_log_paths(args)
+    report = report_stream(args.log)
     config = load_gains(args.gains)
     plant = config.plant
     if args.setpoint is not None:
@@ -495,23 +508,26 @@ def run_command(args: argparse.Namespace) -> int:
     for note in notes:
         print(f"smcjax tank: note: {note}", file=sys.stderr, flush=True)
 
-    log_path = Path(args.log)
-    with _open_log(log_path) as stream:
+    # Written line by line: a crash or a kill keeps every step already run.
+    with open_log(args.log) as stream:
         loop = RealTimeLoop(
             io, law, reference, plant, loop_config, log=StepLog(stream), clock=clock
         )
         shown_duration = "until stopped" if loop_config.duration is None else f"{duration:g} s"
         print(
             f"smcjax tank run: {config.source} on {io.description}, period {period:g} s, "
-            f"{shown_duration}, speed {speed:g}; log {log_path}",
+            f"{shown_duration}, speed {speed:g}; log {args.log}",
+            file=report,
             flush=True,
         )
         with _stop_on_signals(loop.request_stop):
             summary = loop.run()
-    summary.log = str(log_path)
-    summary_path = write_summary(summary, summary_path_for(log_path))
-    print(summary.format(), flush=True)
-    print(f"  summary {summary_path}", flush=True)
+    summary.log = str(args.log)
+    print(summary.format(), file=report, flush=True)
+    if summary_file is None:
+        print("  summary not written: the log is not a file", file=report, flush=True)
+    else:
+        print(f"  summary {write_summary(summary, summary_file)}", file=report, flush=True)
     if summary.exit_code != 0:
         print(f"smcjax: error: {summary.message}", file=sys.stderr, flush=True)
     return summary.exit_code

@@ -75,15 +75,29 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from .._sim.build import load_scenario
     from .._spec.errors import ConfigError
+    from .._spec.files import check_input, is_stdout
     from .._tuning.tune import ProgressLine, compile_counts, tune
-    from ._output import FIGURE_FORMATS, check_distinct, check_output_file, dump_json
+    from ._output import (
+        FIGURE_FORMATS,
+        check_output_file,
+        check_paths,
+        dump_json,
+        report_stream,
+    )
 
     check_output_file(args.out, "--out")
     check_output_file(args.plot, "--plot", formats=FIGURE_FORMATS)
     check_output_file(args.checkpoint, "--checkpoint")
-    check_distinct(**{"--out": args.out, "--plot": args.plot, "--checkpoint": args.checkpoint})
+    if is_stdout(args.checkpoint):
+        raise ConfigError("--checkpoint must be a file that --resume can read back, not -")
+    check_paths(
+        inputs={"scenario": args.scenario},
+        outputs={"--out": args.out, "--plot": args.plot, "--checkpoint": args.checkpoint},
+    )
     if args.resume and not args.checkpoint:
         raise ConfigError("--resume needs --checkpoint FILE")
+    if args.resume:
+        check_input(args.checkpoint, "checkpoint")
     scenario = load_scenario(args.scenario)
     cost_fn = None
     if args.robust:
@@ -121,6 +135,27 @@ def run(args: argparse.Namespace) -> int:
     document = result.to_json()
     if args.robust:
         document["robust"] = robust_report(scenario, result.gains)
+    # The result first: an output that cannot be written leaves the gains on screen.
+    report = report_stream(args.out, args.plot)
+    print(
+        f"tuned {', '.join(result.names)} with {result.algorithm} ({result.particles} x "
+        f"{result.iterations}, seed {result.seed})",
+        file=report,
+    )
+    for name, value in result.gains.items():
+        print(f"  {name:<6} {value:.8g}", file=report)
+    what = f"[robust] {scenario.robust['aggregate']} " if args.robust else ""
+    print(f"  cost ({what}{scenario.tuning.objective}) {result.cost:.8g}", file=report)
+    if args.robust:
+        print(format_robust_report(document["robust"]), file=report)
+    t = result.timing
+    print(
+        f"  compile {t['compile_s']:.2f} s ({compile_counts(t)}), run {t['run_s']:.2f} s on "
+        f"{t['devices']} device{'s' if t['devices'] > 1 else ''}, "
+        f"{t['rollouts'] / max(t['run_s'], 1e-12):,.0f} rollouts/s",
+        file=report,
+    )
+    report.flush()
     dump_json(document, args.out)
     if args.plot:
         from ..plot import plot_convergence
@@ -132,21 +167,5 @@ def run(args: argparse.Namespace) -> int:
             title=f"{result.algorithm.upper()} on {Path(args.scenario).stem}",
             ylabel=f"best {scenario.tuning.objective.upper()}",
         )
-    print(
-        f"tuned {', '.join(result.names)} with {result.algorithm} ({result.particles} x "
-        f"{result.iterations}, seed {result.seed})"
-    )
-    for name, value in result.gains.items():
-        print(f"  {name:<6} {value:.8g}")
-    what = f"[robust] {scenario.robust['aggregate']} " if args.robust else ""
-    print(f"  cost ({what}{scenario.tuning.objective}) {result.cost:.8g}")
-    if args.robust:
-        print(format_robust_report(document["robust"]))
-    t = result.timing
-    print(
-        f"  compile {t['compile_s']:.2f} s ({compile_counts(t)}), run {t['run_s']:.2f} s on "
-        f"{t['devices']} device{'s' if t['devices'] > 1 else ''}, "
-        f"{t['rollouts'] / max(t['run_s'], 1e-12):,.0f} rollouts/s"
-    )
-    print(f"wrote {args.out}")
+    print(f"wrote {args.out}", file=report)
     return 0
