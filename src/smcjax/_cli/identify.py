@@ -197,11 +197,14 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--max-steps must be at least 1, got {args.max_steps}")
     if args.noise is not None and not (math.isfinite(args.noise) and args.noise > 0):
         raise ConfigError(f"--noise must be a positive number, got {args.noise:g}")
-    from ._output import FIGURE_FORMATS, check_distinct, check_output_file
+    from ._output import FIGURE_FORMATS, check_output_file, check_paths, report_stream
 
     check_output_file(args.out, "--out")
     check_output_file(args.plot, "--plot", formats=FIGURE_FORMATS)
-    check_distinct(**{"--out": args.out, "--plot": args.plot})
+    check_paths(
+        inputs={"scenario": args.scenario, "--log": args.log},
+        outputs={"--out": args.out, "--plot": args.plot},
+    )
     out = Path(args.out)
     bounds = parse_bounds(args.bounds)
     scenario = load_scenario(args.scenario)
@@ -228,42 +231,52 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if progress is not None:
             progress.close()
-    result.write_toml(out)
-    if args.plot:
-        plot_identification(result, args.plot, title=Path(args.log).name)
-
+    # The fit first: a FITTED.toml or figure that cannot be written leaves it on screen.
+    report = report_stream(args.out, args.plot)
     log = result.log
     print(
         f"identified {', '.join(result.params)} of {scenario.plant.name} from {log.source} "
         f"({KINDS[log.kind]}: {len(log)} samples over {log.t[-1] - log.t[0]:g} s; time, "
-        f"input, output: {', '.join(log.columns)})"
+        f"input, output: {', '.join(log.columns)})",
+        file=report,
     )
     width = max(len(n) for n in result.params)
     for name, value in result.params.items():
         start = result.start[name]
-        print(f"  {name:<{width}}  {value:.8g}  {_stderr_text(result, name)}  (start {start:.6g})")
+        print(
+            f"  {name:<{width}}  {value:.8g}  {_stderr_text(result, name)}  (start {start:.6g})",
+            file=report,
+        )
     quality = result.quality
-    print(f"  rmse {result.rmse:.6g}, {result.iterations} iterations")
+    print(f"  rmse {result.rmse:.6g}, {result.iterations} iterations", file=report)
     if quality.exact:
-        print("  residuals at the rounding level: the model reproduces the log exactly")
+        print(
+            "  residuals at the rounding level: the model reproduces the log exactly", file=report
+        )
     else:
         how = "given" if quality.noise_given else "estimated from the residuals"
         print(
             f"  noise {quality.noise:.3g} ({how}): rmse {quality.rmse_over_noise:.3g} times it "
             f"(limit {quality.rmse_over_noise_limit:g}); residuals "
             f"{'white' if quality.white else 'not white'} (lag-1 autocorrelation "
-            f"{quality.lag1:.3f}, limit {quality.lag1_limit:.3f})"
+            f"{quality.lag1:.3f}, limit {quality.lag1_limit:.3f})",
+            file=report,
         )
     t = result.timing
-    print(f"  compile {t['compile_s']:.2f} s, run {t['run_s']:.2f} s")
-    print(f"wrote {out}")
+    print(f"  compile {t['compile_s']:.2f} s, run {t['run_s']:.2f} s", file=report)
+    report.flush()
+    result.write_toml(out)
+    if args.plot:
+        plot_identification(result, args.plot, title=Path(args.log).name)
+    print(f"wrote {out}", file=report)
     for name in _unfound_modules(scenario, out):
         print(
             f"  note: {out.name} names {name!r}, whose module is beside {args.scenario}, not "
-            f"beside {out}: load it with that folder on PYTHONPATH"
+            f"beside {out}: load it with that folder on PYTHONPATH",
+            file=report,
         )
     if quality.poor:
         print(f"smcjax: warning: {quality.warning()}", file=sys.stderr)
     if args.json:
-        print(json.dumps(to_python(result.to_json())))
+        print(json.dumps(to_python(result.to_json())), file=report)
     return 0

@@ -381,17 +381,28 @@ def _stop_on_signals(stop: Any):
             signal.signal(signum, old)
 
 
-def _open_log(path: Path):
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        return path.open("w", encoding="utf-8", newline="\n", buffering=1)
-    except OSError as exc:
-        raise ConfigError(f"cannot write the log {path}: {exc.strerror or exc}") from None
+def _check_log_paths(args: argparse.Namespace) -> Path | None:
+    """Check ``--log`` and the summary beside it before anything runs; return the summary's
+    path, or None where the log is a stream (``-``, a device, a FIFO): no file is beside it."""
+    from .._spec.files import STREAMED_KINDS, output_kind
+    from ..bridge import summary_path_for
+    from ._output import check_output_file, check_paths
+
+    check_output_file(args.log, "--log")
+    streamed = output_kind(args.log) == "stdout" or output_kind(args.log) in STREAMED_KINDS
+    summary = None if streamed else summary_path_for(args.log)
+    check_output_file(summary, "the run summary")
+    check_paths(
+        inputs={"--gains file": args.gains},
+        outputs={"--log": args.log, "the run summary": summary},
+    )
+    return summary
 
 
 # ------------------------------------------------------------------------------ tank run
 def run_command(args: argparse.Namespace) -> int:
     """``smcjax tank run``: the exit code (0, 3 process lost or not reached, 4 too slow)."""
+    from .._spec.files import open_log
     from ..bridge import (
         PiSmcLaw,
         RealTimeLoop,
@@ -400,10 +411,15 @@ def run_command(args: argparse.Namespace) -> int:
         load_gains,
         open_io,
         parse_io_url,
-        summary_path_for,
         write_summary,
     )
+    from ._output import report_stream
 
+    summary_file = _check_log_paths(args)
+    if args.json and report_stream(args.log) is sys.stderr:
+        raise ConfigError("--json and --log - both write standard output; give --log a file")
+    # With --json, stdout carries the summary object alone: the rest goes to stderr.
+    report = sys.stderr if args.json else report_stream(args.log)
     config = load_gains(args.gains)
     plant, simulation = config.plant, config.simulation
     reference = config.run_reference(args.setpoint)
@@ -437,8 +453,8 @@ def run_command(args: argparse.Namespace) -> int:
     for note in config.sampling_notes(period):
         print(f"smcjax tank: note: {note}", file=sys.stderr, flush=True)
 
-    log_path = Path(args.log)
-    with _open_log(log_path) as stream:
+    # Written line by line: a crash or a kill keeps every step already run.
+    with open_log(args.log) as stream:
         loop = RealTimeLoop(
             io, law, reference, plant, loop_config, log=StepLog(stream), clock=clock
         )
@@ -446,19 +462,21 @@ def run_command(args: argparse.Namespace) -> int:
         shown_duration = "until stopped" if duration is None else f"{duration:g} s"
         print(
             f"smcjax tank run: {config.source} on {io.description}, period {period:g} s, "
-            f"{shown_duration}, speed {clock.speed:g}; log {log_path}",
-            file=sys.stderr if args.json else sys.stdout,
+            f"{shown_duration}, speed {clock.speed:g}; log {args.log}",
+            file=report,
             flush=True,
         )
         with _stop_on_signals(loop.request_stop):
             summary = loop.run()
-    summary.log = str(log_path)
-    summary_path = write_summary(summary, summary_path_for(log_path))
+    summary.log = str(args.log)
     if args.json:
         print(json.dumps(summary.to_dict()), flush=True)
     else:
-        print(summary.format(), flush=True)
-        print(f"  summary {summary_path}", flush=True)
+        print(summary.format(), file=report, flush=True)
+    if summary_file is None:
+        print("  summary not written: the log is not a file", file=report, flush=True)
+    else:
+        print(f"  summary {write_summary(summary, summary_file)}", file=report, flush=True)
     if summary.exit_code != 0:
         print(f"smcjax: error: {summary.message}", file=sys.stderr, flush=True)
     return summary.exit_code

@@ -7,11 +7,13 @@ column names. NumPy only: reading a log needs no JAX.
 
 import csv
 import dataclasses
+import io
 import math
 
 import numpy as np
 
 from .._spec.errors import ConfigError
+from .._spec.files import read_input
 
 #: The columns of the two logs smcjax writes: ``tank run`` and ``simulate``.
 TANK_LOG_COLUMNS = ("t_actual_s", "u_cmd_cm3s", "level_cm")
@@ -63,13 +65,14 @@ def read_log(path, *, time=None, input=None, output=None, output_state=None) -> 
     Raises
     ------
     ConfigError
-        Unreadable file, missing or non-numeric columns, NaN or infinite values (the line is
-        named), time not strictly increasing, fewer than two samples.
+        Unreadable file, not a regular file (a FIFO or a device: refused before it is
+        opened, since reading it could block), missing or non-numeric columns, NaN or
+        infinite values (the line is named), time not strictly increasing, fewer than two
+        samples.
     """
     source = str(path)
     try:
-        with open(path, newline="", encoding="utf-8") as handle:
-            rows = list(csv.reader(handle))
+        rows = list(csv.reader(io.StringIO(read_input(path, "log").decode("utf-8"), newline="")))
     except OSError as err:
         raise ConfigError(f"cannot read log {source!r}: {err.strerror}") from None
     except UnicodeDecodeError:

@@ -2,19 +2,19 @@
 
 import json
 import tomllib
-from pathlib import Path
 
 from ..errors import ConfigError
+from ..files import read_input
 from ..text import quoted
 
 MAX_NESTING = 64
 
 
 def read_text(path, what: str) -> str:
-    """A file's text, which must be UTF-8."""
+    """A regular file's text (:func:`~smcjax._spec.files.read_input`), which must be UTF-8."""
     source = quoted(str(path))
     try:
-        data = Path(path).read_bytes()
+        data = read_input(path, what)
     except FileNotFoundError:
         raise ConfigError(f"cannot read {what} {source}: no such {what}") from None
     except OSError as err:
