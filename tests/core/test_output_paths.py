@@ -431,11 +431,13 @@ def no_compute(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("the command started working before refusing its output path")
 
-    import smcjax._sim.build
+    import smcjax._cli.simulate
+    import smcjax._spec.schema
     import smcjax._tuning.refine
     import smcjax._tuning.tune
 
-    monkeypatch.setattr(smcjax._sim.build, "load_scenario", forbidden)
+    monkeypatch.setattr(smcjax._spec.schema, "load_scenario", forbidden)
+    monkeypatch.setattr(smcjax._cli.simulate, "load_scenario", forbidden)
     monkeypatch.setattr(smcjax._tuning.tune, "tune", forbidden)
     monkeypatch.setattr(smcjax._tuning.refine, "refine", forbidden)
 
@@ -598,11 +600,11 @@ def no_reads(monkeypatch, no_compute):
     def forbidden(*args, **kwargs):
         raise AssertionError("the command read an input before refusing its output path")
 
-    import smcjax._identify
-    import smcjax._spec.schema
+    import smcjax._identify.log
+    import smcjax._spec.schema.read
     import smcjax._tuning.tune
 
-    for module in (smcjax._spec.schema, smcjax._identify, smcjax._tuning.tune):
+    for module in (smcjax._spec.schema.read, smcjax._identify.log, smcjax._tuning.tune):
         monkeypatch.setattr(module, "read_input", forbidden)
 
 

@@ -158,7 +158,7 @@ def _unfound_modules(scenario, out) -> list:
     file but not beside ``out``: FITTED.toml loads them only with that folder on sys.path."""
     from pathlib import Path
 
-    from .._spec.registry import module_beside
+    from .._spec.user_code import module_beside
 
     if scenario.source is None:
         return []

@@ -26,8 +26,8 @@ from pathlib import Path
 from typing import Any
 
 from .._spec.errors import ConfigError
-from .._spec.registry import quoted
 from .._spec.tank import MODEL_LEVEL_FLOOR
+from .._spec.text import quoted
 from ..bridge import LoopConfig, ProcessConfig
 from ..bridge.io.modbus import DEFAULT_TIMEOUT_S
 from ..bridge.loop import HIGH_HIGH_PCT, HIGH_PCT, START_MODES

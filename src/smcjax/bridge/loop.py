@@ -56,7 +56,7 @@ from dataclasses import dataclass
 from typing import IO, Any
 
 from .._spec.errors import ConfigError
-from .._spec.registry import quoted
+from .._spec.text import quoted
 from .gains import DEFAULT_SIMULATION, Reference, TankParams
 from .io.base import ProcessIO, ProcessIOError, ProcessTooSlowError
 from .law import PiSmcLaw

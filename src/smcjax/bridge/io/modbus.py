@@ -61,7 +61,7 @@ from dataclasses import replace
 from typing import Any
 
 from ..._spec.errors import ConfigError
-from ..._spec.registry import quoted
+from ..._spec.text import quoted
 from ..loop import ScaledClock
 from ..signals import SAFE_VALVE_MA
 from .base import IO_URLS, ProcessIOError, ProcessTooSlowError

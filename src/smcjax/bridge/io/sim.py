@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from ..._spec.errors import ConfigError
-from ..._spec.registry import quoted
+from ..._spec.text import quoted
 from ..gains import TankParams
 from ..signals import (
     DAQ_INPUT_HIGH_MA,

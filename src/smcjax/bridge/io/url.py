@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from ..._spec.errors import ConfigError
-from ..._spec.registry import quoted
+from ..._spec.text import quoted
 from .base import IO_URLS, ProcessIO
 from .modbus import DEFAULT_TIMEOUT_S, ModbusProcessIO, check_timeout, parse_modbus_url
 from .sim import ProcessConfig, SimIO, SimProcess
