@@ -215,7 +215,8 @@ def _scan(body, carry, num, save_trace):
     return carry, None
 
 
-def _continuous_scan(system, gains, params, z0, config, ctx, save_trace):
+def _continuous_loop(system, gains, params, z0, config, ctx, save_trace):
+    """``(body, carry, length)`` of the continuous rollout's scan over the N steps."""
     dt = config.dt
 
     def field(t, z):
@@ -249,12 +250,12 @@ def _continuous_scan(system, gains, params, z0, config, ctx, save_trace):
         return carry, out
 
     carry = _Carry(z0, init_metrics(), jnp.asarray(True), jnp.asarray(jnp.nan), solver_state)
-    carry, trace = _scan(body, carry, config.num_steps, save_trace)
-
-    return carry, trace
+    return body, carry, config.num_steps
 
 
-def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
+def _sampled_loop(system, gains, params, z0, config, ctx, save_trace):
+    """``(body, carry, length)`` of the sampled rollout's scan over the N / m samples;
+    each step of it writes the m substeps' trace rows (:func:`_trace_rows`)."""
     dt, m = config.dt, config.substeps
     ts_sample = config.sample_time
 
@@ -305,12 +306,15 @@ def _sampled_scan(system, gains, params, z0, config, ctx, save_trace):
         return carry._replace(z=z), out
 
     carry = _Carry(z0, init_metrics(), jnp.asarray(True), jnp.asarray(jnp.nan), None)
-    num_samples = config.num_steps // m
-    carry, trace = _scan(sample_body, carry, num_samples, save_trace)
-    if save_trace:
-        trace = jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), trace)
+    return sample_body, carry, config.num_steps // m
 
-    return carry, trace
+
+def _trace_rows(trace, config):
+    """The scan's stacked trace as one row per grid step (a sampled scan stacks its samples'
+    m substeps)."""
+    if config.mode == "continuous":
+        return trace
+    return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), trace)
 
 
 def _adaptive(system, gains, params, z0, config, ctx, save_trace):
@@ -373,21 +377,36 @@ def rollout(
     save_trace : bool
         Keep the per-step trace (False while tuning: O(state) memory).
     """
+    system, params, z0, ctx = _prepare(system, params, x0, config)
+    if config.solver == "adaptive":
+        carry, trace = _adaptive(system, gains, params, z0, config, ctx, save_trace)
+    else:
+        body, carry, length = _loop(system, gains, params, z0, config, ctx, save_trace)
+        carry, trace = _scan(body, carry, length, save_trace)
+        if save_trace:
+            trace = _trace_rows(trace, config)
+    return _finish(system, gains, params, config, ctx, carry, trace, save_trace)
+
+
+def _prepare(system, params, x0, config):
+    """``(system, params, z0, ctx)``: what every step reads, computed once before the loop."""
     # Coefficients derived from the parameters, once, outside the loop (AbstractPlant.prepare).
     params = system.plant.prepare(params)
     if system.model is not None:
         system = eqx.tree_at(lambda s: s.model, system, system.plant.prepare(system.model))
     x0 = system.plant.to_state(jnp.asarray(x0, dtype=float), params)
     z0 = jnp.concatenate([x0, jnp.zeros((1,))])
-    ctx = _metric_context(system, params, z0, config)
-    if config.solver == "adaptive":
-        scan = _adaptive
-    elif config.mode == "continuous":
-        scan = _continuous_scan
-    else:
-        scan = _sampled_scan
-    carry, trace = scan(system, gains, params, z0, config, ctx, save_trace)
+    return system, params, z0, _metric_context(system, params, z0, config)
 
+
+def _loop(system, gains, params, z0, config, ctx, save_trace):
+    """``(body, carry, length)`` of a fixed-step rollout's scan."""
+    loop = _continuous_loop if config.mode == "continuous" else _sampled_loop
+    return loop(system, gains, params, z0, config, ctx, save_trace)
+
+
+def _finish(system, gains, params, config, ctx, carry, trace, save_trace):
+    """The :class:`Solution` from the scan's last carry and its trace (one row per step)."""
     # The last grid point t1 closes the trapezoid.
     _, u, _, _, rate = system.control(config.t1, carry.z, gains, params)
     record = system.record(config.t1, carry.z, u, rate, gains, params)
@@ -422,12 +441,104 @@ def rollout(
 
 _jitted_rollout = eqx.filter_jit(rollout)
 
+# A traced rollout at least this long runs in pieces when a caller asks for progress
+# (about a second of stepping on one CPU core); a shorter one runs whole.
+PROGRESS_MIN_STEPS = 100_000
+# The pieces of such a rollout: about this many, so that progress moves about every 1 %.
+PROGRESS_PIECES = 100
 
-def simulate(system, gains, params, x0, config, *, save_trace=True) -> Solution:
+
+@eqx.filter_jit
+def _first_carry(system, gains, params, x0, config):
+    """The scan's first carry, for a rollout run in pieces."""
+    system, params, z0, ctx = _prepare(system, params, x0, config)
+    return _loop(system, gains, params, z0, config, ctx, True)[1]
+
+
+@eqx.filter_jit
+def _run_piece(system, gains, params, x0, config, carry, first, length):
+    """Scan steps ``first .. first + length - 1`` from ``carry``, then finish as if they were
+    the last: ``(carry, solution)``, the solution's trace being these steps' rows and the
+    closing row at t1 from their last carry.
+
+    The program is :func:`rollout`'s own (the same body on the same step indices, its trace
+    consumed by the same closing code), so XLA compiles the body alike and the pieces give
+    the whole scan's values bit for bit; a scan whose trace leaves the program unclosed
+    compiled differently and did not. A one-step piece (a scan XLA removes) may differ too.
+    """
+    system, params, z0, ctx = _prepare(system, params, x0, config)
+    body, _, _ = _loop(system, gains, params, z0, config, ctx, True)
+    carry, trace = jax.lax.scan(body, carry, first + jnp.arange(length))
+    solution = _finish(system, gains, params, config, ctx, carry, _trace_rows(trace, config), True)
+    return carry, eqx.tree_at(lambda sol: sol.ts, solution, None)
+
+
+def piece_lengths(length: int, pieces: int) -> list:
+    """About ``pieces`` lengths of at least 2 that sum to ``length`` (at least 2): equal ones
+    (a divisor near ``length / pieces``: one compiled piece) when there is one, else equal
+    ones and a longer last one (two). A piece of one step is never made: XLA removes a scan
+    of one step, and the program would differ from the whole scan's."""
+    target = max(2, length // pieces)
+    for size in range(target, 2 * target + 1):
+        if length % size == 0:
+            return [size] * (length // size)
+    count = length // target
+    return [target] * (count - 1) + [length - target * (count - 1)]
+
+
+def _simulate_in_pieces(system, gains, params, x0, config, progress) -> Solution:
+    carry = _first_carry(system, gains, params, x0, config)
+    per_sample = config.substeps if config.mode == "sampled" else 1
+    pieces, first = [], 0
+    for size in piece_lengths(config.num_steps // per_sample, PROGRESS_PIECES):
+        carry, piece = _run_piece(
+            system, gains, params, x0, config, carry, jnp.asarray(first), size
+        )
+        pieces.append(piece)
+        first += size
+        jax.block_until_ready(carry)
+        progress(first * per_sample, config.num_steps)
+    last = pieces[-1]
+
+    def rows(field):
+        # Each piece's rows without its closing row, then the last piece's closing row.
+        parts = [getattr(piece, field)[:-1] for piece in pieces[:-1]]
+        return jnp.concatenate([*parts, getattr(last, field)])
+
+    return Solution(
+        ts=jnp.arange(config.num_steps + 1) * config.dt,
+        states=rows("states"),
+        u=rows("u"),
+        e=rows("e"),
+        s=rows("s"),
+        reference=rows("reference"),
+        integral=rows("integral"),
+        metrics=last.metrics,
+        diverged=last.diverged,
+        divergence_time=last.divergence_time,
+    )
+
+
+def simulate(system, gains, params, x0, config, *, save_trace=True, progress=None) -> Solution:
     """Jitted :func:`rollout`. Gains, parameters and x0 are traced (changing them does not
-    recompile); the system's settings and ``config`` are static."""
+    recompile); the system's settings and ``config`` are static.
+
+    ``progress``, optional: called as ``progress(steps_done, steps)`` while a long fixed-step
+    rollout with its trace (:data:`PROGRESS_MIN_STEPS` steps or more) runs. The scan then runs
+    in about :data:`PROGRESS_PIECES` jitted pieces, each continuing the last one's carry on
+    the same step indices, with the same result bit for bit (the body and its inputs are the
+    same; tests/core/test_simulate_progress.py compares them); a shorter, traceless or
+    adaptive rollout runs whole and reports nothing.
+    """
     gains = {name: jnp.asarray(value, dtype=float) for name, value in gains.items()}
     params = jax.tree.map(lambda v: jnp.asarray(v, dtype=float), params)
-    return _jitted_rollout(
-        system, gains, params, jnp.asarray(x0, dtype=float), config, save_trace=save_trace
+    x0 = jnp.asarray(x0, dtype=float)
+    pieces = (
+        progress is not None
+        and save_trace
+        and config.solver != "adaptive"
+        and config.num_steps >= PROGRESS_MIN_STEPS
     )
+    if pieces:
+        return _simulate_in_pieces(system, gains, params, x0, config, progress)
+    return _jitted_rollout(system, gains, params, x0, config, save_trace=save_trace)
