@@ -40,6 +40,8 @@ import dataclasses
 import functools
 import math
 import time
+from collections.abc import Callable
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -49,6 +51,7 @@ import optax
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
 from .._jax_setup import compile_events
+from .._sim.simulate import piece_lengths
 from .._spec.errors import ConfigError
 from .._spec.registry import quoted
 from .._spec.schema import (
@@ -78,6 +81,12 @@ DEFAULT_LEARNING_RATES = {
 GRADIENT_MODES = ("forward", "reverse")
 SURROGATE_SWITCHING = "tanh"
 _EDGE = 1e-6  # how far inside the box (as a fraction) a start gain on a bound is moved
+# A refinement of at least this much work (iterates x rollout steps x rollouts per cost)
+# runs in pieces when a caller asks for progress: about 20 s of stepping on one CPU core (the
+# examples refine at about 10^6 per second); a shorter one runs whole, compiled once.
+PROGRESS_MIN_WORK = 20_000_000
+# About this many pieces (each one closes with two real-cost evaluations, about 1 % of work).
+PROGRESS_PIECES = 20
 
 
 @dataclasses.dataclass
@@ -242,17 +251,21 @@ def _check_settings(steps, optimizer, lr, clip_norm, gradient):
             raise ConfigError(f"the {name} must be a positive number, got {value}")
 
 
-@functools.partial(jax.jit, static_argnames=("steps", "optimizer", "gradient"))
-def _run(
-    real_cost, surrogate_cost, bounds, settings, z0, start_vector, *, steps, optimizer, gradient
-):
-    """The whole refinement: ``steps + 1`` gradient evaluations and the two final costs.
+class _Refinement(NamedTuple):
+    """The refinement's scan: its first carry, its step and its closing evaluation."""
 
-    One module-level jitted function of the costs (pytrees, ``smcjax._tuning.cost``), the bounds,
-    the learning rate and clip norm, and the start: a second ``refine`` of a scenario of the
-    same structure, with other start gains, bounds, parameter values or learning rate, reuses
-    its compiled program. ``steps`` (the history's length), the optimiser's kind and the
-    gradient mode are structure. ``surrogate_cost`` None means the real cost's gradient.
+    start: Callable
+    step: Callable
+    finish: Callable
+
+
+def _refinement(real_cost, surrogate_cost, bounds, settings, optimizer, gradient) -> _Refinement:
+    """The pieces of :func:`_run`, traced inside a jitted function.
+
+    ``start(z0)`` is the first carry, ``step(carry, index)`` one iterate (``(carry, (real
+    cost, gradient norm))``), ``finish(carry, start_vector)`` the best gains so far, their
+    iterate and the real costs of the start and of them. ``surrogate_cost`` None means the
+    real cost's gradient.
     """
     same_cost = surrogate_cost is None
     surrogate_cost = real_cost if same_cost else surrogate_cost
@@ -300,15 +313,123 @@ def _run(
         step_scale = jnp.where(ok, step_scale, 0.5 * step_scale)
         return (z_next, new_state, step_scale, scale, best), (real, grad_norm)
 
-    best = {"z": z0, "cost": jnp.asarray(jnp.inf), "index": jnp.asarray(0)}
-    carry = (z0, transformation.init(z0), jnp.asarray(1.0), jnp.asarray(1.0), best)
+    def start(z0):
+        best = {"z": z0, "cost": jnp.asarray(jnp.inf), "index": jnp.asarray(0)}
+        return (z0, transformation.init(z0), jnp.asarray(1.0), jnp.asarray(1.0), best)
+
+    def finish(carry, start_vector):
+        # Start and returned gains are both judged by one plain evaluation of the real cost.
+        best = carry[-1]
+        best_vector = to_gains(best["z"])
+        costs = jax.lax.map(real_cost, jnp.stack([start_vector, best_vector]))
+        return best_vector, best["index"], costs
+
+    return _Refinement(start, step, finish)
+
+
+@functools.partial(jax.jit, static_argnames=("steps", "optimizer", "gradient"))
+def _run(
+    real_cost, surrogate_cost, bounds, settings, z0, start_vector, *, steps, optimizer, gradient
+):
+    """The whole refinement: ``steps + 1`` gradient evaluations and the two final costs.
+
+    One module-level jitted function of the costs (pytrees, ``smcjax._tuning.cost``), the bounds,
+    the learning rate and clip norm, and the start: a second ``refine`` of a scenario of the
+    same structure, with other start gains, bounds, parameter values or learning rate, reuses
+    its compiled program. ``steps`` (the history's length), the optimiser's kind and the
+    gradient mode are structure.
+    """
+    run = _refinement(real_cost, surrogate_cost, bounds, settings, optimizer, gradient)
     # steps + 1 evaluations: the iterates before each step and the last one (whose own
     # update is never used).
-    (*_, best), (history, grad_norms) = jax.lax.scan(step, carry, jnp.arange(steps + 1))
-    # Start and returned gains are both judged by one plain evaluation of the real cost.
-    best_vector = to_gains(best["z"])
-    costs = jax.lax.map(real_cost, jnp.stack([start_vector, best_vector]))
-    return best_vector, best["index"], costs, history, grad_norms
+    carry, (history, grad_norms) = jax.lax.scan(run.step, run.start(z0), jnp.arange(steps + 1))
+    return (*run.finish(carry, start_vector), history, grad_norms)
+
+
+@functools.partial(jax.jit, static_argnames=("optimizer", "gradient"))
+def _first_carry(real_cost, surrogate_cost, bounds, settings, z0, *, optimizer, gradient):
+    """The first carry of a refinement run in pieces."""
+    return _refinement(real_cost, surrogate_cost, bounds, settings, optimizer, gradient).start(z0)
+
+
+@functools.partial(jax.jit, static_argnames=("length", "optimizer", "gradient"))
+def _run_piece(
+    real_cost,
+    surrogate_cost,
+    bounds,
+    settings,
+    start_vector,
+    carry,
+    first,
+    *,
+    length,
+    optimizer,
+    gradient,
+):
+    """Iterates ``first .. first + length - 1`` from ``carry``, closed as if they were the last.
+
+    The program is :func:`_run`'s (the same step on the same indices, its carry consumed by
+    the same closing evaluation), so the pieces give the whole run's values bit for bit;
+    ``(carry, history, grad_norms, closing)``, ``closing`` being what :func:`_run` returns
+    first (the best gains so far, their iterate, the start's and their real costs).
+    """
+    run = _refinement(real_cost, surrogate_cost, bounds, settings, optimizer, gradient)
+    carry, (history, grad_norms) = jax.lax.scan(run.step, carry, first + jnp.arange(length))
+    return carry, history, grad_norms, run.finish(carry, start_vector)
+
+
+def _compiled(function, arguments, statics, gradient):
+    """``function`` lowered and compiled, refused (one line) if it will not fit in memory."""
+    compiled = function.lower(*arguments, **statics).compile()
+    check_compiled(
+        compiled,
+        f"refinement with the {gradient}-mode gradient",
+        "use --gradient forward (memory independent of the horizon and the grid's "
+        "residuals) or fewer [robust] variants"
+        if gradient == "reverse"
+        else "use fewer [robust] variants or a shorter horizon",
+    )
+    return compiled
+
+
+def _run_whole(arguments, steps, optimizer, gradient, progress):
+    """The refinement as one compiled call: ``(closing, history, grad_norms, run_s)``."""
+    statics = dict(steps=steps, optimizer=optimizer, gradient=gradient)
+    compiled = _compiled(_run, arguments, statics, gradient)
+    begin = time.perf_counter()
+    best_vector, best_step, costs, history, grad_norms = jax.block_until_ready(
+        compiled(*arguments)
+    )
+    run_s = time.perf_counter() - begin
+    if progress is not None:
+        progress(steps + 1, steps + 1)
+    return (best_vector, best_step, costs), history, grad_norms, run_s
+
+
+def _run_in_pieces(arguments, steps, optimizer, gradient, progress):
+    """The refinement as :func:`_run_piece` calls, ``progress(iterates, steps + 1)`` after
+    each: the values of :func:`_run_whole`, bit for bit."""
+    real_cost, surrogate_cost, bounds, settings, z0, start_vector = arguments
+    costs_and_bounds = (real_cost, surrogate_cost, bounds, settings)
+    statics = dict(optimizer=optimizer, gradient=gradient)
+    carry = _first_carry(*costs_and_bounds, z0, **statics)
+    programs, run_s, done, history, grad_norms = {}, 0.0, 0, [], []
+    for length in piece_lengths(steps + 1, PROGRESS_PIECES):
+        piece_arguments = (*costs_and_bounds, start_vector, carry, jnp.asarray(done))
+        if length not in programs:
+            programs[length] = _compiled(
+                _run_piece, piece_arguments, {**statics, "length": length}, gradient
+            )
+        begin = time.perf_counter()
+        carry, piece_history, piece_norms, closing = jax.block_until_ready(
+            programs[length](*piece_arguments)
+        )
+        run_s += time.perf_counter() - begin
+        history.append(piece_history)
+        grad_norms.append(piece_norms)
+        done += length
+        progress(done, steps + 1)
+    return closing, jnp.concatenate(history), jnp.concatenate(grad_norms), run_s
 
 
 def refine(
@@ -323,6 +444,7 @@ def refine(
     cost_fn=None,
     surrogate_fn=None,
     source: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> RefineResult:
     """Refine gains by gradient steps on the tuner's objective, inside the tuning bounds.
 
@@ -355,6 +477,12 @@ def refine(
     source : str, optional
         The file the gains document was read from: errors name it, and a
         ``"module:attribute"`` plant or controller is looked up in its folder first.
+    progress : callable, optional
+        Called as ``progress(iterates_done, steps + 1)``. A long refinement (at least
+        :data:`PROGRESS_MIN_WORK` iterates x rollout steps x rollouts) then runs in about
+        :data:`PROGRESS_PIECES` compiled pieces, each continuing the last one's carry, with
+        the same result bit for bit (:func:`_run_piece`); a shorter one, and L-BFGS (whose
+        line search did not continue bit for bit), runs whole and reports once, at the end.
 
     Raises
     ------
@@ -407,23 +535,14 @@ def refine(
     # The learning rate and the clip norm are data; the optimiser's kind is structure.
     settings = as_data({"lr": lr, "clip_norm": clip_norm})
     arguments = (real_cost, surrogate_fn, bounds, settings, z_start, start_vector)
-    statics = dict(steps=steps, optimizer=optimizer, gradient=gradient)
-
+    rollout_steps = round(scenario.simulation.t1 / scenario.simulation.dt)
+    work = (steps + 1) * rollout_steps * int(getattr(real_cost, "rollouts", 1))
+    in_pieces = progress is not None and optimizer != "lbfgs" and work >= PROGRESS_MIN_WORK
+    run = _run_in_pieces if in_pieces else _run_whole
     with compile_events() as events:
-        compiled = _run.lower(*arguments, **statics).compile()
-        check_compiled(
-            compiled,
-            f"refinement with the {gradient}-mode gradient",
-            "use --gradient forward (memory independent of the horizon and the grid's "
-            "residuals) or fewer [robust] variants"
-            if gradient == "reverse"
-            else "use fewer [robust] variants or a shorter horizon",
+        (best_vector, best_step, costs), history, grad_norms, run_s = run(
+            arguments, steps, optimizer, gradient, progress
         )
-        begin = time.perf_counter()
-        best_vector, best_step, costs, history, grad_norms = jax.block_until_ready(
-            compiled(*arguments)
-        )
-        run_s = time.perf_counter() - begin
 
     start_cost, final_cost = map(float, costs)
     if not math.isfinite(start_cost):
