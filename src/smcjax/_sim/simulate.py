@@ -526,9 +526,9 @@ def simulate(system, gains, params, x0, config, *, save_trace=True, progress=Non
     ``progress``, optional: called as ``progress(steps_done, steps)`` while a long fixed-step
     rollout with its trace (:data:`PROGRESS_MIN_STEPS` steps or more) runs. The scan then runs
     in about :data:`PROGRESS_PIECES` jitted pieces, each continuing the last one's carry on
-    the same step indices, with the same result bit for bit (the body and its inputs are the
-    same; tests/core/test_simulate_progress.py compares them); a shorter, traceless or
-    adaptive rollout runs whole and reports nothing.
+    the same step indices, with the same result bit for bit (:func:`_run_piece`;
+    tests/core/test_cli.py compares them); a shorter, traceless or adaptive rollout runs
+    whole and reports nothing.
     """
     gains = {name: jnp.asarray(value, dtype=float) for name, value in gains.items()}
     params = jax.tree.map(lambda v: jnp.asarray(v, dtype=float), params)
