@@ -31,7 +31,7 @@ from .._sim.build import load_scenario, scenario_from_dict
 from .._sim.simulate import rollout
 from .._spec.errors import ConfigError
 from .._tuning.cost import objective_value
-from .._tuning.tune import make_optimizer, search_bounds
+from .._tuning.tune import HostSteps, make_optimizer, search_bounds, swarm_search, tuned_gains
 
 # The reproduction scenarios: the examples shipped with the package. In a checkout
 # src/smcjax/examples is a link to the repository's examples/, which the wheel's build copies
@@ -307,28 +307,15 @@ class TuningRuns:
     history: np.ndarray
 
 
-@eqx.filter_jit
-def _start(optimizer, key):
-    """A fresh swarm and the positions to evaluate first."""
-    state = optimizer.init(key)
-    return state, optimizer.ask(state)
-
-
-@eqx.filter_jit
-def _advance(optimizer, key, state, fitness):
-    """One ``tell`` and the next positions to evaluate."""
-    state = optimizer.tell(key, state, fitness)
-    return state, optimizer.ask(state)
-
-
 def tune_seeds(batch: Batch, settings: Settings, *, algorithm="mpso", seeds=(0,)) -> TuningRuns:
     """Tune the loop's [tuning] gains once per seed, the swarm evaluated by ``batch``.
 
-    Each seed runs the search of ``smcjax.tune(scenario, algorithm=algorithm, particles=...,
-    subswarms=..., iterations=..., seed=seed)``: the optimiser of ``make_optimizer``, the box
-    of ``search_bounds``, the swarm initialised from the first half of ``PRNGKey(seed)`` and
-    iteration i moved with ``fold_in`` of its second half and i. The costs come from the
-    loop's batched program instead of a separate one, so tuning compiles nothing new.
+    Each seed runs :func:`smcjax.tune`'s loop (``swarm_search``) on the search of
+    ``smcjax.tune(scenario, algorithm=algorithm, particles=..., subswarms=...,
+    iterations=..., seed=seed)``: the optimiser of ``make_optimizer``, the box of
+    ``search_bounds`` and the seed's keys. Its steps are ``HostSteps``: the swarm's costs
+    come from the loop's batched program instead of a separate one, so tuning compiles
+    nothing new.
     """
     names, bounds = search_bounds(batch.scenario)
     optimizer = make_optimizer(
@@ -336,18 +323,9 @@ def tune_seeds(batch: Batch, settings: Settings, *, algorithm="mpso", seeds=(0,)
     )
     gains, best_cost, histories = [], [], []
     for seed in seeds:
-        key_init, key_iterations = jax.random.split(jax.random.PRNGKey(seed))
-        state, positions = _start(optimizer, key_init)
-        history = []
-        for i in range(settings.iterations):
-            fitness = batch.costs(positions, names)
-            key = jax.random.fold_in(key_iterations, i)
-            state, positions = _advance(optimizer, key, state, fitness)
-            history.append(state.best_fitness)
-        best = np.asarray(state.best_position)
-        tuned = dict(batch.scenario.controller.gains)
-        tuned.update({name: float(best[i]) for i, name in enumerate(names)})
-        gains.append(tuned)
+        stepper = HostSteps(optimizer, lambda positions: batch.costs(positions, names), seed)
+        state, history, _ = swarm_search(stepper, settings.iterations, settings.iterations)
+        gains.append(tuned_gains(batch.scenario, names, state.best_position))
         best_cost.append(float(state.best_fitness))
         histories.append(np.asarray(history, dtype=float))
     return TuningRuns(

@@ -13,13 +13,23 @@ The chunk is one module-level jitted function of the optimiser, the cost (both p
 the same structure, with another seed, bounds, iteration count or parameter values, reuses
 its compiled program. Chunks are ``checkpoint_every`` long; a shorter remainder runs as
 single iterations, so any iteration count needs at most two programs.
+
+One loop
+    :func:`swarm_search` is the tuning loop of every swarm search in smcjax: the seed's keys
+    (the swarm from the first half of ``PRNGKey(seed)``, iteration i moved with
+    ``fold_in`` of its second half and i), the chunks, the best-cost history and the
+    progress and checkpoint hook. How a chunk's iterations are evaluated is its stepper's:
+    :class:`CompiledChunks` (``tune``'s, the costs inside the compiled scan) or
+    :class:`HostSteps` (one iteration per call, the swarm's costs from a function the
+    caller runs, as ``smcjax reproduce`` does to evaluate them with the batched program
+    that also runs its tables).
 """
 
 import dataclasses
 import functools
 import hashlib
 import json
-import sys
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -133,6 +143,40 @@ def search_bounds(scenario) -> tuple[tuple, Bounds]:
     return names, Bounds(lower, upper, log_scale)
 
 
+# A tuned gain within this fraction of its search range (in search coordinates: log10 for a
+# log-scale gain) of a bound counts as on it.
+AT_BOUND_TOLERANCE = 1e-3
+
+
+def objective_text(objective: str, weights: dict) -> str:
+    """The objective's name with its weighted terms: ``ise + 0.1 x chattering`` (what
+    :func:`smcjax._tuning.cost.objective_value` adds up)."""
+    terms = [f"{weight:g} x {name}" for name, weight in weights.items()]
+    return " + ".join([objective, *terms])
+
+
+def gains_at_bounds(scenario, gains: dict, tolerance: float | None = None) -> list:
+    """The tuned gains that sit on a ``[tuning]`` bound: a search that ends there may have
+    been stopped by the box, not by the objective (widen the bounds to know).
+
+    Returns one ``{"gain", "value", "bound" ("lower" or "upper"), "limit"}`` per such gain:
+    within ``tolerance`` (default :data:`AT_BOUND_TOLERANCE`) of its search range of
+    ``limit``, in the search coordinates (``log10`` for the gains in ``log_scale``, as the
+    swarm and refinement search them).
+    """
+    tolerance = AT_BOUND_TOLERANCE if tolerance is None else tolerance
+    tuning = scenario.tuning
+    found = []
+    for name, (lo, hi) in tuning.bounds.items():
+        value = float(gains[name])
+        scale = math.log10 if name in tuning.log_scale else float
+        width = scale(hi) - scale(lo)
+        for bound, limit in (("lower", lo), ("upper", hi)):
+            if abs(scale(value) - scale(limit)) <= tolerance * width:
+                found.append({"gain": name, "value": value, "bound": bound, "limit": limit})
+    return found
+
+
 def _fingerprint(scenario, algorithm, particles, subswarms, iterations, seed, random_factors):
     text = json.dumps(
         [scenario.to_dict(), algorithm, particles, subswarms, iterations, seed, random_factors],
@@ -241,22 +285,155 @@ def compile_counts(timing: dict) -> str:
     return f"{timing['compilations']} compiled, {timing['cache_hits']} from the cache"
 
 
-class ProgressLine:
-    """A dependency-free progress bar on stderr: iteration, best cost, rollouts per second."""
+def swarm_keys(seed: int) -> tuple[jax.Array, jax.Array]:
+    """``(init_key, iteration_key)`` of a seed: the halves of ``PRNGKey(seed)``, split as
+    ``optimizer.run`` splits its key; iteration i uses ``fold_in(iteration_key, i)``."""
+    key_init, key_iterations = jax.random.split(jax.random.PRNGKey(seed))
+    return key_init, key_iterations
 
-    def __init__(self, total: int, stream=None, width: int = 28):
-        self.total, self.width = total, width
-        self.stream = stream or sys.stderr
-        self.tty = getattr(self.stream, "isatty", lambda: False)()
 
-    def __call__(self, iteration: int, best: float, rate: float) -> None:
-        filled = int(self.width * iteration / self.total)
-        bar = "#" * filled + "-" * (self.width - filled)
-        text = f"[{bar}] iter {iteration}/{self.total}  best {best:.6g}  {rate:,.0f} rollouts/s"
-        self.stream.write(("\r" + text) if self.tty else text + "\n")
-        if self.tty and iteration == self.total:
-            self.stream.write("\n")
-        self.stream.flush()
+class CompiledChunks:
+    """Chunks of iterations as compiled programs: ``optimizer.run`` in a ``lax.scan``, the
+    swarm's costs evaluated inside it (sharded over ``devices``), as :func:`tune` runs them.
+
+    A chunk of ``chunk`` iterations is one program; a shorter one (the remainder) runs as
+    single iterations, so that any iteration count needs at most two programs.
+    """
+
+    def __init__(self, optimizer, cost, seed: int, devices: int, chunk: int):
+        self.optimizer, self.cost, self.devices, self.chunk = optimizer, cost, devices, chunk
+        self.key_init = swarm_keys(seed)[0]
+        # ``optimizer.run`` splits its key into (init, iteration) keys; passing the seed's key
+        # makes every chunk use the iteration keys of one long run.
+        self.run_key = jax.random.PRNGKey(seed)
+        self.programs = {}
+
+    def start(self):
+        """A fresh swarm (also the template a checkpoint is checked against)."""
+        return self.optimizer.init(self.key_init)
+
+    def advance(self, state, length: int):
+        """``(state, best costs, seconds spent compiling)`` after ``length`` iterations."""
+        pieces = [length] if length == self.chunk else [1] * length
+        history, compile_s = [], 0.0
+        for piece in pieces:
+            if piece not in self.programs:
+                begin = time.perf_counter()
+                self.programs[piece] = _run_chunk.lower(
+                    self.optimizer,
+                    self.cost,
+                    self.run_key,
+                    state,
+                    length=piece,
+                    devices=self.devices,
+                ).compile()
+                check_compiled(
+                    self.programs[piece], "tuning", "use fewer --particles or [robust] variants"
+                )
+                compile_s += time.perf_counter() - begin
+            state, chunk_history = self.programs[piece](
+                self.optimizer, self.cost, self.run_key, state
+            )
+            history.extend(float(v) for v in np.asarray(chunk_history))
+        return state, history, compile_s
+
+
+@eqx.filter_jit
+def _start(optimizer, key):
+    """A fresh swarm and the positions to evaluate first."""
+    state = optimizer.init(key)
+    return state, optimizer.ask(state)
+
+
+@eqx.filter_jit
+def _tell_and_ask(optimizer, key, state, fitness):
+    """One ``tell`` and the next positions to evaluate."""
+    state = optimizer.tell(key, state, fitness)
+    return state, optimizer.ask(state)
+
+
+class HostSteps:
+    """Iterations one at a time, the swarm's costs from ``costs(positions)`` called on the
+    host between jitted ``tell``/``ask`` steps.
+
+    For a caller whose costs come from a program it shares with other work: ``smcjax
+    reproduce`` evaluates the swarm with the batched rollout that also runs its tables and
+    sweeps, so tuning compiles nothing new. Inside :class:`CompiledChunks`' scan the same
+    costs would be fused with the update and differ in the last bits.
+    """
+
+    def __init__(self, optimizer, costs: Callable[[jax.Array], jax.Array], seed: int):
+        self.optimizer, self.costs = optimizer, costs
+        self.key_init, self.key_iterations = swarm_keys(seed)
+        self.positions = None
+
+    def start(self):
+        state, self.positions = _start(self.optimizer, self.key_init)
+        return state
+
+    def advance(self, state, length: int):
+        """``(state, best costs, 0.0)`` after ``length`` iterations (nothing to compile)."""
+        first = int(state.iteration)
+        best = []
+        for i in range(first, first + length):
+            fitness = self.costs(self.positions)
+            key = jax.random.fold_in(self.key_iterations, i)
+            state, self.positions = _tell_and_ask(self.optimizer, key, state, fitness)
+            best.append(state.best_fitness)
+        return state, [float(v) for v in best], 0.0
+
+
+def swarm_search(
+    stepper,
+    iterations: int,
+    chunk: int,
+    *,
+    state=None,
+    history=None,
+    on_chunk: Callable | None = None,
+):
+    """The tuning loop: ``iterations`` of a swarm, ``chunk`` at a time.
+
+    Parameters
+    ----------
+    stepper : CompiledChunks or HostSteps
+        Starts the swarm (``start()``) and runs a chunk of iterations (``advance``).
+    iterations, chunk : int
+        Total iterations; iterations per chunk (the checkpoint and progress period).
+    state, history : optional
+        A swarm to continue (a resumed checkpoint) and its best-cost history.
+    on_chunk : callable, optional
+        ``on_chunk(state, history, length, seconds)`` after each chunk of ``length``
+        iterations, ``seconds`` its run time without compilation.
+
+    Returns
+    -------
+    (state, history, run_s)
+        The final swarm, the best cost after each iteration and the seconds spent running.
+    """
+    if state is None:
+        state, history = stepper.start(), []
+    history = list(history)
+    run_s, done = 0.0, int(state.iteration)
+    while done < iterations:
+        length = min(chunk, iterations - done)
+        begin = time.perf_counter()
+        state, best, compile_s = stepper.advance(state, length)
+        elapsed = time.perf_counter() - begin - compile_s
+        history.extend(best)
+        run_s += elapsed
+        done += length
+        if on_chunk is not None:
+            on_chunk(state, history, length, elapsed)
+    return state, history, run_s
+
+
+def tuned_gains(scenario, names, best) -> dict:
+    """All controller gains: the scenario's, the tuned ``names`` replaced by ``best``."""
+    best = np.asarray(best)
+    gains = dict(scenario.controller.gains)
+    gains.update({name: float(best[i]) for i, name in enumerate(names)})
+    return gains
 
 
 def tune(
@@ -326,11 +503,7 @@ def tune(
     if devices == "auto" and rollouts > 1:
         devices = 1
     devices = resolve_devices(devices, particles, rollouts * steps, "particles")
-    key_init, _ = jax.random.split(jax.random.PRNGKey(seed))
-    # ``optimizer.run`` splits its key into (init, iteration) keys; passing the seed's key
-    # makes every chunk use the iteration keys of one long run.
-    run_key = jax.random.PRNGKey(seed)
-
+    stepper = CompiledChunks(optimizer, cost_fn, seed, devices, checkpoint_every)
     fingerprint = _fingerprint(
         scenario, algorithm, particles, subswarms, iterations, seed, random_factors
     )
@@ -340,46 +513,31 @@ def tune(
             raise ConfigError("--resume needs --checkpoint FILE")
         if not checkpoint.exists():
             raise ConfigError(f"no checkpoint to resume at {str(checkpoint)!r}")
-        state, history = _load_checkpoint(checkpoint, fingerprint, optimizer.init(key_init))
+        state, history = _load_checkpoint(checkpoint, fingerprint, stepper.start())
     else:
-        state, history = optimizer.init(key_init), []
+        state, history = stepper.start(), []
 
-    compiled = {}
-    run_s = 0.0
-    done = int(state.iteration)
+    def after_chunk(state, history, length, elapsed):
+        if checkpoint is not None:
+            _save_checkpoint(checkpoint, state, history, fingerprint)
+        if progress is not None:
+            progress(len(history), history[-1], length * particles / max(elapsed, 1e-12))
+
     with compile_events() as events:
-        while done < iterations:
-            length = min(checkpoint_every, iterations - done)
-            # A remainder runs as single iterations: no program per remainder length.
-            pieces = [length] if length == checkpoint_every else [1] * length
-            start = time.perf_counter()
-            for piece in pieces:
-                if piece not in compiled:
-                    begin = time.perf_counter()
-                    compiled[piece] = _run_chunk.lower(
-                        optimizer, cost_fn, run_key, state, length=piece, devices=devices
-                    ).compile()
-                    check_compiled(
-                        compiled[piece], "tuning", "use fewer --particles or [robust] variants"
-                    )
-                    start += time.perf_counter() - begin
-                state, chunk_history = compiled[piece](optimizer, cost_fn, run_key, state)
-                history.extend(float(v) for v in np.asarray(chunk_history))
-            elapsed = time.perf_counter() - start
-            run_s += elapsed
-            done += length
-            if checkpoint is not None:
-                _save_checkpoint(checkpoint, state, history, fingerprint)
-            if progress is not None:
-                progress(done, history[-1], length * particles / max(elapsed, 1e-12))
+        state, history, run_s = swarm_search(
+            stepper,
+            iterations,
+            checkpoint_every,
+            state=state,
+            history=history,
+            on_chunk=after_chunk,
+        )
         best = np.asarray(state.best_position)
         cost = float(evaluate_cost(cost_fn, jnp.asarray(best)))
-    gains = dict(scenario.controller.gains)
-    gains.update({name: float(best[i]) for i, name in enumerate(names)})
     return TuneResult(
         scenario=scenario,
         names=names,
-        gains=gains,
+        gains=tuned_gains(scenario, names, best),
         cost=cost,
         swarm_cost=float(state.best_fitness),
         history=history,
