@@ -8,6 +8,7 @@ One quick run (module fixture) writes the report into a temporary folder; the te
 
 import json
 import math
+import re
 import subprocess
 from pathlib import Path
 
@@ -190,3 +191,21 @@ def test_chattering_compares_the_switching_functions(results):
     sta = next(measures[k] for k in beyond if k.startswith("super-twisting"))
     switching = next(m for k, m in measures.items() if k.startswith("PID-SMC, sign, alpha = 0"))
     assert sta["largest_step"] < 0.1 * switching["largest_step"]
+
+
+def test_progress_counts_up_to_a_total_fixed_at_the_start(quick_run, results):
+    """One line per step off a terminal: 1/N, 2/N, ..., N/N with the same N throughout, the
+    N that ``progress_steps`` gives before the run (the robustness case's steps, one per
+    compared loop, counted in advance)."""
+    from smcjax._reproduce import RUN_ORDER, progress_steps, robustness
+
+    _, completed = quick_run
+    counts = [
+        tuple(map(int, match.groups()))
+        for match in re.finditer(r"\] (\d+)/(\d+) ", completed.stderr)
+    ]
+    total = progress_steps()
+    assert counts == [(done, total) for done in range(1, total + 1)]
+    loops = len(results["cases"]["robustness"]["data"]["summary"]) // 2
+    own = sum(case.STEPS for case in RUN_ORDER if case is not robustness)
+    assert total == own + loops  # the loops the robustness case found are those counted

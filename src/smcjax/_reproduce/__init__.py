@@ -51,6 +51,16 @@ RUN_ORDER = (
 )
 
 
+def progress_steps() -> int:
+    """The run's progress steps, known before it starts: each case's own ``STEPS``, and for
+    the robustness case one per compared loop that the cases before it register (their
+    ``LOOPS``), so that the bar's total never changes while it runs."""
+    before = RUN_ORDER[: RUN_ORDER.index(robustness)]
+    loops = sum(getattr(case, "LOOPS", 0) for case in before)
+    own = sum(case.STEPS for case in RUN_ORDER if case is not robustness)
+    return own + robustness.STEPS_PER_LOOP * loops
+
+
 def reproduce(out, quick: bool = False, progress: bool = True, scenarios=None) -> dict:
     """Run every case and write the report.
 
@@ -76,7 +86,7 @@ def reproduce(out, quick: bool = False, progress: bool = True, scenarios=None) -
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     settings = Settings.for_run(quick)
-    total = sum(case.STEPS for case in RUN_ORDER)
+    total = progress_steps()
     ctx = Context(
         settings=settings,
         scenario_folder=Path(scenarios) if scenarios else DEFAULT_SCENARIO_FOLDER,

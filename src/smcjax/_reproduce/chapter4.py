@@ -14,7 +14,8 @@ from .runs import max_abs_error, singular_crossing, window_settling_time, with_s
 KEY = "chapter4"
 SWING_UP, TRACKING = "chapter4_swing_up.toml", "chapter4_tracking.toml"
 LAWS = (SMC, PI_2SMC, PI_2SMC_PD)
-STEPS = 2 * len(LAWS)
+LOOPS = 2 * len(LAWS)  # compared loops registered (robustness revisits them)
+STEPS = LOOPS
 # Table 4.1: rise time [s], peak overshoot [rad], settling time [s], singularity.
 THESIS_TABLE_4_1 = {
     "smc": (0.35, 0.0, 0.47, True),

@@ -3,6 +3,7 @@ from, and the MPSO search box of each; and the loop that runs a set of laws on o
 
 import dataclasses
 
+from .._tuning.tune import objective_text as tuning_objective_text
 from .context import STATED, TUNED, ComparedLoop, Context
 from .runs import Batch, Request, closed_loop, tune_seeds, variant
 
@@ -149,9 +150,9 @@ def solver_text(sim) -> str:
 
 
 def objective_text(tuning) -> str:
-    """``ISE + 1e-06 x chattering``."""
-    terms = [f"{w:g} x {name}" for name, w in tuning.weights.items()]
-    return " + ".join([tuning.objective.upper(), *terms])
+    """``ISE + 1e-06 x chattering``: the objective as the CLI names it, in the report's
+    capitals."""
+    return tuning_objective_text(tuning.objective.upper(), tuning.weights)
 
 
 def compare_laws(ctx: Context, case: str, scenario, laws, *, tuned_on=None) -> dict:

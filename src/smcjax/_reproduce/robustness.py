@@ -8,7 +8,8 @@ from .report import Section, Table
 from .runs import VARIED_PARAMETERS, Request, variation_corners
 
 KEY = "robustness"
-STEPS = 1  # grows by the number of registered loops when the section starts
+# One progress step per compared loop of the cases run before it (reproduce counts their LOOPS).
+STEPS_PER_LOOP = 1
 SPREAD = 0.1
 
 COLUMNS = [
@@ -73,7 +74,6 @@ def _tank_text(holdable: dict) -> list:
 
 def run(ctx: Context) -> Section:
     loops = ctx.compared
-    ctx.progress.total += len(loops) - 1
     section = Section(KEY, "Case 5: robustness to +-10 % parameter variation")
     plants = sorted({loop.scenario.plant.name for loop in loops})
     varied = "; ".join(f"{p}: {', '.join(VARIED_PARAMETERS[p])}" for p in plants)

@@ -28,7 +28,8 @@ KEY = "stabilisation"
 SCENARIO = "pendulum_stabilisation.toml"
 LAWS = (PID, SMC, PID_SMC_EQ, PID_SMC)
 PULSE_AREAS = (1.0, 10.0, 100.0)
-STEPS = len(LAWS)
+LOOPS = len(LAWS)  # compared loops registered (robustness revisits them)
+STEPS = LOOPS
 
 COLUMNS = [
     "law",

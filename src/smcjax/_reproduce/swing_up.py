@@ -25,7 +25,8 @@ KEY = "swing_up"
 REDUCED, CART_POLE = "pendulum_swing_up.toml", "cart_pole_swing_up.toml"
 LAWS = (SMC, PID_SMC_EQ, PID_SMC)
 CART_POLE_LAWS = (SMC, PID_SMC)
-STEPS = len(LAWS) + len(CART_POLE_LAWS)
+LOOPS = len(LAWS) + len(CART_POLE_LAWS)  # compared loops registered
+STEPS = LOOPS
 
 COLUMNS = [
     "law",

@@ -15,7 +15,8 @@ from .runs import max_abs_error, window_settling_time, with_settings
 
 KEY = "tank"
 SCENARIO = "conical_tank_leak.toml"
-STEPS = 1
+LOOPS = 1  # compared loops registered (robustness revisits them)
+STEPS = LOOPS
 THESIS_SETTLING_TIME = 29.0
 TABLE_5_1_INFLOW = 400.0 * 1000.0 / 3600.0  # 400 LPH in cm^3/s
 SETPOINTS = (20.0, 30.0, 35.0, 40.0, 45.0)

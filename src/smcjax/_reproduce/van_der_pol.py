@@ -9,7 +9,8 @@ from .runs import max_abs_error, with_settings
 
 KEY = "van_der_pol"
 SCENARIO = "van_der_pol_tracking.toml"
-STEPS = 1
+LOOPS = 1  # compared loops registered (robustness revisits them)
+STEPS = LOOPS
 # The tracking error is measured after the reaching phase, from this time on [s].
 TRACKING_FROM = 1.0
 
