@@ -10,6 +10,7 @@ import csv
 import json
 import math
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -58,8 +59,16 @@ def metrics_dict(metrics: dict) -> dict:
     return out
 
 
-def write_trace_csv(path, names, solution) -> None:
-    """One row per grid point: t, the plant's state names, u, e, s, then y_d and I."""
+# Rows between two progress reports of write_trace_csv.
+TRACE_PROGRESS_ROWS = 20_000
+
+
+def write_trace_csv(path, names, solution, progress=None) -> None:
+    """One row per grid point: t, the plant's state names, u, e, s, then y_d and I.
+
+    ``progress``, optional: called as ``progress(rows_written, rows)`` every
+    :data:`TRACE_PROGRESS_ROWS` rows and at the end (a 10^7-step trace takes minutes).
+    """
     columns = [
         np.asarray(solution.ts),
         *np.asarray(solution.states).T,
@@ -72,8 +81,11 @@ def write_trace_csv(path, names, solution) -> None:
     with atomic_write(path, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["t", *names, "u", "e", "s", "y_d", "I"])
-        for row in zip(*columns, strict=True):
+        rows = len(columns[0])
+        for index, row in enumerate(zip(*columns, strict=True), 1):
             writer.writerow([repr(float(v)) for v in row])
+            if progress is not None and (index % TRACE_PROGRESS_ROWS == 0 or index == rows):
+                progress(index, rows)
 
 
 def format_metrics(metrics: dict) -> str:
@@ -86,6 +98,17 @@ def format_metrics(metrics: dict) -> str:
             text = str(value)
         lines.append(f"{name:<{width}}  {text}")
     return "\n".join(lines)
+
+
+def print_json(data) -> None:
+    """``data`` as one line of strict JSON on stdout (NaN and infinities as null): what
+    ``--json`` prints, the only thing on stdout."""
+    print(json.dumps(to_python(data)))
+
+
+def warn(message: str) -> None:
+    """One warning line on stderr (stdout keeps the result)."""
+    print(f"smcjax: warning: {message}", file=sys.stderr)
 
 
 def dump_json(data, path=None) -> str:

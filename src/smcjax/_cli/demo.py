@@ -56,9 +56,10 @@ def run(args: argparse.Namespace) -> int:
     from .._sim.simulate import simulate
     from .._spec.files import write_text
     from .._tuning.cost import objective_value
-    from .._tuning.tune import ProgressLine, tune
+    from .._tuning.tune import gains_at_bounds, tune
     from ..plot import plot_convergence, plot_response
     from ._output import check_output_folder, dump_json, metrics_dict, write_trace_csv
+    from .tune import objective_label, progress_printer, warn_at_bounds
 
     out = check_output_folder(args.out, "--out")
     path = Path(args.scenario) if args.scenario else default_scenario_path()
@@ -72,9 +73,11 @@ def run(args: argparse.Namespace) -> int:
         iterations=args.iterations,
         seed=args.seed,
         checkpoint=out / "tune.ckpt.npz",
-        progress=ProgressLine(args.iterations),
+        progress=progress_printer(False, args.iterations),
     )
     dump_json(result.to_json(), out / "gains.json")
+    warn_at_bounds(gains_at_bounds(scenario, result.gains), "tuned")
+    objective = objective_label(scenario)
 
     runs = {"thesis": scenario.controller.gains, "mpso": result.gains}
     solutions, table = {}, {}
@@ -109,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
         for r in runs:
             v = table[r]["metrics"][name]
             cells.append("n/a" if v != v else f"{v:.6g}")
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        label = f"cost ({objective})" if name == "cost" else name
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     t = result.timing
     lines += [
         "",
@@ -130,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
         out / "convergence.png",
         labels=["MPSO"],
         title="MPSO convergence",
-        ylabel=f"best {scenario.tuning.objective.upper()}",
+        ylabel=f"best cost ({objective})",
     )
     print("\n".join(lines))
     print(

@@ -37,6 +37,12 @@ def register(sub) -> None:
         help="shard the --robust grid's parameter variants over N JAX devices; auto "
         "(default) and 1: one device (a sharded grid's costs differ in the last bits)",
     )
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print the result as one JSON object (stdout); progress and warnings on stderr",
+    )
     p.set_defaults(func=run)
 
 
@@ -46,8 +52,9 @@ def run(args: argparse.Namespace) -> int:
     from .._tuning.refine import refine, surrogate_scenario
     from .._tuning.robust import format_robust_report, robust_cost, robust_report
     from .._tuning.sharding import device_mesh, parse_devices
-    from .._tuning.tune import compile_counts
-    from ._output import check_output_file, dump_json
+    from .._tuning.tune import compile_counts, gains_at_bounds
+    from ._output import check_output_file, dump_json, print_json
+    from .tune import cost_is_ise, ise_beside, nominal_ise, objective_label, warn_at_bounds
 
     check_output_file(args.out, "--out")
     document = read_gains_document(args.gains)
@@ -70,6 +77,15 @@ def run(args: argparse.Namespace) -> int:
         smooth = surrogate_scenario(scenario)
         if smooth is not None:
             surrogate_fn = robust_cost(smooth, devices=grid_devices)
+    progress = None
+    if not args.quiet:
+        from ._progress import ProgressLine
+
+        line = ProgressLine()
+
+        def progress(done, total):
+            line.update(done, total, "refine iterates")
+
     result = refine(
         document,
         steps=args.steps,
@@ -80,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
         cost_fn=cost_fn,
         surrogate_fn=surrogate_fn,
         source=args.gains,
+        progress=progress,
     )
     if surrogate_fn is not None:  # the robust cost of the tanh stand-in, not a user's own
         result = dataclasses.replace(
@@ -94,11 +111,43 @@ def run(args: argparse.Namespace) -> int:
         out["robust"] = robust_report(result.scenario, result.gains)
     dump_json(out, args.out)
 
-    objective = result.scenario.tuning.objective
-    what = (
-        f"[robust] {result.scenario.robust['aggregate']} {objective}" if args.robust else objective
-    )
+    scenario = result.scenario
+    objective = objective_label(scenario, args.robust)
+    plain = cost_is_ise(scenario, args.robust)
+    if plain:
+        start_ise, final_ise = result.start_cost, result.final_cost
+    else:
+        start_ise = nominal_ise(scenario, result.start_gains)
+        final_ise = start_ise if not result.improved else nominal_ise(scenario, result.gains)
     change = 100.0 * (1.0 - result.final_cost / result.start_cost) if result.start_cost else 0.0
+    at_bounds = gains_at_bounds(scenario, result.gains)
+    warn_at_bounds(at_bounds, "refined" if result.improved else "start")
+    t = result.timing
+    devices = cost_fn.costs.devices if args.robust else 1
+    if args.json:
+        print_json(
+            {
+                "out": str(args.out),
+                "refined": list(result.names),
+                "gains": result.gains,
+                "start_gains": result.start_gains,
+                "cost": result.final_cost,
+                "start_cost": result.start_cost,
+                "change_percent": change,
+                "improved": result.improved,
+                "objective": objective,
+                "ise": final_ise,
+                "start_ise": start_ise,
+                "at_bounds": at_bounds,
+                "optimizer": result.optimizer,
+                "steps": result.steps,
+                "gradient": result.gradient,
+                "surrogate": result.surrogate,
+                "timing": {**t, "devices": devices},
+                **({"robust": out["robust"]} if args.robust else {}),
+            }
+        )
+        return 0
     print(
         f"refined {', '.join(result.names)} with {result.optimizer} ({result.steps} steps, "
         f"{result.gradient}-mode gradient)"
@@ -110,11 +159,13 @@ def run(args: argparse.Namespace) -> int:
         )
     for name, value in result.gains.items():
         print(f"  {name:<6} {value:.8g}")
-    print(f"  cost ({what}) {result.start_cost:.8g} -> {result.final_cost:.8g} ({change:.2f} %)")
+    print(
+        f"  cost ({objective}) {result.start_cost:.8g} -> {result.final_cost:.8g} "
+        f"({change:.2f} %)"
+        + ("" if plain else ise_beside(f"{start_ise:.8g} -> {final_ise:.8g}", args.robust))
+    )
     if not result.improved:
         print("  no step improved on the start: the start gains are kept")
-    t = result.timing
-    devices = cost_fn.costs.devices if args.robust else 1
     print(
         f"  compile {t['compile_s']:.2f} s ({compile_counts(t)}), run {t['run_s']:.2f} s on "
         f"{devices} device{'s' if devices > 1 else ''}"

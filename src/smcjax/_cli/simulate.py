@@ -1,7 +1,6 @@
 """``smcjax simulate``: one closed-loop rollout from a scenario file."""
 
 import argparse
-import json
 from pathlib import Path
 
 from .._spec.errors import ConfigError
@@ -22,6 +21,7 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, help="trace CSV to write")
     p.add_argument("--plot", help="PNG of the response, error and control")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=run)
 
 
@@ -43,28 +43,45 @@ def run(args: argparse.Namespace) -> int:
 
     from .._sim.simulate import simulate
     from .._tuning.cost import objective_value
-    from ._output import format_metrics, metrics_dict, to_python, write_trace_csv
+    from .._tuning.tune import objective_text
+    from ._output import format_metrics, metrics_dict, print_json, warn, write_trace_csv
 
+    line = None
+    if not args.quiet:
+        from ._progress import ProgressLine
+
+        line = ProgressLine()
     system, params, x0, config = scenario.build()
-    solution = simulate(system, scenario.controller.gains, params, x0, config)
-    write_trace_csv(args.out, system.plant.state_names, solution)
-    metrics = metrics_dict(solution.metrics)
-    metrics["cost"] = float(
-        objective_value(
-            solution.metrics, scenario.tuning.objective, scenario.tuning.weights, config.t1
-        )
+    solution = simulate(
+        system,
+        scenario.controller.gains,
+        params,
+        x0,
+        config,
+        progress=None if line is None else lambda done, n: line.update(done, n, "simulate steps"),
     )
-    metrics["objective"] = scenario.tuning.objective
+    write_trace_csv(
+        args.out,
+        system.plant.state_names,
+        solution,
+        progress=None if line is None else lambda done, n: line.update(done, n, "write rows"),
+    )
+    metrics = metrics_dict(solution.metrics)
+    tuning = scenario.tuning
+    metrics["cost"] = float(
+        objective_value(solution.metrics, tuning.objective, tuning.weights, config.t1)
+    )
+    metrics["objective"] = objective_text(tuning.objective, tuning.weights)
     if args.plot:
         from ..plot import plot_response
 
         plot_response(
             solution, system.plant.state_names, args.plot, title=Path(args.scenario).stem
         )
+    if metrics["diverged"]:
+        warn(f"the rollout diverged at t = {metrics['divergence_time']:.6g} s")
     if args.json:
-        print(json.dumps(to_python(metrics)))
+        print_json(metrics)
     else:
         print(format_metrics(metrics))
-        if metrics["diverged"]:
-            print(f"warning: the rollout diverged at t = {metrics['divergence_time']:.6g} s")
     return 0

@@ -60,6 +60,11 @@ def register(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue from --checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument(
+        "--json",
+        action="store_true",
+        help="print the result as one JSON object (stdout); progress and warnings on stderr",
+    )
+    p.add_argument(
         "--robust", action="store_true", help="tune the [robust] aggregate of the scenario"
     )
     p.add_argument(
@@ -72,11 +77,73 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def objective_label(scenario, robust: bool = False) -> str:
+    """What a printed cost is: ``ise + 0.1 x chattering`` (the objective with its weighted
+    terms, not only its first term's name), ``[robust] worst of ise``."""
+    from .._tuning.tune import objective_text
+
+    what = objective_text(scenario.tuning.objective, scenario.tuning.weights)
+    if robust:
+        what = f"[robust] {scenario.robust['aggregate']} of {what}"
+    return what
+
+
+def cost_is_ise(scenario, robust: bool = False) -> bool:
+    """Whether the cost is the plain ISE of the nominal scenario (nothing to print beside)."""
+    tuning = scenario.tuning
+    return tuning.objective == "ise" and not tuning.weights and not robust
+
+
+def nominal_ise(scenario, gains: dict) -> float:
+    """The nominal scenario's ISE of ``gains`` (one rollout, what ``simulate`` reports)."""
+    from .._sim.simulate import simulate
+
+    system, params, x0, config = scenario.build()
+    return float(simulate(system, gains, params, x0, config, save_trace=False).metrics["ise"])
+
+
+def ise_beside(ise: str, robust: bool) -> str:
+    """``  (ise 673.4)``, printed after a cost that is not the ISE."""
+    return f"  ({'nominal ' if robust else ''}ise {ise})"
+
+
+def warn_at_bounds(at_bounds: list, verb: str) -> None:
+    """One stderr line per gain on a ``[tuning]`` bound (the result is kept)."""
+    from ._output import warn
+
+    for entry in at_bounds:
+        warn(
+            f"{verb} gain {entry['gain']} = {entry['value']:.8g} sits on its {entry['bound']} "
+            f"[tuning] bound {entry['limit']:g}; widen the bounds to see whether the box or "
+            "the objective stopped it"
+        )
+
+
+def progress_printer(quiet: bool, iterations: int):
+    """``tune``'s ``progress`` callback drawing a :class:`ProgressLine` (None if quiet)."""
+    if quiet:
+        return None
+    from ._progress import ProgressLine
+
+    line = ProgressLine()
+
+    def progress(iteration, best, rate):
+        line.update(iteration, iterations, "iter", f"best {best:.6g}  {rate:,.0f} rollouts/s")
+
+    return progress
+
+
 def run(args: argparse.Namespace) -> int:
     from .._sim.build import load_scenario
     from .._spec.errors import ConfigError
-    from .._tuning.tune import ProgressLine, compile_counts, tune
-    from ._output import FIGURE_FORMATS, check_distinct, check_output_file, dump_json
+    from .._tuning.tune import compile_counts, gains_at_bounds, tune
+    from ._output import (
+        FIGURE_FORMATS,
+        check_distinct,
+        check_output_file,
+        dump_json,
+        print_json,
+    )
 
     check_output_file(args.out, "--out")
     check_output_file(args.plot, "--plot", formats=FIGURE_FORMATS)
@@ -90,7 +157,6 @@ def run(args: argparse.Namespace) -> int:
         from .._tuning.robust import format_robust_report, robust_cost, robust_report
 
         cost_fn = robust_cost(scenario)  # its grid runs whole on each of tune's devices
-    progress = None if args.quiet else ProgressLine(args.iterations)
     try:
         result = tune(
             scenario,
@@ -103,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
             checkpoint=args.checkpoint,
             resume=args.resume,
             checkpoint_every=args.checkpoint_every,
-            progress=progress,
+            progress=progress_printer(args.quiet, args.iterations),
             cost_fn=cost_fn,
             devices=args.devices,
         )
@@ -122,6 +188,8 @@ def run(args: argparse.Namespace) -> int:
     if args.robust:
         document["robust"] = robust_report(scenario, result.gains)
     dump_json(document, args.out)
+    objective = objective_label(scenario, args.robust)
+    plain = cost_is_ise(scenario, args.robust)
     if args.plot:
         from ..plot import plot_convergence
 
@@ -130,23 +198,46 @@ def run(args: argparse.Namespace) -> int:
             args.plot,
             labels=[result.algorithm.upper()],
             title=f"{result.algorithm.upper()} on {Path(args.scenario).stem}",
-            ylabel=f"best {scenario.tuning.objective.upper()}",
+            ylabel=f"best cost ({objective})",
         )
+    ise = result.cost if plain else nominal_ise(scenario, result.gains)
+    at_bounds = gains_at_bounds(scenario, result.gains)
+    warn_at_bounds(at_bounds, "tuned")
+    t = result.timing
+    rate = t["rollouts"] / max(t["run_s"], 1e-12)
+    if args.json:
+        print_json(
+            {
+                "out": str(args.out),
+                "tuned": list(result.names),
+                "gains": result.gains,
+                "cost": result.cost,
+                "objective": objective,
+                "ise": ise,
+                "at_bounds": at_bounds,
+                "algorithm": result.algorithm,
+                "particles": result.particles,
+                "subswarms": result.subswarms,
+                "iterations": result.iterations,
+                "seed": result.seed,
+                "timing": {**t, "rollouts_per_s": rate},
+                **({"robust": document["robust"]} if args.robust else {}),
+            }
+        )
+        return 0
     print(
         f"tuned {', '.join(result.names)} with {result.algorithm} ({result.particles} x "
         f"{result.iterations}, seed {result.seed})"
     )
     for name, value in result.gains.items():
         print(f"  {name:<6} {value:.8g}")
-    what = f"[robust] {scenario.robust['aggregate']} " if args.robust else ""
-    print(f"  cost ({what}{scenario.tuning.objective}) {result.cost:.8g}")
+    beside = "" if plain else ise_beside(f"{ise:.8g}", args.robust)
+    print(f"  cost ({objective}) {result.cost:.8g}{beside}")
     if args.robust:
         print(format_robust_report(document["robust"]))
-    t = result.timing
     print(
         f"  compile {t['compile_s']:.2f} s ({compile_counts(t)}), run {t['run_s']:.2f} s on "
-        f"{t['devices']} device{'s' if t['devices'] > 1 else ''}, "
-        f"{t['rollouts'] / max(t['run_s'], 1e-12):,.0f} rollouts/s"
+        f"{t['devices']} device{'s' if t['devices'] > 1 else ''}, {rate:,.0f} rollouts/s"
     )
     print(f"wrote {args.out}")
     return 0
