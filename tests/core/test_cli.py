@@ -1,4 +1,5 @@
-"""``smcjax simulate`` end to end, and its handling of every kind of bad input.
+"""``smcjax simulate`` and ``smcjax check`` end to end, their handling of every kind of bad
+input, and the progress line of the long-running commands.
 
 The good runs and a sample of the bad ones go through a real ``python -m smcjax`` process.
 The full matrix of bad inputs calls the same entry point (``smcjax._cli.main.main``, which
@@ -7,18 +8,25 @@ a JAX import: the exit status and stderr are the ones the process would produce,
 uncaught exception (what would print a traceback) fails the test.
 """
 
+import contextlib
 import copy
 import csv
+import io
 import json
 import math
 import os
 import subprocess
 import sys
+import tempfile
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
+from smcjax._cli._progress import ProgressLine
 from smcjax._cli.main import main
 
 BASE = {
@@ -476,3 +484,337 @@ def test_demo_takes_the_subswarm_count_that_divides_its_particles():
     args = build_parser().parse_args(["demo", "--particles", "4", "--subswarms", "2"])
     assert (args.particles, args.subswarms) == (4, 2)
     assert build_parser().parse_args(["demo"]).subswarms == 5
+
+
+# --- smcjax check ----------------------------------------------------------------------------
+
+
+def test_check_reports_what_would_run(tmp_path, capsys):
+    """``check`` exits 0 and reports the resolved plant, controller, gains, steps, mode,
+    tuning bounds and robust grid; ``--json`` gives the same report as one JSON object."""
+    data = _edit(BASE, "robust", {"vary": {"mu": 0.1, "b": 0.2}, "aggregate": "mean"})
+    data = _edit(data, "tuning.weights", {"chattering": 0.5})
+    path = write_scenario(tmp_path, data)
+    rc, out, err = run_main(["check", str(path)], capsys)
+    assert rc == 0 and err == "", err
+    lines = out.splitlines()
+    assert lines[0] == f"{path}: valid"
+    text = "\n".join(lines)
+    for fragment in (
+        "van_der_pol (states x1, x2",
+        "pid_smc (switching sat, boundary 0.05, alpha 0.5, u_limit 200)",
+        "Kp = 105, Ki = 8, Kd = 0.8, k = 35, ksc = 1.5 (from the scenario)",
+        "rk4, continuous, dt = 0.01 s, t1 = 0.5 s: 50 steps",
+        "Kp in [1, 300]; objective ise + 0.5 x chattering",
+        "4 scenarios (corners of mu +-10 %, b +-20 %; 1 disturbance variant), aggregate mean",
+    ):
+        assert fragment in text, (fragment, text)
+    rc, out, err = run_main(["check", str(path), "--json"], capsys)
+    assert rc == 0 and len(out.splitlines()) == 1
+    report = json.loads(out, parse_constant=_reject_non_json)
+    assert report["simulation"]["steps"] == 50 and report["simulation"]["mode"] == "continuous"
+    assert report["robust"]["scenarios"] == 4 and report["tuning"]["bounds"] == {"Kp": [1, 300]}
+    assert report["plant"]["states"] == ["x1", "x2"] and report["notes"] == []
+
+
+def test_check_counts_the_robust_grid_as_robust_tuning_builds_it(tmp_path, capsys):
+    """The grid size ``check`` reports is the number of scenarios ``robust_grid`` makes, for
+    corners and Latin-hypercube samples, with disturbance variants."""
+    import smcjax as sj
+    from smcjax._tuning.robust import robust_grid
+
+    tables = (
+        {"vary": {"mu": 0.1, "b": 0.1, "a": 0.05}},
+        {"vary": {"mu": 0.1}, "samples": 7, "seed": 3},
+        {
+            "vary": {"mu": 0.1},
+            "disturbances": [{"kind": "none"}, {"kind": "constant", "value": 1.0}],
+        },
+    )
+    for robust in tables:
+        path = write_scenario(tmp_path, _edit(BASE, "robust", robust))
+        rc, out, _ = run_main(["check", str(path), "--json"], capsys)
+        assert rc == 0
+        grid = robust_grid(sj.load_scenario(path))
+        assert json.loads(out)["robust"]["scenarios"] == grid.shape[0] * grid.shape[1]
+
+
+def test_check_a_gains_file_against_the_scenario(tmp_path, capsys):
+    """A gains file's gains are reported as the ones that would run; a gain outside its
+    [tuning] bounds and a file tuned on another scenario are noted; exit 0."""
+    path = write_scenario(tmp_path, BASE)
+    other = _edit(BASE, "simulation.t1", 1.0)
+    gains = {"Kp": 400.0, "Ki": 8.0, "Kd": 0.8, "k": 5.0, "ksc": 1.5}
+    document = {"schema": GAINS_SCHEMA, "controller": "pid_smc", "gains": gains}
+    write_gains(tmp_path, {**document, "scenario": other})
+    rc, out, err = run_main(["check", str(path), str(tmp_path / "GAINS.json"), "--json"], capsys)
+    assert rc == 0, err
+    report = json.loads(out)
+    assert report["gains"] == gains and report["gains_source"].endswith("GAINS.json")
+    assert any("Kp = 400 lies outside its [tuning] bounds [1, 300]" in n for n in report["notes"])
+    assert any("[simulation]" in n and "differ" in n for n in report["notes"])
+
+
+@pytest.mark.parametrize("case", list(BAD_SCENARIOS))
+def test_check_refuses_every_bad_scenario(case, tmp_path, capsys):
+    """``check`` refuses what ``simulate`` refuses, in the same one line, exit 2."""
+    data, fragment = BAD_SCENARIOS[case]
+    path = write_scenario(tmp_path, data)
+    rc, out, err = run_main(["check", str(path)], capsys)
+    assert_usage_error(rc, err, fragment)
+    assert out == ""
+
+
+@pytest.mark.parametrize("case", list(BAD_FILES))
+def test_check_refuses_every_bad_file(case, tmp_path, capsys):
+    scenario, gains, fragment = BAD_FILES[case]
+    path = tmp_path / "scenario.toml"
+    if scenario is not None:
+        write_scenario(tmp_path, scenario)
+    args = ["check", str(path)]
+    if case == "missing gains file" or gains is not None:
+        if gains is not None:
+            write_gains(tmp_path, gains)
+        args.append(str(tmp_path / "GAINS.json"))
+    rc, out, err = run_main(args, capsys)
+    assert_usage_error(rc, err, fragment)
+    assert out == ""
+
+
+CHECK_VALUES = st.one_of(
+    st.integers(min_value=-(10**30), max_value=10**30),
+    st.sampled_from([0, -1, 1, 1e308, -1e308, 1e-300, 0.0, -0.0, 1e9]),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=12),
+    st.booleans(),
+    st.lists(st.floats(allow_nan=False, allow_infinity=False, width=32), max_size=3),
+    st.dictionaries(st.sampled_from(["Kp", "mu", "x", "kind"]), st.integers(-3, 3), max_size=2),
+)
+
+
+def _value_paths(node, prefix=()):
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield (*prefix, key)
+            yield from _value_paths(value, (*prefix, key))
+
+
+@st.composite
+def mutated_scenarios(draw):
+    """BASE (or TANK) with 1 to 3 values inside its tables replaced, deleted or added (a
+    table that is not a table: ``BAD_FILES``)."""
+    data = copy.deepcopy(draw(st.sampled_from([BASE, TANK])))
+    for _ in range(draw(st.integers(1, 3))):
+        paths = [path for path in _value_paths(data) if len(path) > 1]
+        if not paths:
+            break
+        path = draw(st.sampled_from(paths))
+        parent = data
+        for key in path[:-1]:
+            parent = parent[key]
+        how = draw(st.sampled_from(["replace", "delete", "add"]))
+        if how == "replace":
+            parent[path[-1]] = draw(CHECK_VALUES)
+        elif how == "delete":
+            del parent[path[-1]]
+        elif isinstance(parent.get(path[-1]), dict):
+            parent[path[-1]][draw(st.sampled_from(["colour", "Kp", "t1"]))] = draw(CHECK_VALUES)
+    return data
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=mutated_scenarios())
+def test_check_of_any_mutated_scenario_is_a_report_or_one_line(data):
+    """Whatever the mutation, ``check`` exits 0 with a report of the scenario the schema
+    loads, or 2 with one error line, and never raises; it exits 2 whenever the schema
+    refuses the scenario."""
+    import smcjax as sj
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "scenario.toml"
+        path.write_text(to_toml(data))
+        out, err = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                rc = main(["check", str(path), "--json"])
+            except SystemExit as stop:
+                rc = stop.code
+        try:
+            scenario = sj.load_scenario(path)
+        except sj.ConfigError:
+            scenario = None
+        if rc == 2:
+            lines = err.getvalue().splitlines()
+            assert len(lines) == 1 and lines[0].startswith("smcjax: error: "), err.getvalue()
+            assert out.getvalue() == ""
+        else:
+            assert rc == 0, (rc, err.getvalue())
+            assert scenario is not None, "check accepted a scenario the schema refuses"
+            report = json.loads(out.getvalue(), parse_constant=_reject_non_json)
+            assert report["simulation"]["steps"] == scenario.build()[3].num_steps
+            assert report["gains"] == dict(scenario.controller.gains)
+
+
+def test_check_in_a_real_process(tmp_path):
+    """One real ``python -m smcjax check`` (the refusals run in-process above)."""
+    path = write_scenario(tmp_path, BASE)
+    proc = smcjax_process(["check", str(path)], tmp_path)
+    assert proc.returncode == 0 and proc.stdout.startswith(f"{path}: valid"), proc.stderr
+    assert proc.stderr == ""
+
+
+# --- progress, and the long simulate run in pieces -------------------------------------------
+
+
+class FakeStream(io.StringIO):
+    def __init__(self, tty):
+        super().__init__()
+        self.tty = tty
+
+    def isatty(self):
+        return self.tty
+
+
+class FakeClock:
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self):
+        return self.now
+
+
+def test_progress_line_on_a_terminal():
+    """Nothing in the first 2 s; then one line redrawn in place at most every 0.1 s, with
+    the time left at the rate since the first update, ended by a newline when done."""
+    stream, clock = FakeStream(tty=True), FakeClock()
+    line = ProgressLine(stream, clock=clock)
+    line.update(10, 100, "simulate steps")
+    clock.now += 1.9
+    line.update(20, 100, "simulate steps")
+    assert stream.getvalue() == ""
+    clock.now += 0.2  # 2.1 s: drawn; 20 steps in 2.1 s since the first update, 70 to go
+    line.update(30, 100, "simulate steps")
+    assert stream.getvalue() == (
+        "\r\x1b[K[########--------------------] simulate 30/100 steps  2 s, about 7 s left"
+    )
+    clock.now += 0.05  # too soon to redraw
+    line.update(31, 100, "simulate steps")
+    assert stream.getvalue().count("\r") == 1
+    clock.now += 0.1
+    line.update(40, 100, "simulate steps", "best 1.5")
+    assert (
+        stream.getvalue().count("\r") == 2 and "40/100 steps  best 1.5  2 s" in stream.getvalue()
+    )
+    clock.now += 0.01  # done: always drawn, then the newline
+    line.update(100, 100, "simulate steps")
+    assert stream.getvalue().endswith("100/100 steps  2 s\n")
+    line.close()
+    assert stream.getvalue().count("\n") == 1
+
+
+def test_progress_line_in_a_log():
+    """Off a terminal: plain lines, the first after 2 s, then at most one per 30 s, and the
+    last one when done; a run done within 2 s writes nothing."""
+    stream, clock = FakeStream(tty=False), FakeClock()
+    line = ProgressLine(stream, clock=clock)
+    clock.now += 3.0
+    line.update(1, 9, "iter")
+    clock.now += 10.0
+    line.update(2, 9, "iter")
+    clock.now += 25.0
+    line.update(3, 9, "iter")
+    clock.now += 1.0
+    line.update(9, 9, "iter")
+    lines = stream.getvalue().splitlines()
+    assert [text.split("] ")[1].split()[1] for text in lines] == ["1/9", "3/9", "9/9"]
+    assert "\r" not in stream.getvalue()
+    quick, clock = FakeStream(tty=False), FakeClock()
+    line = ProgressLine(quick, clock=clock)
+    clock.now += 1.5
+    line.update(5, 5, "iter")
+    assert quick.getvalue() == ""
+    late = FakeStream(tty=False)
+    line = ProgressLine(late, clock=clock)
+    clock.now += 2.5
+    line.update(5, 5, "iter")  # done after 2 s, but no line was due before: none
+    assert late.getvalue() == ""
+
+
+SAMPLED = _edit(_edit(BASE, "simulation.mode", "sampled"), "simulation.sample_time", 0.02)
+
+
+@pytest.mark.parametrize("data", [BASE, SAMPLED], ids=["continuous", "sampled"])
+def test_a_rollout_in_pieces_is_the_whole_rollout_bit_for_bit(data, tmp_path, monkeypatch):
+    """With progress, a long rollout runs as pieces of the rollout's own program: every
+    array of the solution and every metric equals the whole scan's exactly; progress counts
+    the steps up to N."""
+    import jax
+
+    import smcjax as sj
+    import smcjax._sim.simulate as simulate_module
+
+    monkeypatch.setattr(simulate_module, "PROGRESS_MIN_STEPS", 10)
+    monkeypatch.setattr(simulate_module, "PROGRESS_PIECES", 7)  # 50 steps: 7s and a 8
+    scenario = sj.load_scenario(write_scenario(tmp_path, data))
+    system, params, x0, config = scenario.build()
+    whole = sj.simulate(system, scenario.controller.gains, params, x0, config)
+    reported = []
+    pieces = sj.simulate(
+        system,
+        scenario.controller.gains,
+        params,
+        x0,
+        config,
+        progress=lambda *a: reported.append(a),
+    )
+    assert len(reported) > 2 and reported[-1] == (50, 50)
+    assert [done for done, _ in reported] == sorted({done for done, _ in reported})
+    leaves, piece_leaves = jax.tree.leaves(whole), jax.tree.leaves(pieces)
+    assert len(leaves) == len(piece_leaves)
+    for a, b in zip(leaves, piece_leaves, strict=True):
+        assert np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
+
+
+def test_piece_lengths_cover_the_scan_without_one_step_pieces():
+    from smcjax._sim.simulate import piece_lengths
+
+    for length in (2, 3, 5, 7, 50, 97, 100, 1009, 10**6, 10**7 + 1):
+        for pieces in (1, 7, 20, 100):
+            lengths = piece_lengths(length, pieces)
+            assert sum(lengths) == length and min(lengths) >= 2
+            assert len(set(lengths)) <= 2
+
+
+def test_simulate_draws_progress_on_stderr_and_keeps_stdout_for_json(
+    tmp_path, capsys, monkeypatch
+):
+    """The CLI's long simulate reports its steps and the rows it writes on stderr; stdout
+    holds the JSON only, and the trace is the one of a --quiet run."""
+    import smcjax._cli._progress as progress_module
+    import smcjax._sim.simulate as simulate_module
+
+    monkeypatch.setattr(simulate_module, "PROGRESS_MIN_STEPS", 10)
+    monkeypatch.setattr(progress_module, "DELAY_S", 0.0)
+    monkeypatch.setattr(progress_module, "LOG_EVERY_S", 0.0)
+    path = write_scenario(tmp_path, BASE)
+    loud, quiet = tmp_path / "loud.csv", tmp_path / "quiet.csv"
+    rc, out, err = run_main(["simulate", str(path), "--out", str(loud), "--json"], capsys)
+    assert rc == 0, err
+    assert json.loads(out)["objective"] == "ise"
+    assert "simulate " in err and "/50 steps" in err and "write 51/51 rows" in err
+    rc, out, err = run_main(
+        ["simulate", str(path), "--out", str(quiet), "--json", "--quiet"], capsys
+    )
+    assert rc == 0 and err == ""
+    assert loud.read_text() == quiet.read_text()
+
+
+def test_simulate_names_a_weighted_objective(tmp_path, capsys):
+    """``cost`` is the weighted objective and ``objective`` says so; ``ise`` stays the ISE."""
+    path = write_scenario(tmp_path, _edit(BASE, "tuning.weights", {"chattering": 0.1}))
+    rc, out, err = run_main(["simulate", str(path), "--out", str(tmp_path / "t.csv")], capsys)
+    assert rc == 0, err
+    rows = dict(line.split(None, 1) for line in out.splitlines())
+    assert rows["objective"] == "ise + 0.1 x chattering"
+    cost, ise, chattering = (float(rows[k]) for k in ("cost", "ise", "chattering"))
+    assert cost == pytest.approx(ise + 0.1 * chattering, rel=1e-5) and cost > ise

@@ -162,3 +162,32 @@ def test_a_document_of_another_schema_is_refused():
         refine({"schema": "other/2", "gains": {"Kp": 1.0}})
     with pytest.raises(sj.ConfigError, match="has no 'scenario'"):
         refine({"schema": "smcjax.gains/1", "gains": {"Kp": 1.0}})
+
+
+def test_a_refinement_in_pieces_is_the_whole_one_bit_for_bit(monkeypatch):
+    """With progress, a long refinement runs as pieces of the whole run's program: the
+    gains, costs, history and gradient norm equal the whole run's exactly; progress counts
+    the iterates up to steps + 1 (20: four pieces of 5). A cheap closed loop (the PID on
+    Van der Pol, 50 steps) keeps the two compilations short."""
+    from smooth_cases import smooth_scenario
+
+    import smcjax._tuning.refine as refine_module
+
+    monkeypatch.setattr(refine_module, "PROGRESS_MIN_WORK", 1)
+    monkeypatch.setattr(refine_module, "PROGRESS_PIECES", 4)
+    scenario = smooth_scenario("pid")
+    start = {"Kp": 3.0, "Ki": 6.0, "Kd": 0.3}
+    whole = refine(scenario, start, steps=19)
+    reported = []
+    pieces = refine(scenario, start, steps=19, progress=lambda *a: reported.append(a))
+    assert reported == [(5, 20), (10, 20), (15, 20), (20, 20)]
+    assert whole.improved
+    for field in ("gains", "start_cost", "final_cost", "history", "grad_norm", "best_step"):
+        assert getattr(pieces, field) == getattr(whole, field), field
+
+
+def test_a_short_refinement_runs_whole_and_reports_once(short_vdp):
+    """Below the work threshold the refinement is one program: progress hears only the end."""
+    reported = []
+    refine(short_vdp, PERTURBED, steps=40, progress=lambda *a: reported.append(a))
+    assert reported == [(41, 41)]

@@ -117,3 +117,21 @@ def test_bad_gains_files_exit_2(gains_file, tmp_path, capsys):
         _one_line_error(capsys.readouterr().err, fragment)
     assert main(["refine", str(gains_file), "--out", "x.json", "--devices", "2"]) == 2
     _one_line_error(capsys.readouterr().err, "--devices shards the --robust grid")
+
+
+def test_refine_json_is_the_result_on_stdout_alone(gains_file, tmp_path, capsys):
+    """``--json``: one JSON object on stdout (the refined gains and costs as REFINED.json
+    has them, the objective's name, the ISE, the gains on their bounds), nothing else; no
+    progress for a run this short."""
+    out_file = tmp_path / "REFINED.json"
+    rc = main(["refine", str(gains_file), "--steps", "40", "--out", str(out_file), "--json"])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    assert captured.err == "" and len(captured.out.splitlines()) == 1
+    report = json.loads(captured.out)
+    refined = json.loads(out_file.read_text())
+    assert report["gains"] == refined["gains"] and report["cost"] == refined["cost"]
+    assert report["start_cost"] == refined["refinement"]["start_cost"]
+    assert report["start_gains"] == PERTURBED and report["improved"] is True
+    assert report["objective"] == "ise" and report["ise"] == report["cost"]
+    assert report["at_bounds"] == [] and report["steps"] == 40

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import smcjax as sj
+import smcjax._tuning.tune as _tune
 from smcjax._tuning.tune import tune
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -218,3 +219,119 @@ def test_cli_ctrl_c_leaves_a_checkpoint_to_resume(tmp_path):
     a = json.loads((tmp_path / "a.json").read_text())
     b = json.loads((tmp_path / "b.json").read_text())
     assert a["gains"] == b["gains"] and a["history"] == b["history"]
+
+
+# --- the command's report: JSON, the objective's name, gains on their bounds ----------------
+
+SWARM = ("--particles", "4", "--subswarms", "2", "--iterations", "2")
+
+
+def run_main(args, capsys):
+    """``smcjax ARGS`` in-process: ``(exit status, stdout, stderr)``."""
+    from smcjax._cli.main import main
+
+    try:
+        rc = main([str(a) for a in args])
+    except SystemExit as stop:
+        rc = stop.code
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def weighted_scenario_file(tmp_path):
+    """The short Van der Pol scenario with the objective ise + 0.1 x chattering."""
+    path = short_scenario_file(tmp_path)
+    text = path.read_text().replace(
+        'objective = "ise"', 'objective = "ise"\nweights = { chattering = 0.1 }'
+    )
+    path.write_text(text)
+    return path
+
+
+def test_cli_tune_json_names_the_weighted_cost_and_its_ise(tmp_path, capsys):
+    """``--json`` prints one JSON object and nothing else on stdout: the gains, the weighted
+    cost named with its terms, and the plain ISE beside it, which is ``simulate``'s ISE of
+    those gains. The text summary names the same cost and ISE."""
+    scenario = weighted_scenario_file(tmp_path)
+    out_file = tmp_path / "G.json"
+    rc, out, err = run_main(["tune", scenario, *SWARM, "--out", out_file, "--json"], capsys)
+    assert rc == 0, err
+    assert len(out.splitlines()) == 1
+    report = json.loads(out)
+    document = json.loads(out_file.read_text())
+    assert report["gains"] == document["gains"] and report["cost"] == document["cost"]
+    assert report["objective"] == "ise + 0.1 x chattering"
+    assert report["tuned"] == ["Kp", "Ki", "Kd", "k", "ksc"] and report["particles"] == 4
+    assert set(report["timing"]) >= {"compile_s", "run_s", "rollouts_per_s"}
+    rc, simulated, err = run_main(
+        ["simulate", scenario, "--gains", out_file, "--out", tmp_path / "t.csv", "--json"], capsys
+    )
+    assert rc == 0, err
+    simulated = json.loads(simulated)
+    assert report["ise"] == simulated["ise"] and report["cost"] != report["ise"]
+    assert simulated["cost"] == pytest.approx(report["cost"], rel=1e-12)
+    rc, out, err = run_main(["tune", scenario, *SWARM, "--out", out_file, "--quiet"], capsys)
+    assert rc == 0, err
+    assert f"cost (ise + 0.1 x chattering) {report['cost']:.8g}  (ise {report['ise']:.8g})" in out
+
+
+def test_cli_tune_warns_of_gains_on_their_bounds_and_keeps_them(tmp_path, capsys, monkeypatch):
+    """A gain within the tolerance of a bound is one stderr line each (stdout keeps the JSON)
+    and an ``at_bounds`` entry; the gains are written all the same. A tolerance of half the
+    range puts every gain on a bound."""
+    import smcjax._tuning.tune as tune_module
+
+    monkeypatch.setattr(tune_module, "AT_BOUND_TOLERANCE", 0.5)
+    scenario = short_scenario_file(tmp_path)
+    out_file = tmp_path / "G.json"
+    rc, out, err = run_main(["tune", scenario, *SWARM, "--out", out_file, "--json"], capsys)
+    assert rc == 0, err
+    report = json.loads(out)
+    names = [entry["gain"] for entry in report["at_bounds"]]
+    assert set(names) == set(report["tuned"])
+    warnings = [line for line in err.splitlines() if line.startswith("smcjax: warning: ")]
+    assert len(warnings) == len(report["at_bounds"])
+    assert all("[tuning] bound" in line for line in warnings)
+    assert json.loads(out_file.read_text())["gains"] == report["gains"]
+
+
+@pytest.mark.parametrize(
+    ("value", "log", "expected"),
+    [
+        (1.0, False, ["lower"]),
+        (1.0 + 0.999e-3 * 99.0, False, ["lower"]),
+        (1.0 + 1.001e-3 * 99.0, False, []),
+        (50.0, False, []),
+        (100.0, False, ["upper"]),
+        (100.0 * 10 ** (-0.999e-3 * 2), True, ["upper"]),  # log10 range 2
+        (100.0 * 10 ** (-1.001e-3 * 2), True, []),
+        (1.0 + 0.999e-3 * 99.0, True, []),  # near lo on a linear scale, not on a log one
+    ],
+)
+def test_gains_at_bounds_measures_in_search_coordinates(value, log, expected):
+    data = sj.load_scenario(VDP).to_dict()
+    data["tuning"]["bounds"] = {"Kp": [1.0, 100.0]}
+    data["tuning"]["log_scale"] = ["Kp"] if log else []
+    scenario = sj.scenario_from_dict(data)
+    found = _tune.gains_at_bounds(scenario, {**scenario.controller.gains, "Kp": value})
+    assert [entry["bound"] for entry in found] == expected
+    for entry in found:
+        assert entry["gain"] == "Kp" and entry["value"] == value
+        assert entry["limit"] == {"lower": 1.0, "upper": 100.0}[entry["bound"]]
+
+
+def test_host_steps_run_the_search_of_compiled_chunks(short_vdp):
+    """The one tuning loop with either stepper: the same keys, swarm and updates, so the same
+    search up to the costs' rounding (HostSteps evaluates them outside the compiled scan);
+    with CompiledChunks it is ``tune`` itself (the programs of the first test here)."""
+    names, bounds = _tune.search_bounds(short_vdp)
+    optimizer = _tune.make_optimizer("mpso", bounds, 12, 3, 6)
+    compiled = _tune.CompiledChunks(optimizer, sj.make_cost(short_vdp), 3, 1, 2)
+    host = _tune.HostSteps(optimizer, sj.swarm_cost(short_vdp), 3)
+    a_state, a_history, _ = _tune.swarm_search(compiled, 6, 2)
+    b_state, b_history, _ = _tune.swarm_search(host, 6, 4)  # chunks of 4 and 2
+    expected = tune(short_vdp, seed=3, **SMALL)
+    assert expected.history == a_history
+    assert expected.gains == _tune.tuned_gains(short_vdp, names, a_state.best_position)
+    np.testing.assert_allclose(b_history, a_history, rtol=1e-9)
+    np.testing.assert_allclose(b_state.best_position, a_state.best_position, rtol=1e-9)
