@@ -542,17 +542,22 @@ def test_check_counts_the_robust_grid_as_robust_tuning_builds_it(tmp_path, capsy
 def test_check_a_gains_file_against_the_scenario(tmp_path, capsys):
     """A gains file's gains are reported as the ones that would run; a gain outside its
     [tuning] bounds and a file tuned on another scenario are noted; exit 0."""
+    import smcjax as sj
+    from smcjax._spec.schema import gains_document
+
     path = write_scenario(tmp_path, BASE)
-    other = _edit(BASE, "simulation.t1", 1.0)
+    other = sj.load_scenario(write_scenario(tmp_path, _edit(BASE, "simulation.t1", 1.0), "o.toml"))
     gains = {"Kp": 400.0, "Ki": 8.0, "Kd": 0.8, "k": 5.0, "ksc": 1.5}
-    document = {"schema": GAINS_SCHEMA, "controller": "pid_smc", "gains": gains}
-    write_gains(tmp_path, {**document, "scenario": other})
+    write_gains(tmp_path, gains_document(other, gains))
     rc, out, err = run_main(["check", str(path), str(tmp_path / "GAINS.json"), "--json"], capsys)
     assert rc == 0, err
     report = json.loads(out)
     assert report["gains"] == gains and report["gains_source"].endswith("GAINS.json")
     assert any("Kp = 400 lies outside its [tuning] bounds [1, 300]" in n for n in report["notes"])
-    assert any("[simulation]" in n and "differ" in n for n in report["notes"])
+    assert (
+        "the gains were tuned on a scenario that differs from this one in [simulation]"
+        in (report["notes"])
+    )
 
 
 @pytest.mark.parametrize("case", list(BAD_SCENARIOS))
@@ -818,3 +823,27 @@ def test_simulate_names_a_weighted_objective(tmp_path, capsys):
     assert rows["objective"] == "ise + 0.1 x chattering"
     cost, ise, chattering = (float(rows[k]) for k in ("cost", "ise", "chattering"))
     assert cost == pytest.approx(ise + 0.1 * chattering, rel=1e-5) and cost > ise
+
+
+def test_check_a_gains_file_tuned_on_the_same_scenario_has_no_notes(tmp_path, capsys):
+    """A GAINS.json as ``tune`` writes it for this scenario: nothing to note, even with other
+    gains; another switching function in it is a [controller] difference."""
+    import smcjax as sj
+    from smcjax._spec.schema import gains_document
+
+    path = write_scenario(tmp_path, BASE)
+    scenario = sj.load_scenario(path)
+    gains = {**scenario.controller.gains, "Kp": 150.0}
+    write_gains(tmp_path, gains_document(scenario, gains))
+    rc, out, err = run_main(["check", str(path), str(tmp_path / "GAINS.json"), "--json"], capsys)
+    assert rc == 0, err
+    assert json.loads(out)["notes"] == [] and json.loads(out)["gains"]["Kp"] == 150.0
+    other = sj.load_scenario(
+        write_scenario(tmp_path, _edit(BASE, "controller.switching", "tanh"), "o.toml")
+    )
+    write_gains(tmp_path, gains_document(other, gains))
+    rc, out, err = run_main(["check", str(path), str(tmp_path / "GAINS.json"), "--json"], capsys)
+    assert rc == 0, err
+    assert json.loads(out)["notes"] == [
+        "the gains were tuned on a scenario that differs from this one in [controller]"
+    ]

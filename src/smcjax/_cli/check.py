@@ -87,16 +87,22 @@ def report(scenario, gains_path=None) -> dict:
         tuned_on = document.get("scenario")
         if isinstance(tuned_on, dict):
             here = scenario.to_dict()
+
+            def without_gains(table, data):
+                value = data.get(table)
+                if table == "controller" and isinstance(value, dict):
+                    return {k: v for k, v in value.items() if k != "gains"}
+                return value
+
             differ = sorted(
-                table
+                str(table)
                 for table in set(here) | set(tuned_on)
-                if table != "controller" and here.get(table) != tuned_on.get(table)
+                if without_gains(table, here) != without_gains(table, tuned_on)
             )
             if differ:
                 notes.append(
-                    "the gains were tuned on a scenario whose "
+                    "the gains were tuned on a scenario that differs from this one in "
                     + ", ".join(f"[{t}]" for t in differ)
-                    + " differ from this one's"
                 )
     system, params, x0, config = scenario.build()  # resolves the plant and the controller
     sim, tuning, controller = scenario.simulation, scenario.tuning, scenario.controller

@@ -43,6 +43,7 @@ def register(sub) -> None:
     )
     p.add_argument("--iterations", type=bounded_int(1, MAX_ITERATIONS), default=90)
     p.add_argument("--seed", type=bounded_int(0, MAX_SEED), default=0)
+    p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=run)
 
 
@@ -73,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         iterations=args.iterations,
         seed=args.seed,
         checkpoint=out / "tune.ckpt.npz",
-        progress=progress_printer(False, args.iterations),
+        progress=progress_printer(args.quiet, args.iterations),
     )
     dump_json(result.to_json(), out / "gains.json")
     warn_at_bounds(gains_at_bounds(scenario, result.gains), "tuned")

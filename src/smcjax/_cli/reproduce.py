@@ -28,7 +28,9 @@ def register(sub) -> None:
         metavar="DIR",
         help="folder with the reproduction scenarios (default: the examples shipped with smcjax)",
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--quiet", "--no-progress", dest="no_progress", action="store_true", help="no progress bar"
+    )
     p.set_defaults(func=run)
 
 
