@@ -16,7 +16,9 @@ import numpy as np
 import pytest
 
 import smcjax as sj
-from smcjax import _resources, _robust, _simulate
+import smcjax._sim.simulate as _simulate
+import smcjax._tuning.resources as _resources
+import smcjax._tuning.robust as _robust
 from smcjax._cli.main import main
 from smcjax._sim.build import scenario_from_dict
 from smcjax._tuning.cost import make_cost

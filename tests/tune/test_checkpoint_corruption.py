@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import smcjax as sj
-from smcjax import _tune
+import smcjax._tuning.tune as _tune
 from smcjax._cli.main import main
 from smcjax._tuning.tune import tune
 
