@@ -715,6 +715,11 @@ def test_progress_line_on_a_terminal():
     assert stream.getvalue().endswith("100/100 steps  2 s\n")
     line.close()
     assert stream.getvalue().count("\n") == 1
+    clock.now += 1.0  # the next phase counts rows: its rate from its own first update
+    line.update(10, 1000, "write rows")
+    clock.now += 1.0
+    line.update(110, 1000, "write rows")
+    assert stream.getvalue().endswith("write 110/1,000 rows  4 s, about 9 s left")
 
 
 def test_progress_line_in_a_log():

@@ -42,15 +42,16 @@ class ProgressLine:
         self.start = clock()
         self.drawn_at = None  # when the last line was drawn; None: nothing drawn yet
         self.open = False  # a terminal line without its newline yet
-        self.first = None  # (time, done) of the first update: the rate is measured from it
+        self.what = None  # what the updates count; another one starts another rate
+        self.first = None  # (time, done) of its first update: the rate is measured from it
 
     def update(self, done: int, total: int, what: str, detail: str = "") -> None:
         """Report ``done`` of ``total`` units of ``what`` (e.g. ``"simulate steps"``)."""
         now = self.clock()
         elapsed = now - self.start
         finished = done >= total
-        if self.first is None:
-            self.first = (now, done)
+        if what != self.what:
+            self.what, self.first = what, (now, done)
         if elapsed < DELAY_S:
             return
         if self.drawn_at is not None and not finished:
