@@ -1,12 +1,11 @@
 """``smcjax simulate``: one closed-loop rollout from a scenario file."""
 
 import argparse
-import json
 from pathlib import Path
 
 from .._spec.errors import ConfigError
+from .._spec.registry import cut
 from .._spec.schema import document_gains, load_scenario, read_gains_document
-from .._spec.text import cut
 
 
 def register(sub) -> None:
@@ -22,14 +21,18 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, help="trace CSV to write")
     p.add_argument("--plot", help="PNG of the response, error and control")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from .._spec.files import is_stdout
     from ._output import FIGURE_FORMATS, check_output_file, check_paths, report_stream
 
     check_output_file(args.out, "--out")
     check_output_file(args.plot, "--plot", formats=FIGURE_FORMATS)
+    if args.json and (is_stdout(args.out) or is_stdout(args.plot)):
+        raise ConfigError("--json prints on standard output: give --out and --plot files, not -")
     check_paths(
         inputs={"scenario": args.scenario, "--gains file": args.gains},
         outputs={"--out": args.out, "--plot": args.plot},
@@ -47,30 +50,44 @@ def run(args: argparse.Namespace) -> int:
     from .._sim.build import build_closed_loop
     from .._sim.simulate import simulate
     from .._tuning.cost import objective_value
-    from ._output import format_metrics, metrics_dict, to_python, write_trace_csv
+    from .._tuning.tune import objective_text
+    from ._output import format_metrics, metrics_dict, print_json, warn, write_trace_csv
 
+    line = None
+    if not args.quiet:
+        from ._progress import ProgressLine
+
+        line = ProgressLine()
     system, params, x0, config = build_closed_loop(scenario)
-    solution = simulate(system, scenario.controller.gains, params, x0, config)
-    metrics = metrics_dict(solution.metrics)
-    metrics["cost"] = float(
-        objective_value(
-            solution.metrics, scenario.tuning.objective, scenario.tuning.weights, config.t1
-        )
+    solution = simulate(
+        system,
+        scenario.controller.gains,
+        params,
+        x0,
+        config,
+        progress=None if line is None else lambda done, n: line.update(done, n, "simulate steps"),
     )
-    metrics["objective"] = scenario.tuning.objective
+    metrics = metrics_dict(solution.metrics)
+    tuning = scenario.tuning
+    metrics["cost"] = float(
+        objective_value(solution.metrics, tuning.objective, tuning.weights, config.t1)
+    )
+    metrics["objective"] = objective_text(tuning.objective, tuning.weights)
     # The metrics first: a trace or figure that cannot be written leaves them on screen.
     report = report_stream(args.out, args.plot)
+    if metrics["diverged"]:
+        warn(f"the rollout diverged at t = {metrics['divergence_time']:.6g} s")
     if args.json:
-        print(json.dumps(to_python(metrics)), file=report)
+        print_json(metrics)
     else:
         print(format_metrics(metrics), file=report)
-        if metrics["diverged"]:
-            print(
-                f"warning: the rollout diverged at t = {metrics['divergence_time']:.6g} s",
-                file=report,
-            )
     report.flush()
-    write_trace_csv(args.out, system.plant.state_names, solution)
+    write_trace_csv(
+        args.out,
+        system.plant.state_names,
+        solution,
+        progress=None if line is None else lambda done, n: line.update(done, n, "write rows"),
+    )
     if args.plot:
         from ..plot import plot_response
 
