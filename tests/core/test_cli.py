@@ -656,7 +656,7 @@ def test_check_of_any_mutated_scenario_is_a_report_or_one_line(data):
             assert rc == 0, (rc, err.getvalue())
             assert scenario is not None, "check accepted a scenario the schema refuses"
             report = json.loads(out.getvalue(), parse_constant=_reject_non_json)
-            assert report["simulation"]["steps"] == scenario.build()[3].num_steps
+            assert report["simulation"]["steps"] == sj.build_closed_loop(scenario)[3].num_steps
             assert report["gains"] == dict(scenario.controller.gains)
 
 
@@ -766,7 +766,7 @@ def test_a_rollout_in_pieces_is_the_whole_rollout_bit_for_bit(data, tmp_path, mo
     monkeypatch.setattr(simulate_module, "PROGRESS_MIN_STEPS", 10)
     monkeypatch.setattr(simulate_module, "PROGRESS_PIECES", 7)  # 50 steps: 7s and a 8
     scenario = sj.load_scenario(write_scenario(tmp_path, data))
-    system, params, x0, config = scenario.build()
+    system, params, x0, config = sj.build_closed_loop(scenario)
     whole = sj.simulate(system, scenario.controller.gains, params, x0, config)
     reported = []
     pieces = sj.simulate(

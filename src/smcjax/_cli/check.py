@@ -73,8 +73,9 @@ def report(scenario, gains_path=None) -> dict:
     ConfigError
         The first problem found, in one line.
     """
-    from .._spec.registry import cut
+    from .._sim.build import build_closed_loop
     from .._spec.schema import document_gains, read_gains_document
+    from .._spec.text import cut
     from .._tuning.tune import objective_text
 
     notes = []
@@ -104,7 +105,8 @@ def report(scenario, gains_path=None) -> dict:
                     "the gains were tuned on a scenario that differs from this one in "
                     + ", ".join(f"[{t}]" for t in differ)
                 )
-    system, params, x0, config = scenario.build()  # resolves the plant and the controller
+    # Building the loop resolves the plant and the controller (imports a user's module).
+    system, params, x0, config = build_closed_loop(scenario)
     sim, tuning, controller = scenario.simulation, scenario.tuning, scenario.controller
     for name, (lo, hi) in tuning.bounds.items():
         value = controller.gains[name]

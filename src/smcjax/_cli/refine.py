@@ -48,12 +48,12 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .._spec.errors import ConfigError
+    from .._spec.files import is_stdout
     from .._spec.schema import read_gains_document, scenario_from_gains_document
     from .._tuning.refine import refine, surrogate_scenario
     from .._tuning.robust import format_robust_report, robust_cost, robust_report
     from .._tuning.sharding import device_mesh, parse_devices
     from .._tuning.tune import compile_counts, gains_at_bounds
-    from .._spec.files import is_stdout
     from ._output import check_output_file, check_paths, dump_json, print_json, report_stream
     from .tune import cost_is_ise, ise_beside, nominal_ise, objective_label, warn_at_bounds
 

@@ -4,8 +4,8 @@ import argparse
 from pathlib import Path
 
 from .._spec.errors import ConfigError
-from .._spec.registry import cut
 from .._spec.schema import document_gains, load_scenario, read_gains_document
+from .._spec.text import cut
 
 
 def register(sub) -> None:

@@ -96,9 +96,10 @@ def cost_is_ise(scenario, robust: bool = False) -> bool:
 
 def nominal_ise(scenario, gains: dict) -> float:
     """The nominal scenario's ISE of ``gains`` (one rollout, what ``simulate`` reports)."""
+    from .._sim.build import build_closed_loop
     from .._sim.simulate import simulate
 
-    system, params, x0, config = scenario.build()
+    system, params, x0, config = build_closed_loop(scenario)
     return float(simulate(system, gains, params, x0, config, save_trace=False).metrics["ise"])
 
 
