@@ -11,6 +11,7 @@ strict: true
 exclude_docs: |
   /_hooks.py
   /_griffe.py
+  /_notebooks.py
 hooks:
   - docs/_hooks.py
 
@@ -48,9 +49,9 @@ markdown_extensions:
 plugins:
   - search
   - mkdocs-jupyter:
-      # SMCJAX_DOCS_EXECUTE=false (the docs test) renders the notebooks without running
-      # them: tests/test_notebooks.py runs each one already.
-      execute: !ENV [SMCJAX_DOCS_EXECUTE, true]
+      # The notebooks come executed: tests/test_notebooks.py runs each one and keeps the
+      # copy, and docs/_hooks.py runs here only those whose copy is missing or stale.
+      execute: false
       allow_errors: false
       include_requirejs: false
       include_source: false

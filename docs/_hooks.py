@@ -1,16 +1,22 @@
 """MkDocs hooks of the smcjax site (mkdocs.yml ``hooks:``).
 
-- The notebooks (``notebooks/*.ipynb``), the benchmark results (``benchmarks/README.md``
-  and its figures) and the example scenarios stay where they are in the repository; they
-  join the site as ``notebooks/...``, ``benchmarks/...`` and ``examples/...``, one copy of
-  each. A page's link to them is written as in the repository (``../examples/x.toml`` from
-  ``docs/``, which works when reading the sources too) and pointed at the site's copy.
+- The notebooks (``notebooks/*.ipynb``) join the site executed, from the copies that
+  tests/test_notebooks.py keeps (docs/_notebooks.py); one whose copy is missing or stale is
+  run here first, once for the tests and the site alike. ``SMCJAX_DOCS_EXECUTE=false`` (the
+  docs test) runs none: those join the site as stored, without outputs.
+- The benchmark results (``benchmarks/README.md`` and its figures) and the example
+  scenarios stay where they are in the repository; they join the site as ``benchmarks/...``
+  and ``examples/...``, one copy of each. A page's link to them is written as in the
+  repository (``../examples/x.toml`` from ``docs/``, which works when reading the sources
+  too) and pointed at the site's copy.
 - Equations written as ``$...$`` or ``$$...$$`` (``pymdownx.arithmatex``) are converted to
   MathML at build time, which browsers draw without JavaScript, web fonts or network. A
   display equation's ``\\tag{...}`` is its number at the right margin.
 """
 
 import html
+import importlib.util
+import os
 import posixpath
 import re
 from pathlib import Path
@@ -20,9 +26,11 @@ from mkdocs.plugins import event_priority
 from mkdocs.structure.files import File
 
 ROOT = Path(__file__).resolve().parents[1]
+_spec = importlib.util.spec_from_file_location("_notebooks", ROOT / "docs" / "_notebooks.py")
+_notebooks = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_notebooks)
 # Repository files outside docs/ that the site shows, as globs relative to the repository.
 EXTRA_FILES = (
-    "notebooks/*.ipynb",
     "benchmarks/README.md",
     "benchmarks/results/*.png",
     "examples/*.toml",
@@ -35,18 +43,30 @@ _INLINE = re.compile(r'<span class="arithmatex">\\\((.*?)\\\)</span>', re.DOTALL
 _DISPLAY = re.compile(r'<div class="arithmatex">\\\[(.*?)\\\]</div>', re.DOTALL)
 
 
+def _notebook_source(name: str) -> Path:
+    """The folder that ``notebooks/NAME.ipynb`` of the site is read from."""
+    if _notebooks.fresh_copy(name) is None:
+        if os.environ.get("SMCJAX_DOCS_EXECUTE", "true").lower() == "false":
+            return ROOT
+        _notebooks.execute(name)
+    return _notebooks.EXECUTED
+
+
 @event_priority(100)  # before mkdocs-jupyter's on_files, which claims the .ipynb files
 def on_files(files, config):
-    for pattern in EXTRA_FILES:
-        for path in sorted(ROOT.glob(pattern)):
-            files.append(
-                File(
-                    path.relative_to(ROOT).as_posix(),
-                    src_dir=str(ROOT),
-                    dest_dir=config["site_dir"],
-                    use_directory_urls=config["use_directory_urls"],
-                )
+    sources = [(ROOT, path) for pattern in EXTRA_FILES for path in sorted(ROOT.glob(pattern))]
+    for path in sorted(_notebooks.NOTEBOOKS.glob("*.ipynb")):
+        source = _notebook_source(path.stem)
+        sources.append((source, source / path.relative_to(ROOT)))
+    for src_dir, path in sources:
+        files.append(
+            File(
+                path.relative_to(src_dir).as_posix(),
+                src_dir=str(src_dir),
+                dest_dir=config["site_dir"],
+                use_directory_urls=config["use_directory_urls"],
             )
+        )
     return files
 
 

@@ -2,9 +2,8 @@
 
 One ``mkdocs build --strict`` (module fixture) into a temporary folder: a broken link or
 anchor, a page left out of the nav, a missing reference or a docstring that griffe cannot
-parse fails it. The notebooks are rendered without running them here
-(``SMCJAX_DOCS_EXECUTE=false``): tests/test_notebooks.py runs each one already, and running
-them twice would double the suite's slowest part; ``make docs`` runs them.
+parse fails it. No notebook is run here (``SMCJAX_DOCS_EXECUTE=false``):
+tests/test_notebooks.py runs each one, and ``make docs`` shows the copies it keeps.
 """
 
 import ast

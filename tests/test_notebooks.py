@@ -1,14 +1,23 @@
 """The notebooks run top to bottom (nbclient, a fresh kernel each), and are stored clean:
-no outputs, no execution counts, no machine paths."""
+no outputs, no execution counts, no machine paths.
 
+Each notebook runs once for the tests and the site: docs/_notebooks.py runs it and keeps the
+executed copy, which ``make docs`` shows (it runs a notebook only when its copy is missing
+or stale).
+"""
+
+import importlib.util
 import json
 from pathlib import Path
 
 import nbformat
 import pytest
-from nbclient import NotebookClient
 
-NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = ROOT / "notebooks"
+_spec = importlib.util.spec_from_file_location("_notebooks", ROOT / "docs" / "_notebooks.py")
+runner = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(runner)
 NAMES = (
     "01_quickstart",
     "02_mpso_tuning",
@@ -17,8 +26,6 @@ NAMES = (
     "05_bring_your_own_plant",
     "06_identify",
 )
-# Generous: each notebook takes well under a minute on an idle two-core machine.
-TIMEOUT_S = 600
 
 
 def test_every_notebook_is_listed():
@@ -42,14 +49,7 @@ def test_notebook_is_stored_without_outputs(name):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_notebook_runs(name):
-    notebook = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
-    client = NotebookClient(
-        notebook,
-        timeout=TIMEOUT_S,
-        kernel_name="python3",
-        resources={"metadata": {"path": str(NOTEBOOKS)}},
-    )
-    client.execute()
+    notebook = runner.execute(name)
     errors = [
         output
         for cell in notebook.cells
@@ -58,3 +58,4 @@ def test_notebook_runs(name):
         if output.output_type == "error"
     ]
     assert not errors
+    assert runner.fresh_copy(name) == runner.executed_path(name)

@@ -17,12 +17,10 @@ two correct float64 implementations separate from rounding alone (the difference
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
-from tank_helpers import cli_env, gains_document
+from tank_helpers import gains_document
 
 from smcjax.bridge import load_gains, simulate_sampled
 
@@ -73,47 +71,26 @@ def scenario_toml(scenario: dict) -> str:
     return "\n".join(lines)
 
 
-@pytest.fixture(scope="module")
-def core_runs(tmp_path_factory):
-    """Start ``smcjax simulate --mode sampled`` for every case at once (JAX compiles in each)."""
-    runs = {}
-    for case, kwargs in CASES.items():
-        folder = tmp_path_factory.mktemp(case)
-        document = gains_document(**kwargs)
-        (folder / "scenario.toml").write_text(scenario_toml(document["scenario"]))
-        (folder / "GAINS.json").write_text(json.dumps(document))
-        command = [
-            sys.executable,
-            "-m",
-            "smcjax",
-            "simulate",
-            str(folder / "scenario.toml"),
-            "--mode",
-            "sampled",
-            "--out",
-            str(folder / "trace.csv"),
-        ]
-        process = subprocess.Popen(
-            command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=cli_env()
-        )
-        runs[case] = (folder, document, process)
-    yield runs
-    for _, _, process in runs.values():
-        if process.poll() is None:
-            process.kill()
-            process.wait()
+def core_run(cli, folder, document):
+    """``smcjax simulate --mode sampled`` of ``document``'s scenario (in-process, conftest's
+    ``cli``), the trace in ``folder``; returns the trace."""
+    (folder / "scenario.toml").write_text(scenario_toml(document["scenario"]))
+    (folder / "GAINS.json").write_text(json.dumps(document))
+    done = cli(
+        "simulate", folder / "scenario.toml", "--mode", "sampled", "--out", folder / "trace.csv"
+    )
+    assert done.returncode == 0, done.stderr
+    return np.genfromtxt(folder / "trace.csv", delimiter=",", names=True)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_bridge_matches_core_sampled_simulation(case, core_runs):
-    folder, document, process = core_runs[case]
-    _, stderr = process.communicate(timeout=300)
-    assert process.returncode == 0, stderr
+def test_bridge_matches_core_sampled_simulation(case, cli, tmp_path):
+    document = gains_document(**CASES[case])
+    core = core_run(cli, tmp_path, document)
     scenario = document["scenario"]
-    core = np.genfromtxt(folder / "trace.csv", delimiter=",", names=True)
 
-    bridge = simulate_sampled(load_gains(folder / "GAINS.json"))
+    bridge = simulate_sampled(load_gains(tmp_path / "GAINS.json"))
     assert core["t"].shape == bridge.t.shape, "the trace has one row per dt step, 0..t1"
     np.testing.assert_allclose(core["t"], bridge.t, rtol=0, atol=1e-9)
     assert core["h"][0] == pytest.approx(scenario["simulation"]["x0"][0]), "x0 is the level"

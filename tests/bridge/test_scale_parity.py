@@ -10,14 +10,10 @@ the method of tests/bridge/test_parity.py). Short horizons keep both runs small.
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-
 import numpy as np
 import pytest
-from tank_helpers import cli_env, gains_document
-from test_parity import scenario_toml
+from tank_helpers import gains_document
+from test_parity import core_run
 
 from smcjax.bridge import load_gains, parse_gains, simulate_sampled
 
@@ -41,29 +37,6 @@ def _document(scale, u_limit) -> dict:
     return document
 
 
-@pytest.fixture(scope="module")
-def core_runs(tmp_path_factory):
-    """``smcjax simulate --mode sampled`` of every case, started at once."""
-    runs = {}
-    for case, kwargs in CASES.items():
-        folder = tmp_path_factory.mktemp(case.replace(" ", "_"))
-        document = _document(**kwargs)
-        (folder / "scenario.toml").write_text(scenario_toml(document["scenario"]))
-        (folder / "GAINS.json").write_text(json.dumps(document))
-        command = [sys.executable, "-m", "smcjax", "simulate", str(folder / "scenario.toml")]
-        command += ["--mode", "sampled", "--out", str(folder / "trace.csv")]
-        runs[case] = (
-            folder,
-            document,
-            subprocess.Popen(command, env=cli_env(), text=True, stderr=subprocess.PIPE),
-        )
-    yield runs
-    for _, _, process in runs.values():
-        if process.poll() is None:
-            process.kill()
-            process.wait()
-
-
 def test_scale_reaches_the_true_plant_only():
     config = parse_gains(_document(**CASES["scale"]))
     assert config.plant.discharge == pytest.approx(55.0 * 1.1)
@@ -76,12 +49,10 @@ def test_scale_reaches_the_true_plant_only():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_bridge_matches_core_with_scale_and_u_limit(case, core_runs):
-    folder, document, process = core_runs[case]
-    _, stderr = process.communicate(timeout=300)
-    assert process.returncode == 0, stderr
-    core = np.genfromtxt(folder / "trace.csv", delimiter=",", names=True)
-    config = load_gains(folder / "GAINS.json")
+def test_bridge_matches_core_with_scale_and_u_limit(case, cli, tmp_path):
+    document = _document(**CASES[case])
+    core = core_run(cli, tmp_path, document)
+    config = load_gains(tmp_path / "GAINS.json")
     bridge = simulate_sampled(config)
     assert core["t"].shape == bridge.t.shape
     rows = bridge.sample_rows

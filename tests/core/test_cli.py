@@ -1,10 +1,10 @@
 """``smcjax simulate`` end to end, and its handling of every kind of bad input.
 
-The good runs and a sample of the bad ones go through a real ``python -m smcjax`` process.
-The full matrix of bad inputs calls the same entry point (``smcjax._cli.main.main``, which
-``python -m smcjax`` exits with) in-process, so that each case costs milliseconds instead of
-a JAX import: the exit status and stderr are the ones the process would produce, and an
-uncaught exception (what would print a traceback) fails the test.
+One good run goes through a real ``python -m smcjax`` process (the console entry point).
+Everything else calls the same entry point (``smcjax._cli.main.main``, which ``python -m
+smcjax`` exits with) in-process, through conftest's ``cli``: each case costs milliseconds
+instead of a JAX import, the exit status and stderr are the ones the process would produce,
+and an uncaught exception (what would print a traceback) fails the test.
 """
 
 import copy
@@ -14,12 +14,9 @@ import math
 import os
 import subprocess
 import sys
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
-
-from smcjax._cli.main import main
 
 BASE = {
     "plant": {"name": "van_der_pol"},
@@ -117,12 +114,12 @@ def read_csv(path):
     return rows[0], np.array(rows[1:], dtype=float)
 
 
-# --- good runs (real processes) -------------------------------------------------------------
+# --- good runs, and a sample of the bad ones as a user types them --------------------------
 
 
-def test_help(tmp_path):
+def test_help(cli, tmp_path):
     """``smcjax simulate --help`` documents the command's options and exits 0."""
-    proc = smcjax_process(["simulate", "--help"], tmp_path)
+    proc = cli("simulate", "--help", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     for option in ("--out", "--gains", "--mode", "--plot", "--json"):
         assert option in proc.stdout
@@ -142,14 +139,15 @@ def _edit(base, path, value):
     return data
 
 
-# Every real ``python -m smcjax`` run of this module, each in its own directory, started two
-# at a time (one per core) in this order: name -> (files to write, command line). "table" and
-# "sampled" compile different programs; "json" and "gains" then reuse "table"'s program from
-# the persistent compilation cache when the session has one (tests/conftest.py).
+# The runs of this module, each in its own directory beside BASE's scenario.toml, with
+# relative paths: name -> (files to write, command line after ``simulate SCENARIO``). "table"
+# is the real process; "json" and "gains" reuse its program (the persistent compilation
+# cache, tests/conftest.py, then this process's own).
 RUNS = {
     "table": ({}, ["--out", "trace.csv"]),
     "sampled": ({}, ["--out", "sampled.csv", "--mode", "sampled"]),
     "json": ({}, ["--out", "trace2.csv", "--json", "--plot", "fig.png"]),
+    "base": ({}, ["--out", "base.csv", "--json"]),
     "gains": (
         {
             "GAINS.json": {
@@ -170,33 +168,44 @@ RUNS = {
 }
 
 
+def _folder(root, name):
+    """RUNS[name]'s directory with its files; returns (directory, its command line)."""
+    files, args = RUNS[name]
+    directory = root / name.replace(" ", "_")
+    directory.mkdir()
+    write_scenario(directory, BASE)
+    scenario = "scenario.toml"
+    for filename, content in files.items():
+        if filename.endswith(".toml"):
+            write_scenario(directory, content, filename)
+            scenario = filename
+        else:
+            write_gains(directory, content, filename)
+    return directory, ["simulate", scenario, *args]
+
+
 @pytest.fixture(scope="module")
-def processes(tmp_path_factory):
-    """name -> (directory, CompletedProcess) for every entry of RUNS."""
-    root = tmp_path_factory.mktemp("cli")
-
-    def start(name):
-        files, args = RUNS[name]
-        directory = root / name.replace(" ", "_")
-        directory.mkdir()
-        write_scenario(directory, BASE)
-        scenario = "scenario.toml"
-        for filename, content in files.items():
-            if filename.endswith(".toml"):
-                write_scenario(directory, content, filename)
-                scenario = filename
-            else:
-                write_gains(directory, content, filename)
-        return directory, smcjax_process(["simulate", scenario, *args], directory, timeout=120)
-
-    with ThreadPoolExecutor(2) as pool:
-        return dict(zip(RUNS, pool.map(start, RUNS), strict=True))
+def table(tmp_path_factory):
+    """The module's one real ``python -m smcjax`` process: (directory, CompletedProcess)."""
+    directory, args = _folder(tmp_path_factory.mktemp("cli"), "table")
+    return directory, smcjax_process(args, directory, timeout=120)
 
 
-def test_run_writes_trace_csv_and_prints_metrics(processes):
+@pytest.fixture
+def run(cli, tmp_path):
+    """``run(name) -> (directory, CliRun)``: RUNS[name] in-process."""
+
+    def run(name):
+        directory, args = _folder(tmp_path, name)
+        return directory, cli(*args, cwd=directory)
+
+    return run
+
+
+def test_run_writes_trace_csv_and_prints_metrics(table):
     """A run writes one CSV row per grid point t = 0, dt, ..., t1 (t1/dt + 1 rows) with
     columns t, the state names, u, e, s, and prints the metric table."""
-    directory, proc = processes["table"]
+    directory, proc = table
     assert proc.returncode == 0, proc.stderr
     header, rows = read_csv(directory / "trace.csv")
     assert ",".join(header).startswith("t,x1,x2,u,e,s")
@@ -207,10 +216,10 @@ def test_run_writes_trace_csv_and_prints_metrics(processes):
         assert any(line.split()[0] == name for line in proc.stdout.splitlines() if line.split())
 
 
-def test_json_output_and_plot(processes):
+def test_json_output_and_plot(table, run):
     """``--json`` prints exactly one JSON object with the metrics; ``--plot`` writes a PNG;
     the trace is the same as without these options."""
-    directory, proc = processes["json"]
+    directory, proc = run("json")
     assert proc.returncode == 0, proc.stderr
     assert len(proc.stdout.strip().splitlines()) == 1
     metrics = json.loads(proc.stdout, parse_constant=_reject_non_json)  # strict JSON
@@ -230,28 +239,30 @@ def test_json_output_and_plot(processes):
         assert key in metrics
     assert metrics["max_abs_u"] <= 200.0 + 1e-9
     assert (directory / "fig.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    table_dir, _ = processes["table"]
+    table_dir, _ = table
     assert (directory / "trace2.csv").read_text() == (table_dir / "trace.csv").read_text()
 
 
-def test_sampled_mode(processes):
+def test_sampled_mode(table, run):
     """``--mode sampled`` runs the zero-order hold: u is constant over each sample period
     (sample_time / dt = 2 rows) and the trace differs from the continuous one."""
-    directory, proc = processes["sampled"]
+    directory, proc = run("sampled")
     assert proc.returncode == 0, proc.stderr
     header, rows = read_csv(directory / "sampled.csv")
     u = rows[:-1, header.index("u")].reshape(-1, 2)
     assert np.all(u[:, 0] == u[:, 1])
-    table_dir, _ = processes["table"]
+    table_dir, _ = table
     _, continuous = read_csv(table_dir / "trace.csv")
     assert not np.allclose(rows, continuous)
 
 
-def test_gains_file_changes_result(processes):
+def test_gains_file_changes_result(run):
     """``--gains GAINS.json`` (schema smcjax.gains/1) overrides the scenario's gains."""
-    _, proc = processes["gains"]
+    _, proc = run("gains")
     assert proc.returncode == 0, proc.stderr
-    tuned, base = json.loads(proc.stdout), json.loads(processes["json"][1].stdout)
+    _, base = run("base")
+    assert base.returncode == 0, base.stderr
+    tuned, base = json.loads(proc.stdout), json.loads(base.stdout)
     assert tuned["ise"] != pytest.approx(base["ise"], rel=1e-6)
 
 
@@ -263,19 +274,18 @@ def test_gains_file_changes_result(processes):
         ("bad CLI option", "--frobnicate"),
     ],
 )
-def test_bad_input_in_a_real_process(processes, name, fragment):
-    """A sample of the bad inputs through a real process: exit 2, one line, no traceback,
-    no trace file."""
-    directory, proc = processes[name]
+def test_bad_input_as_typed(run, name, fragment):
+    """A sample of the bad inputs with relative paths, from the scenario's folder: exit 2,
+    one line, no traceback, no trace file."""
+    directory, proc = run(name)
     assert_usage_error(proc.returncode, proc.stderr, fragment)
     assert not (directory / "x.csv").exists()
 
 
-def test_horizon_with_too_many_steps(processes):
+def test_horizon_with_too_many_steps(run):
     """t1 = 1e6 s at dt = 1e-6 s asks for 1e12 steps (a 16 TB trace): a bad input like any
-    other, so it must be refused with exit 2 and one line, not crash in the allocator.
-    (Run in its own process: the failure mode is an out-of-memory error.)"""
-    _, proc = processes["too many steps"]
+    other, so it must be refused with exit 2 and one line, not crash in the allocator."""
+    _, proc = run("too many steps")
     assert_usage_error(proc.returncode, proc.stderr)
 
 
@@ -373,25 +383,15 @@ BAD_SCENARIOS = {
 }
 
 
-def run_main(args, capsys):
-    """``smcjax ARGS`` in-process: ``(exit status, stdout, stderr)``."""
-    try:
-        rc = main(args)
-    except SystemExit as stop:  # argparse usage errors
-        rc = stop.code
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
 @pytest.mark.parametrize("case", list(BAD_SCENARIOS))
-def test_bad_scenario(case, tmp_path, capsys):
+def test_bad_scenario(case, tmp_path, cli):
     """Every invalid scenario exits 2 with one ``smcjax: error:`` line naming the problem
     (and, for a fixed set of choices, a valid one), without a traceback or any output."""
     data, fragment = BAD_SCENARIOS[case]
     path = write_scenario(tmp_path, data)
-    rc, out, err = run_main(["simulate", str(path), "--out", str(tmp_path / "o.csv")], capsys)
-    assert_usage_error(rc, err, fragment)
-    assert out == ""
+    done = cli("simulate", path, "--out", tmp_path / "o.csv")
+    assert_usage_error(done.returncode, done.stderr, fragment)
+    assert done.stdout == ""
     assert not (tmp_path / "o.csv").exists()
 
 
@@ -423,7 +423,7 @@ BAD_FILES = {
 
 
 @pytest.mark.parametrize("case", list(BAD_FILES))
-def test_bad_files(case, tmp_path, capsys):
+def test_bad_files(case, tmp_path, cli):
     """Unreadable or invalid scenario and GAINS.json files: exit 2, one line, no traceback."""
     scenario, gains, fragment = BAD_FILES[case]
     path = tmp_path / "scenario.toml"
@@ -435,9 +435,9 @@ def test_bad_files(case, tmp_path, capsys):
         if gains is not None:
             write_gains(tmp_path, gains)
         args += ["--gains", str(gains_path)]
-    rc, out, err = run_main(args, capsys)
-    assert_usage_error(rc, err, fragment)
-    assert out == ""
+    done = cli(*args)
+    assert_usage_error(done.returncode, done.stderr, fragment)
+    assert done.stdout == ""
 
 
 @pytest.mark.parametrize(
@@ -449,11 +449,11 @@ def test_bad_files(case, tmp_path, capsys):
         ([], "command"),
     ],
 )
-def test_usage_errors(args, fragment, capsys):
+def test_usage_errors(args, fragment, cli):
     """argparse usage errors (unknown option or command, missing command): exit 2 and the
     same one-line ``smcjax: error:`` form."""
-    rc, _, err = run_main(args, capsys)
-    assert_usage_error(rc, err, fragment)
+    done = cli(*args)
+    assert_usage_error(done.returncode, done.stderr, fragment)
 
 
 @pytest.mark.parametrize(
@@ -463,11 +463,11 @@ def test_usage_errors(args, fragment, capsys):
         (["simulate", "s.toml"], "--out"),
     ],
 )
-def test_subcommand_usage_errors(args, fragment, capsys):
+def test_subcommand_usage_errors(args, fragment, cli):
     """Usage errors of the subcommand itself (bad --mode choice, missing --out): exit 2 with
     one argparse line naming the subcommand (``smcjax simulate: error: ...``)."""
-    rc, _, err = run_main(args, capsys)
-    assert_usage_error(rc, err, fragment, prefix="smcjax simulate: error:")
+    done = cli(*args)
+    assert_usage_error(done.returncode, done.stderr, fragment, prefix="smcjax simulate: error:")
 
 
 def test_demo_takes_the_subswarm_count_that_divides_its_particles():

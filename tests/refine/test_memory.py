@@ -16,9 +16,11 @@ import numpy as np
 import pytest
 
 import smcjax as sj
-from smcjax import _resources, _robust, _simulate
 from smcjax._cli.main import main
+from smcjax._sim import simulate as _simulate
 from smcjax._sim.build import scenario_from_dict
+from smcjax._tuning import resources as _resources
+from smcjax._tuning import robust as _robust
 from smcjax._tuning.cost import make_cost
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -2,8 +2,8 @@
 
 The good run refines the same scenario with the same settings as
 ``test_refine.py::test_refinement_reduces_the_cost_of_perturbed_thesis_gains``, so its
-compilation comes from the session's XLA cache. A sample of the bad inputs goes through a real
-``python -m smcjax`` process; the rest call the same entry point in-process.
+compilation comes from the XLA cache. That run is this module's one real ``python -m smcjax``
+process; the refusals call the same entry point in-process (conftest's ``cli``).
 """
 
 import json
@@ -15,7 +15,6 @@ from pathlib import Path
 import pytest
 
 import smcjax as sj
-from smcjax._cli.main import main
 
 ROOT = Path(__file__).resolve().parents[2]
 PERTURBED = {"Kp": 40.0, "Ki": 3.0, "Kd": 1.6, "k": 12.0, "ksc": 4.0}
@@ -69,8 +68,8 @@ def test_refine_writes_a_gains_document_with_its_refinement(gains_file, tmp_path
     assert "REFINED.json" in done.stdout and "->" in done.stdout
 
 
-def test_a_bad_optimizer_exits_2_in_a_process(gains_file, tmp_path):
-    done = smcjax("refine", gains_file, "--out", "R.json", "--optimizer", "newton", cwd=tmp_path)
+def test_a_bad_optimizer_exits_2(gains_file, tmp_path, cli):
+    done = cli("refine", gains_file, "--out", "R.json", "--optimizer", "newton", cwd=tmp_path)
     assert done.returncode == 2
     _one_line_error(done.stderr, "unknown optimizer 'newton'; valid: adam, adamw, nadam")
     assert not (tmp_path / "R.json").exists()
@@ -90,15 +89,16 @@ def test_a_bad_optimizer_exits_2_in_a_process(gains_file, tmp_path):
         (["--robust"], "the scenario has no [robust] table"),
     ],
 )
-def test_bad_settings_exit_2(gains_file, tmp_path, capsys, args, fragment):
-    assert main(["refine", str(gains_file), "--out", str(tmp_path / "R.json"), *args]) == 2
-    _one_line_error(capsys.readouterr().err, fragment)
+def test_bad_settings_exit_2(gains_file, tmp_path, cli, args, fragment):
+    done = cli("refine", gains_file, "--out", tmp_path / "R.json", *args)
+    assert done.returncode == 2
+    _one_line_error(done.stderr, fragment)
 
 
-def test_bad_gains_files_exit_2(gains_file, tmp_path, capsys):
+def test_bad_gains_files_exit_2(gains_file, tmp_path, cli):
     other = tmp_path / "other.json"
     other.write_text(json.dumps({"schema": "smcjax.trace/1", "gains": PERTURBED}))
-    done = smcjax("refine", other, "--out", "R.json", cwd=tmp_path)
+    done = cli("refine", other, "--out", "R.json", cwd=tmp_path)
     assert done.returncode == 2
     _one_line_error(done.stderr, "has schema 'smcjax.trace/1'; expected 'smcjax.gains/1'")
 
@@ -113,7 +113,9 @@ def test_bad_gains_files_exit_2(gains_file, tmp_path, capsys):
         (missing, "cannot read gains file"),
         (tmp_path / "outside.json", "start gain Kp = 1000 lies outside its [tuning] bounds"),
     ):
-        assert main(["refine", str(path), "--out", str(tmp_path / "R.json")]) == 2
-        _one_line_error(capsys.readouterr().err, fragment)
-    assert main(["refine", str(gains_file), "--out", "x.json", "--devices", "2"]) == 2
-    _one_line_error(capsys.readouterr().err, "--devices shards the --robust grid")
+        done = cli("refine", path, "--out", tmp_path / "R.json")
+        assert done.returncode == 2
+        _one_line_error(done.stderr, fragment)
+    done = cli("refine", gains_file, "--out", "x.json", "--devices", "2", cwd=tmp_path)
+    assert done.returncode == 2
+    _one_line_error(done.stderr, "--devices shards the --robust grid")

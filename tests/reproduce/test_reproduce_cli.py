@@ -35,6 +35,8 @@ SCENARIOS = (
     "conical_tank_leak.toml",
 )
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+# One quick run for the whole module: the suite's longest single process.
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")

@@ -6,16 +6,9 @@ sign switching makes the robust refinement follow the robust cost of the tanh su
 """
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
-from smcjax._cli.main import main
-
-ROOT = Path(__file__).resolve().parents[2]
 SCENARIO_TOML = """
 [plant]
 name = "van_der_pol"
@@ -54,28 +47,15 @@ aggregate = "worst"
 SWARM = ["--particles", "6", "--subswarms", "2", "--iterations", "3", "--seed", "0"]
 
 
-def smcjax(*args, cwd):
-    return subprocess.run(
-        [sys.executable, "-m", "smcjax", *map(str, args)],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        env={**os.environ, "PYTHONPATH": str(ROOT / "src")},
-        timeout=300,
-    )
-
-
 def _one_line_error(stderr, fragment):
     lines = stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("smcjax: error: "), stderr
     assert fragment in lines[0] and "Traceback" not in stderr
 
 
-def test_robust_tune_then_refine_report_every_scenario(tmp_path, capsys):
+def test_robust_tune_then_refine_report_every_scenario(tmp_path, cli):
     (tmp_path / "vdp.toml").write_text(SCENARIO_TOML + ROBUST)
-    tuned = smcjax(
-        "tune", "vdp.toml", "--robust", *SWARM, "--quiet", "--out", "G.json", cwd=tmp_path
-    )
+    tuned = cli("tune", "vdp.toml", "--robust", *SWARM, "--quiet", "--out", "G.json", cwd=tmp_path)
     assert tuned.returncode == 0, tuned.stderr
     gains = json.loads((tmp_path / "G.json").read_text())
     report = gains["robust"]
@@ -87,13 +67,10 @@ def test_robust_tune_then_refine_report_every_scenario(tmp_path, capsys):
     assert "robust grid: 2 parameter x 2 disturbance" in tuned.stdout
     assert "b=0.9" in tuned.stdout and "sine(amplitude=10, omega=1)" in tuned.stdout
 
-    # The same entry point in-process (one JAX import fewer).
     out = tmp_path / "R.json"
-    assert (
-        main(["refine", str(tmp_path / "G.json"), "--robust", "--steps", "5", "--out", str(out)])
-        == 0
-    )
-    assert "robust grid: 2 parameter x 2 disturbance" in capsys.readouterr().out
+    refined = cli("refine", tmp_path / "G.json", "--robust", "--steps", "5", "--out", out)
+    assert refined.returncode == 0, refined.stderr
+    assert "robust grid: 2 parameter x 2 disturbance" in refined.stdout
     document = json.loads(out.read_text())
     step, report = document["refinement"], document["robust"]
     assert step["start_cost"] == pytest.approx(gains["cost"], rel=1e-12)
@@ -103,9 +80,9 @@ def test_robust_tune_then_refine_report_every_scenario(tmp_path, capsys):
     assert len(report["scenarios"]) == 4
 
 
-def test_robust_errors_exit_2(tmp_path, capsys):
+def test_robust_errors_exit_2(tmp_path, cli):
     (tmp_path / "bad.toml").write_text(SCENARIO_TOML + ROBUST.replace("worst", "median"))
-    done = smcjax("tune", "bad.toml", "--out", "G.json", cwd=tmp_path)
+    done = cli("tune", "bad.toml", "--out", "G.json", cwd=tmp_path)
     assert done.returncode == 2
     _one_line_error(done.stderr, "unknown robust aggregate 'median'; valid: mean, worst, cvar")
 
@@ -119,5 +96,6 @@ def test_robust_errors_exit_2(tmp_path, capsys):
     }
     for name, (robust, fragment) in cases.items():
         (tmp_path / name).write_text(SCENARIO_TOML + robust)
-        assert main(["tune", str(tmp_path / name), "--robust", "--out", "G.json"]) == 2
-        _one_line_error(capsys.readouterr().err, fragment)
+        done = cli("tune", tmp_path / name, "--robust", "--out", "G.json", cwd=tmp_path)
+        assert done.returncode == 2
+        _one_line_error(done.stderr, fragment)

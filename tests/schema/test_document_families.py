@@ -3,16 +3,14 @@ ConfigError line, whatever the mutation (hypothesis), for scenarios and GAINS fi
 
 Also the named defects of the new-user review: values that overflowed, divided by zero or
 were accepted though wrong, files that are not UTF-8, nesting and integer limits. A sample
-goes through the command line in a subprocess: exit 2, one line, no traceback.
+goes through the command line (in-process, conftest's ``cli``): exit 2, one line, no
+traceback.
 """
 
 from __future__ import annotations
 
 import copy
 import json
-import os
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
@@ -200,9 +198,9 @@ def test_a_gains_file_missing_a_gain_is_refused_by_every_reader():
             read(document)
 
 
-def test_a_sample_through_the_cli_exits_2_with_one_line(tmp_path):
+def test_a_sample_through_the_cli_exits_2_with_one_line(tmp_path, cli):
     """Latin-1, deep nesting, tank discharge = 0 and a 1 MB name, as scenario files; a
-    UTF-16 GAINS.json. The schema runs before JAX is imported, so these are quick."""
+    UTF-16 GAINS.json."""
     cases = {
         "latin.toml": BAD_BYTES["latin-1 comment"]
         + (ROOT / "examples/van_der_pol_tracking.toml").read_bytes(),
@@ -213,7 +211,6 @@ def test_a_sample_through_the_cli_exits_2_with_one_line(tmp_path):
         "long.toml": b'[plant]\nname = "' + b"p" * 1_000_000 + b'"\n',
     }
     (tmp_path / "G.json").write_bytes(json.dumps(TANK_GAINS).encode("utf-16"))
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "JAX_PLATFORMS": "cpu"}
     runs = []
     for name, content in cases.items():
         (tmp_path / name).write_bytes(content)
@@ -229,14 +226,7 @@ def test_a_sample_through_the_cli_exits_2_with_one_line(tmp_path):
         ]
     )
     for args in runs:
-        done = subprocess.run(
-            [sys.executable, "-m", "smcjax", *args],
-            cwd=tmp_path,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
+        done = cli(*args, cwd=tmp_path)
         lines = done.stderr.strip().splitlines()
         assert done.returncode == 2, (args, done.stderr[-500:])
         assert len(lines) == 1 and lines[0].startswith("smcjax: error: "), done.stderr[:500]

@@ -10,10 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 from typing import NamedTuple
 
@@ -29,17 +26,6 @@ ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "dc_motor_position.toml"
 
 
-def smcjax(*args, cwd):
-    return subprocess.run(
-        [sys.executable, "-m", "smcjax", *map(str, args)],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        env={**os.environ, "PYTHONPATH": str(ROOT / "src"), "JAX_PLATFORMS": "cpu"},
-        timeout=600,
-    )
-
-
 @pytest.fixture()
 def folder(tmp_path):
     """The example's scenario and module, copied to a folder of their own."""
@@ -49,19 +35,19 @@ def folder(tmp_path):
 
 
 @pytest.mark.slow
-def test_the_user_plant_simulates_tunes_and_refines_from_the_cli(folder):
+def test_the_user_plant_simulates_tunes_and_refines_from_the_cli(folder, cli):
     """Run from another folder, so the module is found beside the scenario, not on the path."""
     elsewhere = folder / "run"
     elsewhere.mkdir()
     scenario = folder / "dc_motor_position.toml"
-    done = smcjax("simulate", scenario, "--out", "trace.csv", "--json", cwd=elsewhere)
+    done = cli("simulate", scenario, "--out", "trace.csv", "--json", cwd=elsewhere)
     assert done.returncode == 0, done.stderr
     with open(elsewhere / "trace.csv") as handle:
         assert next(csv.reader(handle))[:3] == ["t", "theta", "omega"]
     assert json.loads(done.stdout)["diverged"] is False
 
     gains = folder / "GAINS.json"
-    done = smcjax(
+    done = cli(
         "tune", scenario, "--particles", 4, "--subswarms", 1, "--iterations", 2,
         "--out", gains, "--quiet", cwd=elsewhere,
     )  # fmt: skip
@@ -70,27 +56,29 @@ def test_the_user_plant_simulates_tunes_and_refines_from_the_cli(folder):
     assert document["scenario"]["plant"]["name"] == "dc_motor:plant"
     assert set(document["gains"]) == {"lam", "k", "eps"}
 
-    done = smcjax("refine", gains, "--steps", 2, "--out", folder / "REFINED.json", cwd=elsewhere)
+    done = cli("refine", gains, "--steps", 2, "--out", folder / "REFINED.json", cwd=elsewhere)
     assert done.returncode == 0, done.stderr
     refined = json.loads((folder / "REFINED.json").read_text())
     assert refined["refinement"]["final_cost"] <= refined["refinement"]["start_cost"]
 
 
 @pytest.mark.slow
-def test_gains_saved_anywhere_refine_with_the_plant_beside_the_tuned_scenario(folder, tmp_path):
+def test_gains_saved_anywhere_refine_with_the_plant_beside_the_tuned_scenario(
+    folder, tmp_path, cli
+):
     """A GAINS.json names the scenario file it was tuned from; refine finds the user's module
     there wherever the gains file is, then beside the gains file, else says where it looked."""
     outputs = tmp_path / "outputs"
     outputs.mkdir()
     gains = outputs / "GAINS.json"
-    done = smcjax(
+    done = cli(
         "tune", folder / "dc_motor_position.toml", "--particles", 4, "--subswarms", 1,
         "--iterations", 2, "--out", gains, "--quiet", cwd=tmp_path,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     document = json.loads(gains.read_text())
     assert Path(document["scenario_file"]) == (folder / "dc_motor_position.toml").resolve()
-    done = smcjax("refine", gains, "--steps", 1, "--out", outputs / "R1.json", cwd=outputs)
+    done = cli("refine", gains, "--steps", 1, "--out", outputs / "R1.json", cwd=outputs)
     assert done.returncode == 0, done.stderr
 
     # The tuned scenario's folder gone: the module beside the gains file serves.
@@ -98,12 +86,12 @@ def test_gains_saved_anywhere_refine_with_the_plant_beside_the_tuned_scenario(fo
     moved.mkdir()
     shutil.move(str(folder / "dc_motor.py"), moved / "dc_motor.py")
     shutil.copy(gains, moved / "GAINS.json")
-    done = smcjax("refine", moved / "GAINS.json", "--steps", 1, "--out", moved / "R.json",
+    done = cli("refine", moved / "GAINS.json", "--steps", 1, "--out", moved / "R.json",
                   cwd=tmp_path)  # fmt: skip
     assert done.returncode == 0, done.stderr
 
     # Neither: one line, exit 2.
-    done = smcjax("refine", gains, "--steps", 1, "--out", outputs / "R2.json", cwd=tmp_path)
+    done = cli("refine", gains, "--steps", 1, "--out", outputs / "R2.json", cwd=tmp_path)
     assert done.returncode == 2
     assert "'dc_motor' not found beside the scenario" in done.stderr
     assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1
@@ -199,10 +187,10 @@ def test_an_exception_in_the_users_code_shows_the_users_frames(tmp_path):
     assert not any("smcjax" in line or "importlib" in line for line in frames)
 
 
-def test_a_bad_user_plant_through_the_cli_exits_2_without_a_traceback(folder):
+def test_a_bad_user_plant_through_the_cli_exits_2_without_a_traceback(folder, cli):
     scenario = folder / "dc_motor_position.toml"
     scenario.write_text(scenario.read_text().replace("dc_motor:plant", "dc_motor:plnt"))
-    done = smcjax("simulate", scenario, "--out", "o.csv", cwd=folder)
+    done = cli("simulate", scenario, "--out", "o.csv", cwd=folder)
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("smcjax: error: 'dc_motor:plnt'")

@@ -16,8 +16,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import smcjax as sj
-from smcjax import _tune
 from smcjax._cli.main import main
+from smcjax._tuning import tune as _tune
 from smcjax._tuning.tune import tune
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -73,19 +73,6 @@ def test_tuned_gains_beat_the_thesis_gains():
         assert lo <= result.gains[name] <= hi
 
 
-def run_cli(*args, cwd, check=True):
-    proc = subprocess.run(
-        [sys.executable, "-m", "smcjax", *map(str, args)],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    if check:
-        assert proc.returncode == 0, proc.stderr
-    return proc
-
-
 def short_scenario_file(tmp_path):
     text = VDP.read_text().replace("t1 = 10.0", "t1 = 2.0")
     path = tmp_path / "vdp.toml"
@@ -93,10 +80,10 @@ def short_scenario_file(tmp_path):
     return path
 
 
-def test_cli_tune_writes_gains_whose_cost_simulate_reproduces(tmp_path):
+def test_cli_tune_writes_gains_whose_cost_simulate_reproduces(tmp_path, cli):
     """GAINS.json's cost equals what `smcjax simulate --gains` reports for those gains."""
     scenario = short_scenario_file(tmp_path)
-    run_cli(
+    tuned = cli(
         "tune",
         scenario,
         "--particles",
@@ -111,6 +98,7 @@ def test_cli_tune_writes_gains_whose_cost_simulate_reproduces(tmp_path):
         "conv.png",
         cwd=tmp_path,
     )
+    assert tuned.returncode == 0, tuned.stderr
     doc = json.loads((tmp_path / "gains.json").read_text())
     assert doc["schema"] == "smcjax.gains/1"
     for key in (
@@ -129,9 +117,10 @@ def test_cli_tune_writes_gains_whose_cost_simulate_reproduces(tmp_path):
     assert doc["timing"]["rollouts"] == 40 and doc["timing"]["steps_per_rollout"] == 200
     assert len(doc["history"]) == 4
     assert (tmp_path / "conv.png").stat().st_size > 1000
-    sim = run_cli(
+    sim = cli(
         "simulate", scenario, "--gains", "gains.json", "--out", "t.csv", "--json", cwd=tmp_path
     )
+    assert sim.returncode == 0, sim.stderr
     reported = json.loads(sim.stdout)
     assert reported["cost"] == pytest.approx(doc["cost"], rel=1e-12)
 
@@ -144,10 +133,10 @@ def test_cli_tune_writes_gains_whose_cost_simulate_reproduces(tmp_path):
         (('objective = "ise"', 'objective = "mse"'), "valid: ise"),
     ],
 )
-def test_cli_tune_rejects_bad_tuning_tables(tmp_path, edit, message):
+def test_cli_tune_rejects_bad_tuning_tables(tmp_path, cli, edit, message):
     path = tmp_path / "bad.toml"
     path.write_text(VDP.read_text().replace(*edit))
-    proc = run_cli("tune", path, "--out", "g.json", cwd=tmp_path, check=False)
+    proc = cli("tune", path, "--out", "g.json", cwd=tmp_path)
     assert proc.returncode == 2
     assert proc.stderr.startswith("smcjax: error:") and message in proc.stderr
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
@@ -163,8 +152,8 @@ def test_cli_tune_rejects_bad_tuning_tables(tmp_path, edit, message):
         (["--resume"], "--checkpoint"),
     ],
 )
-def test_cli_tune_rejects_bad_options(tmp_path, options, message):
-    proc = run_cli("tune", VDP, "--out", "g.json", *options, cwd=tmp_path, check=False)
+def test_cli_tune_rejects_bad_options(tmp_path, cli, options, message):
+    proc = cli("tune", VDP, "--out", "g.json", *options, cwd=tmp_path)
     assert proc.returncode == 2
     # Range errors are argparse usage errors of the subcommand ("smcjax tune: error: ...").
     assert proc.stderr.startswith(("smcjax: error:", "smcjax tune: error:"))
@@ -172,11 +161,16 @@ def test_cli_tune_rejects_bad_options(tmp_path, options, message):
     assert "Traceback" not in proc.stderr
 
 
-def test_cli_ctrl_c_leaves_a_checkpoint_to_resume(tmp_path):
-    """SIGINT mid-run exits 130 with the resume command; resuming equals an uninterrupted run."""
+def test_cli_ctrl_c_leaves_a_checkpoint_to_resume(tmp_path, cli):
+    """SIGINT mid-run exits 130 with the resume command; resuming equals an uninterrupted run.
+    The interrupted run is this module's one real ``python -m smcjax`` process (a signal to
+    a process of its own); the resumed and the uninterrupted runs go in-process."""
     scenario = short_scenario_file(tmp_path)
-    # A checkpoint every iteration keeps the run going for seconds after the first one.
-    common = ["--particles", 10, "--subswarms", 2, "--iterations", 3000, "--checkpoint-every", 1]
+    common = ["--particles", 10, "--subswarms", 2, "--iterations", 1000]
+    # A checkpoint every iteration (~10 ms each) keeps the interrupted run going for seconds
+    # after the first one; the others write theirs every 10 (the default): chunks do not change
+    # the search.
+    every = ["--checkpoint-every", 1]
     ckpt = tmp_path / "ck.npz"
     proc = subprocess.Popen(
         [
@@ -189,7 +183,7 @@ def test_cli_ctrl_c_leaves_a_checkpoint_to_resume(tmp_path):
             "a.json",
             "--checkpoint",
             ckpt,
-            *map(str, common),
+            *map(str, common + every),
         ],
         cwd=tmp_path,
         stderr=subprocess.PIPE,
@@ -203,7 +197,7 @@ def test_cli_ctrl_c_leaves_a_checkpoint_to_resume(tmp_path):
     _, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 130, "the run should still have been going when interrupted"
     assert "--resume" in stderr
-    run_cli(
+    resumed = cli(
         "tune",
         scenario,
         "--out",
@@ -214,7 +208,9 @@ def test_cli_ctrl_c_leaves_a_checkpoint_to_resume(tmp_path):
         *common,
         cwd=tmp_path,
     )
-    run_cli("tune", scenario, "--out", "b.json", *common, cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    uninterrupted = cli("tune", scenario, "--out", "b.json", *common, cwd=tmp_path)
+    assert uninterrupted.returncode == 0, uninterrupted.stderr
     a = json.loads((tmp_path / "a.json").read_text())
     b = json.loads((tmp_path / "b.json").read_text())
     assert a["gains"] == b["gains"] and a["history"] == b["history"]
