@@ -51,7 +51,7 @@ def test_scale_reaches_the_true_plant_only():
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_bridge_matches_core_with_scale_and_u_limit(case, cli, tmp_path):
     document = _document(**CASES[case])
-    core = core_run(cli, tmp_path, document)
+    core, _ = core_run(cli, tmp_path, document)
     config = load_gains(tmp_path / "GAINS.json")
     bridge = simulate_sampled(config)
     assert core["t"].shape == bridge.t.shape

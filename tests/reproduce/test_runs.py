@@ -131,4 +131,4 @@ def test_example_scenarios_carry_the_stated_gains(file, law):
     if law.bounds is not None:
         assert {k: list(v) for k, v in scenario.tuning.bounds.items()} == law.bounds
     for key, value in law.settings.items():
-        assert getattr(scenario.controller, key) == value
+        assert scenario.controller.settings[key] == value

@@ -111,10 +111,11 @@ def format_metrics(metrics: dict) -> str:
     return "\n".join(lines)
 
 
-def print_json(data) -> None:
-    """``data`` as one line of strict JSON on stdout (NaN and infinities as null): what
-    ``--json`` prints, the only thing on stdout."""
-    print(json.dumps(to_python(data)))
+def print_json(data, file=None) -> None:
+    """``data`` as one line of strict JSON (NaN and infinities as null) on ``file``: what
+    ``--json`` prints, the only thing on stdout (on stderr, the report's stream, when an
+    output is ``-`` and stdout carries it)."""
+    print(json.dumps(to_python(data)), file=file)
 
 
 def warn(message: str) -> None:

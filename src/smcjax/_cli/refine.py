@@ -48,7 +48,6 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .._spec.errors import ConfigError
-    from .._spec.files import is_stdout
     from .._spec.schema import read_gains_document, scenario_from_gains_document
     from .._tuning.refine import refine, surrogate_scenario
     from .._tuning.robust import format_robust_report, robust_cost, robust_report
@@ -58,8 +57,6 @@ def run(args: argparse.Namespace) -> int:
     from .tune import cost_is_ise, ise_beside, nominal_ise, objective_label, warn_at_bounds
 
     check_output_file(args.out, "--out")
-    if args.json and is_stdout(args.out):
-        raise ConfigError("--json prints on standard output: give --out a file, not -")
     check_paths(inputs={"gains file": args.gains}, outputs={"--out": args.out})
     document = read_gains_document(args.gains)
     devices = parse_devices(args.devices)
@@ -150,7 +147,8 @@ def run(args: argparse.Namespace) -> int:
                 "surrogate": result.surrogate,
                 "timing": {**t, "devices": devices},
                 **({"robust": out["robust"]} if args.robust else {}),
-            }
+            },
+            file=report,
         )
         dump_json(out, args.out)
         return 0

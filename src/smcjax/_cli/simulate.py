@@ -26,13 +26,10 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .._spec.files import is_stdout
     from ._output import FIGURE_FORMATS, check_output_file, check_paths, report_stream
 
     check_output_file(args.out, "--out")
     check_output_file(args.plot, "--plot", formats=FIGURE_FORMATS)
-    if args.json and (is_stdout(args.out) or is_stdout(args.plot)):
-        raise ConfigError("--json prints on standard output: give --out and --plot files, not -")
     check_paths(
         inputs={"scenario": args.scenario, "--gains file": args.gains},
         outputs={"--out": args.out, "--plot": args.plot},
@@ -78,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     if metrics["diverged"]:
         warn(f"the rollout diverged at t = {metrics['divergence_time']:.6g} s")
     if args.json:
-        print_json(metrics)
+        print_json(metrics, file=report)
     else:
         print(format_metrics(metrics), file=report)
     report.flush()

@@ -416,9 +416,7 @@ def run_command(args: argparse.Namespace) -> int:
     from ._output import report_stream
 
     summary_file = _check_log_paths(args)
-    if args.json and report_stream(args.log) is sys.stderr:
-        raise ConfigError("--json and --log - both write standard output; give --log a file")
-    # With --json, stdout carries the summary object alone: the rest goes to stderr.
+    # With --json, stdout carries the summary object alone (stderr, with the log on stdout).
     report = sys.stderr if args.json else report_stream(args.log)
     config = load_gains(args.gains)
     plant, simulation = config.plant, config.simulation
@@ -470,7 +468,7 @@ def run_command(args: argparse.Namespace) -> int:
             summary = loop.run()
     summary.log = str(args.log)
     if args.json:
-        print(json.dumps(summary.to_dict()), flush=True)
+        print(json.dumps(summary.to_dict()), file=report_stream(args.log), flush=True)
     else:
         print(summary.format(), file=report, flush=True)
     if summary_file is None:

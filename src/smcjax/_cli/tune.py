@@ -153,8 +153,6 @@ def run(args: argparse.Namespace) -> int:
     check_output_file(args.checkpoint, "--checkpoint")
     if is_stdout(args.checkpoint):
         raise ConfigError("--checkpoint must be a file that --resume can read back, not -")
-    if args.json and (is_stdout(args.out) or is_stdout(args.plot)):
-        raise ConfigError("--json prints on standard output: give --out and --plot files, not -")
     check_paths(
         inputs={"scenario": args.scenario},
         outputs={"--out": args.out, "--plot": args.plot, "--checkpoint": args.checkpoint},
@@ -225,7 +223,8 @@ def run(args: argparse.Namespace) -> int:
                 "seed": result.seed,
                 "timing": {**t, "rollouts_per_s": rate},
                 **({"robust": document["robust"]} if args.robust else {}),
-            }
+            },
+            file=report,
         )
     else:
         print(
