@@ -83,9 +83,7 @@ def run(args: argparse.Namespace) -> int:
         from ._progress import ProgressLine
 
         line = ProgressLine()
-
-        def progress(done, total):
-            line.update(done, total, "refine iterates")
+        progress = lambda done, total: line.update(done, total, "refine iterates")  # noqa: E731
 
     result = refine(
         document,
