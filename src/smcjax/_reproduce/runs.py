@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._sim.build import build_closed_loop
+from .._sim.metrics import METRIC_NAMES
 from .._sim.simulate import rollout
 from .._spec.errors import ConfigError
 from .._spec.schema import load_scenario, scenario_from_dict
@@ -49,22 +50,9 @@ VARIED_PARAMETERS = {
     "conical_tank": ("R", "H", "discharge", "F_in_max"),
 }
 
-METRICS_REPORTED = (
-    "ise",
-    "rise_time",
-    "settling_time",
-    "overshoot",
-    "steady_state_error",
-    "reaching_time",
-    "chattering",
-    "chattering_hf_power",
-    "effort",
-    "max_abs_u",
-    "near_singular_steps",
-    "min_abs_g",
-    "lyapunov_fraction",
-    "diverged",
-)
+# Every metric the rollout computes but the two error integrals the thesis's tables never
+# print, and whether the run diverged.
+METRICS_REPORTED = (*(m for m in METRIC_NAMES if m not in ("iae", "itae")), "diverged")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -49,11 +49,7 @@ def call_user_code(function, where: str, *args):
             "loads must return or raise, not exit the process"
         ) from None
     except Exception as err:  # the user's code may raise anything; show them their frames
-        frames = [
-            frame
-            for frame in traceback.extract_tb(err.__traceback__)
-            if not frame.filename.startswith(_library_folders())
-        ]
+        frames = _user_frames(err)
         if _is_tracer_error(err):
             raise UserCodeError(_tracing_message(where, err, frames)) from None
         message = cut_lines(f"{where}: {type(err).__name__}: {err}")
@@ -71,14 +67,19 @@ def untraceable(err: BaseException) -> UserCodeError | None:
     (then it is smcjax's bug, and its traceback is kept)."""
     if not _is_tracer_error(err):
         return None
-    frames = [
+    frames = _user_frames(err)
+    if not frames:
+        return None
+    return UserCodeError(_tracing_message("your code", err, frames))
+
+
+def _user_frames(err: BaseException) -> list:
+    """The frames of ``err``'s traceback in the user's own code (not smcjax's or a library's)."""
+    return [
         frame
         for frame in traceback.extract_tb(err.__traceback__)
         if not frame.filename.startswith(_library_folders())
     ]
-    if not frames:
-        return None
-    return UserCodeError(_tracing_message("your code", err, frames))
 
 
 def _is_tracer_error(err: BaseException) -> bool:
