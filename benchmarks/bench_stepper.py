@@ -51,7 +51,7 @@ def diffeqsolve_cost(scenario, names, solver=None):
     """``diffeqsolve`` of the closed loop with ``solver`` (default: the classic RK4 tableau)."""
     solver = classic_rk4() if solver is None else solver
     system, params, x0, config = sj.build_closed_loop(scenario)
-    z0 = jnp.concatenate([jnp.asarray(x0), jnp.zeros(1)])
+    z0 = system.initial_state(jnp.asarray(x0, dtype=float))
     ts = jnp.linspace(0.0, config.t1, config.num_steps + 1)
 
     def one(vector):

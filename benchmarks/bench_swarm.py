@@ -448,7 +448,7 @@ def bench_swarm_throughput(sj, quick: bool) -> dict:
     system, params, x0, config = sj.build_closed_loop(sj.load_scenario(SCENARIO))
     thesis = dict(zip(bl.GAIN_NAMES, bl.THESIS_GAINS, strict=True))
     sol = sj.simulate(system, thesis, params, x0, config)
-    got = np.column_stack([np.asarray(sol.states), np.asarray(sol.integral)])
+    got = np.column_stack([np.asarray(sol.states), np.asarray(sol.controller_state)])
     expected = bl.vdp_reference_trajectory(bl.THESIS_GAINS)
     th["trajectory_max_abs_diff_over_max_abs"] = [
         float(v) for v in np.max(np.abs(got - expected), axis=0) / np.max(np.abs(expected), axis=0)

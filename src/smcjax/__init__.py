@@ -18,6 +18,7 @@ from ._version import __version__ as __version__
 _xla_flags.set_xla_flags()
 
 _LAZY = {
+    "Actuator": "._sim.actuator",
     "ClosedLoop": "._sim.closed_loop",
     "SimulationConfig": "._sim.simulate",
     "Solution": "._sim.simulate",
@@ -58,6 +59,7 @@ if TYPE_CHECKING:
     from ._identify import IdentifyResult as IdentifyResult
     from ._identify import identify as identify
     from ._identify import read_log as read_log
+    from ._sim.actuator import Actuator as Actuator
     from ._sim.build import build_closed_loop as build_closed_loop
     from ._sim.closed_loop import ClosedLoop as ClosedLoop
     from ._sim.metrics import METRIC_NAMES as METRIC_NAMES

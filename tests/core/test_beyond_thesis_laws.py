@@ -54,7 +54,7 @@ def test_super_twisting_rejects_d_10_sin_t_with_a_continuous_control():
     after = ts >= 2.0
     assert np.max(np.abs(e[after])) < 1e-3
     # On s = s' = 0, s' = -k1 |s|^(1/2) sign(s) + v - d gives v = d.
-    v = np.asarray(sol.integral)
+    v = np.asarray(sol.controller_state)[:, 0]
     assert np.max(np.abs(v[after] - 10.0 * np.sin(ts[after]))) < 0.3
     increments = np.abs(np.diff(u[after]))
 
@@ -117,7 +117,7 @@ def test_super_twisting_sampled_updates_v_by_forward_euler():
     """In sampled mode v_(k+1) = v_k - T_s k2 sign(s_k) at every unsaturated sample."""
     scenario = sj.load_scenario(STA).replace(t1=2.0, mode="sampled", sample_time=0.01)
     sol = simulate(scenario)
-    v, s, u = np.asarray(sol.integral), np.asarray(sol.s), np.asarray(sol.u)
+    v, s, u = np.asarray(sol.controller_state)[:, 0], np.asarray(sol.s), np.asarray(sol.u)
     free = np.abs(u[:-1]) < 200.0 - 1e-9
     assert free.sum() > 150
     k2 = scenario.controller.gains["k2"]
@@ -141,13 +141,13 @@ def test_super_twisting_anti_windup_freezes_v_only_into_saturation():
     system, params, _, _ = sj.build_closed_loop(scenario)
     gains = {k: jnp.asarray(v) for k, v in scenario.controller.gains.items()}
     # s > 0 (y far below y_d): u_raw >> 5 and v' = -k2 < 0 raises u further: frozen.
-    u_raw, u, s, _, rate = system.control(0.0, jnp.array([-1.0, 0.0, 0.0]), gains, params)
-    assert float(s) > 0 and float(u_raw) > 5.0 and float(u) == 5.0
-    assert float(rate) == 0.0
+    c = system.control(0.0, jnp.array([-1.0, 0.0, 0.0]), gains, params)
+    assert float(c.s) > 0 and float(c.u_raw) > 5.0 and float(c.u) == 5.0
+    assert float(c.controller_rate) == 0.0
     # Same s with v = 100: u_raw << -5, and v' = -k2 lowers v, raising u: integrating.
-    u_raw, u, s, _, rate = system.control(0.0, jnp.array([-1.0, 0.0, 100.0]), gains, params)
-    assert float(s) > 0 and float(u_raw) < -5.0 and float(u) == -5.0
-    assert float(rate) == -20.0
+    c = system.control(0.0, jnp.array([-1.0, 0.0, 100.0]), gains, params)
+    assert float(c.s) > 0 and float(c.u_raw) < -5.0 and float(c.u) == -5.0
+    assert float(c.controller_rate) == -20.0
 
 
 # --- nonsingular terminal SMC ----------------------------------------------------------------

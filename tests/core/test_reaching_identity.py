@@ -203,7 +203,7 @@ def test_pi_2smc_pd_blends_the_two_demands(blend):
     e = np.asarray(sol.e)
     x2 = np.asarray(sol.states)[:, 1]
     de = 0.1 * np.cos(t) - x2
-    integral = np.asarray(sol.integral)
+    integral = np.asarray(sol.controller_state)[:, 0]
     sw = sliding.switching_function("tanh")
     s = gains["Kp"] * e + gains["Ki"] * integral
     ds = gains["Kp"] * de + gains["Ki"] * e
@@ -239,7 +239,7 @@ def test_super_twisting_follows_its_law(plant):
     """s' = -k1 |s|^(1/2) sw(s) + v and v' = -k2 sw(s), v being the closed loop's integral."""
     _, sol = run(scenario(plant, "super_twisting", SUPER_TWISTING, "sat"))
     s = np.asarray(sol.s)
-    v = np.asarray(sol.integral)
+    v = np.asarray(sol.controller_state)[:, 0]
     g = SUPER_TWISTING
     sat = np.clip(s / 0.05, -1.0, 1.0)
     mask = np.abs(s[2:-2]) > 0.06

@@ -55,7 +55,7 @@ def smcjax_trace(run_scenario, data):
     """smcjax's displayed states with the integral appended, and u, on the same grid."""
     _, _, sol = run_scenario(data)
     assert not bool(sol.diverged)
-    states = np.column_stack([np.asarray(sol.states), np.asarray(sol.integral)])
+    states = np.column_stack([np.asarray(sol.states), np.asarray(sol.controller_state)])
     return np.asarray(sol.ts), states, np.asarray(sol.u)
 
 

@@ -135,7 +135,7 @@ def test_tableau_rollout_equals_diffeqsolve(solver, loop):
     dt = 2.0**-6
     sol = sj.simulate(system, gains, params, x0, sj.SimulationConfig(t1=T1, dt=dt, solver=solver))
     gains = {k: jnp.asarray(v, dtype=float) for k, v in gains.items()}
-    z0 = jnp.concatenate([jnp.asarray(x0, dtype=float), jnp.zeros(1)])
+    z0 = system.initial_state(jnp.asarray(x0, dtype=float))
     ts = jnp.arange(int(T1 / dt) + 1) * dt
     reference = diffrax.diffeqsolve(
         diffrax.ODETerm(lambda t, z, args: system.vector_field(t, z, gains, params)),
@@ -147,7 +147,7 @@ def test_tableau_rollout_equals_diffeqsolve(solver, loop):
         saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=diffrax.ConstantStepSize(),
     ).ys
-    trace = np.concatenate([np.asarray(sol.states), np.asarray(sol.integral)[:, None]], axis=1)
+    trace = np.concatenate([np.asarray(sol.states), np.asarray(sol.controller_state)], axis=1)
     np.testing.assert_allclose(trace, reference, rtol=1e-12, atol=1e-13)
 
 

@@ -153,11 +153,11 @@ def test_divergence_is_flagged_not_raised(loop, traced, override):
     assert np.isnan(float(sol.metrics["settling_time"]))
     ts = np.asarray(sol.ts)
     after = ts >= t_div - 1e-12
-    for trace in (sol.states, sol.e, sol.s, sol.u, sol.reference, sol.integral):
+    for trace in (sol.states, sol.e, sol.s, sol.u, sol.reference, sol.controller_state):
         trace = np.asarray(trace)
         assert np.all(np.isnan(trace[after]))
     assert np.all(np.isfinite(np.asarray(sol.states)[~after]))
-    assert np.all(np.isfinite(np.asarray(sol.integral)[~after]))
+    assert np.all(np.isfinite(np.asarray(sol.controller_state)[:, 0][~after]))
 
 
 def test_kd_tiny_diverges_after_a_finite_start(loop, traced):
@@ -184,11 +184,13 @@ def test_sampled_mode_holds_u(sampled):
     u = np.asarray(sol.u)[:-1].reshape(-1, per_sample)
     assert np.all(u == u[:, :1])
     assert np.any(np.abs(np.diff(u[:, 0])) > 1e-6), "u must change between samples"
-    integral = np.asarray(sol.integral)[:-1].reshape(-1, per_sample)
+    integral = np.asarray(sol.controller_state)[:, 0][:-1].reshape(-1, per_sample)
     assert np.all(integral == integral[:, :1])
     e_samples = np.asarray(sol.e)[::per_sample]
     expected = np.concatenate([[0.0], np.cumsum(0.05 * e_samples[:-1])])
-    np.testing.assert_allclose(np.asarray(sol.integral)[::per_sample], expected, atol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(sol.controller_state)[:, 0][::per_sample], expected, atol=1e-12
+    )
 
 
 def test_grad_through_sampled_mode(sampled):

@@ -228,7 +228,7 @@ def test_the_van_der_pol_example_of_the_help_is_a_poor_fit(tmp_path):
     system, params, x0, config = sj.build_closed_loop(scenario)
     solution = sj.simulate(system, scenario.controller.gains, params, x0, config)
     path = tmp_path / "trace.csv"
-    write_trace_csv(path, system.plant.state_names, solution)
+    write_trace_csv(path, system, solution)
     result = sj.identify(scenario, path, "a,mu", fit_x0=True)
     quality = result.quality
     assert quality.poor and quality.rmse_over_noise > 100 and abs(quality.lag1) > 0.9
@@ -244,7 +244,7 @@ def test_simulate_trace_is_read_and_its_parameters_recovered_exactly(tmp_path):
     system, params, x0, config = sj.build_closed_loop(truth)
     solution = sj.simulate(system, truth.controller.gains, params, x0, config)
     path = tmp_path / "trace.csv"
-    write_trace_csv(path, system.plant.state_names, solution)
+    write_trace_csv(path, system, solution)
     data["plant"]["params"]["discharge"] = 50.0
     result = sj.identify(sj.scenario_from_dict(data), path, "discharge")
     assert result.log.kind == "simulate"

@@ -74,8 +74,11 @@ def metrics_dict(metrics: dict) -> dict:
 TRACE_PROGRESS_ROWS = 20_000
 
 
-def write_trace_csv(path, names, solution, progress=None) -> None:
-    """One row per grid point: t, the plant's state names, u, e, s, then y_d and I.
+def write_trace_csv(path, system, solution, progress=None) -> None:
+    """One row per grid point: t, the plant's state names, u, e, s, y_d, then the
+    controller's state (its ``state_names``: ``I``, the PID-type laws' integral; ``v``,
+    the super-twisting law's) and the actuator's output ``u_actuator`` where the loop has
+    them (``system``: the :class:`smcjax.ClosedLoop` that gave ``solution``).
 
     ``progress``, optional: called as ``progress(rows_written, rows)`` every
     :data:`TRACE_PROGRESS_ROWS` rows and at the end (a 10^7-step trace takes minutes).
@@ -87,11 +90,15 @@ def write_trace_csv(path, names, solution, progress=None) -> None:
         np.asarray(solution.e),
         np.asarray(solution.s),
         np.asarray(solution.reference),
-        np.asarray(solution.integral),
+        *np.asarray(solution.controller_state).T,
+        *np.asarray(solution.actuator_state).T,
     ]
+    actuator = ["u_actuator"] * np.asarray(solution.actuator_state).shape[1]
+    header = ["t", *system.plant.state_names, "u", "e", "s", "y_d"]
+    header += [*system.controller.state_names, *actuator]
     with atomic_write(path, "w", newline="") as handle:
         writer = csv.writer(handle)
-        writer.writerow(["t", *names, "u", "e", "s", "y_d", "I"])
+        writer.writerow(header)
         rows = len(columns[0])
         for index, row in enumerate(zip(*columns, strict=True), 1):
             writer.writerow([repr(float(v)) for v in row])

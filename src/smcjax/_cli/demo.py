@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
             )
         )
         table[label] = {"gains": dict(gains), "metrics": metrics}
-        write_trace_csv(out / f"trace_{label}.csv", system.plant.state_names, sol)
+        write_trace_csv(out / f"trace_{label}.csv", system, sol)
     dump_json(table, out / "metrics.json")
 
     lines = [

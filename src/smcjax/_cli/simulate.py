@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     report.flush()
     write_trace_csv(
         args.out,
-        system.plant.state_names,
+        system,
         solution,
         progress=None if line is None else lambda done, n: line.update(done, n, "write rows"),
     )

@@ -18,6 +18,7 @@ from ..signals import (
     StepReference,
     SumDisturbance,
 )
+from .actuator import Actuator
 from .closed_loop import ClosedLoop
 from .simulate import SimulationConfig
 
@@ -63,6 +64,10 @@ def build_closed_loop(scenario: Scenario, scale: dict | None = None, *, nominal_
     if nominal_model or scenario.plant.scale or scale:
         model = plant.model_params(scenario.plant.nominal())
     u_limit = scenario.controller.u_limit
+    actuator = None
+    if scenario.actuator is not None:
+        spec = scenario.actuator
+        actuator = Actuator(spec.lag, spec.rate_limit, spec.deadband, step=sim.dt)
     system = ClosedLoop(
         plant=plant,
         controller=scenario.controller.controller(),
@@ -70,6 +75,7 @@ def build_closed_loop(scenario: Scenario, scale: dict | None = None, *, nominal_
         disturbance=build_disturbance(scenario.disturbance),
         u_limit=float("inf") if u_limit is None else u_limit,
         model=model,
+        actuator=actuator,
     )
     config = SimulationConfig(
         t1=sim.t1,

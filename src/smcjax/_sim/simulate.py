@@ -5,10 +5,11 @@ Two modes (``SimulationConfig.mode``):
 
 - ``continuous``: the control is evaluated inside the right-hand side, at every solver stage;
 - ``sampled``: zero-order hold at ``sample_time``. At each sample t_k the controller reads the
-  state, computes u_k and holds it; the plant is integrated with u_k over the ``sample_time /
-  dt`` substeps until t_{k+1}; the integral is updated at the sample by forward Euler,
-  I_{k+1} = I_k + T_s e_k (frozen by the anti-windup rule while saturated), exactly as the
-  real-time loop of ``smcjax.bridge`` runs.
+  state, computes u_k and holds it; the plant (and the actuator) is integrated with u_k over
+  the ``sample_time / dt`` substeps until t_{k+1}; the controller's state is updated at the
+  sample (``AbstractController.sample_update``: forward Euler, I_{k+1} = I_k + T_s e_k for the
+  integral, frozen by the anti-windup rule while saturated), exactly as the real-time loop of
+  ``smcjax.bridge`` runs.
 
 Fixed-step rollouts are a ``lax.scan`` over the time grid (the hot path the tuner vmaps;
 see ``_solvers``). The ``adaptive`` solver is a reference run: diffrax's ``diffeqsolve`` with
@@ -95,7 +96,12 @@ class Solution(eqx.Module):
     ----------
     ts : (N+1,) array, or None without a trace
     states : (N+1, n) array in display coordinates (the plant's ``state_names``)
-    u, e, s, reference, integral : (N+1,) arrays
+    u, e, s, reference : (N+1,) arrays
+    controller_state : (N+1, n_c) array, the law's state flattened (its ``state_names``:
+        ``I`` for the PID-type laws, ``v`` for super-twisting; no column for a law without)
+    actuator_state : (N+1, n_a) array, the actuator's output (no column without one)
+    estimator_state : (N+1, n_e) array, the estimator's state flattened (its
+        ``state_names``; no column without one)
     metrics : dict of scalars (see ``smcjax._sim.metrics``)
     diverged : bool scalar
     divergence_time : scalar, NaN if the rollout did not diverge
@@ -107,7 +113,9 @@ class Solution(eqx.Module):
     e: jax.Array | None
     s: jax.Array | None
     reference: jax.Array | None
-    integral: jax.Array | None
+    controller_state: jax.Array | None
+    actuator_state: jax.Array | None
+    estimator_state: jax.Array | None
     metrics: dict
     diverged: jax.Array
     divergence_time: jax.Array
@@ -125,10 +133,12 @@ class _Carry(NamedTuple):
     alive: jax.Array
     divergence_time: jax.Array
     solver_state: object
+    # The sensor's delay line (smcjax._sim.sensor), None without a delay.
+    buffer: object = None
 
 
 def _metric_context(system, params, z0, config):
-    x0 = z0[:-1]
+    x0 = z0[: system.layout.plant_size]
     y0 = system.plant.output(x0, params)
     return MetricContext(
         y0=y0,
@@ -174,11 +184,11 @@ def _advance(carry, z_new, t_next, n, record, ctx, config):
 
 def _trace_entry(system, carry, record, t, params):
     nan_if_dead = jnp.where(carry.alive, 1.0, jnp.nan)
-    x = carry.z[:-1]
-    display = system.plant.to_display(x, params)
+    n = system.layout.plant_size
+    display = system.plant.to_display(carry.z[:n], params)
     record = jax.tree.map(lambda v: v * nan_if_dead, record)._replace(t=t)
     return _Trace(
-        state=jnp.concatenate([display, carry.z[-1:]]) * nan_if_dead,
+        state=jnp.concatenate([display, carry.z[n:]]) * nan_if_dead,
         record=record,
         reference=system.reference(t)[0] * nan_if_dead,
     )
@@ -215,12 +225,33 @@ def _scan(body, carry, num, save_trace):
     return carry, None
 
 
+def _sensor_inputs(system, carry, params, index):
+    """``(xi, held, buffer)`` at sample (or step) ``index``: the sensor's draw, the delayed
+    reading the law uses (None when it reads the current state), the delay line after it;
+    all None without a sensor."""
+    sensor = system.sensor
+    if sensor is None:
+        return None, None, None
+    xi = sensor.draw(index)
+    if sensor.delay == 0:
+        return xi, None, None
+    held, buffer = sensor.delayed(carry.buffer, system.reading(carry.z, params, xi))
+    return xi, held, buffer
+
+
+def _first_buffer(system, z0, params):
+    sensor = system.sensor
+    if sensor is None or sensor.delay == 0:
+        return None
+    return sensor.init_buffer(system.reading(z0, params, sensor.draw(0)))
+
+
 def _continuous_loop(system, gains, params, z0, config, ctx, save_trace):
     """``(body, carry, length)`` of the continuous rollout's scan over the N steps."""
     dt = config.dt
 
-    def field(t, z):
-        return system.vector_field(t, z, gains, params)
+    def field(t, z, xi=None, held=None):
+        return system.vector_field(t, z, gains, params, xi, held)
 
     if config.solver in FUSED_SOLVERS:
         solver, terms, solver_state = None, None, None
@@ -228,28 +259,47 @@ def _continuous_loop(system, gains, params, z0, config, ctx, save_trace):
         import diffrax
 
         solver = diffrax_solver(config.solver)()
-        terms = diffrax.ODETerm(lambda t, z, args: field(t, z))
-        solver_state = solver.init(terms, 0.0, dt, z0, None)
+        terms = diffrax.ODETerm(lambda t, z, args: field(t, z, *args))
+        start = _Carry(z0, None, None, None, None, _first_buffer(system, z0, params))
+        first = _sensor_inputs(system, start, params, 0)
+        solver_state = solver.init(terms, 0.0, dt, z0, first[:2])
 
     def body(carry, n):
         t = n * dt
-        u_raw, u, s, e, integral_rate = system.control(t, carry.z, gains, params)
-        record = system.record(t, carry.z, u, integral_rate, gains, params)
+        xi, held, buffer = _sensor_inputs(system, carry, params, n)
+        control = system.control(t, carry.z, gains, params, xi, held)
+        record = system.record(t, carry.z, control.u, control.rate, gains, params)
         if solver is None:
-            k1 = jnp.concatenate([system.plant_rate(t, carry.z, u, params), integral_rate[None]])
-            z_new = fused_step(config.solver, field, t, carry.z, dt, k1, system.plant.keep_stages)
+            k1 = system.rate(t, carry.z, control.u, control.rate, params)
+
+            def stage(tt, zz):
+                return field(tt, zz, xi, held)
+
+            step_field = field if system.sensor is None else stage
+            z_new = fused_step(
+                config.solver, step_field, t, carry.z, dt, k1, system.plant.keep_stages
+            )
             new_state = None
         else:
             z_new, _, _, new_state, _ = solver.step(
-                terms, t, t + dt, carry.z, None, carry.solver_state, False
+                terms, t, t + dt, carry.z, (xi, held), carry.solver_state, False
             )
         out = _trace_entry(system, carry, record, t, params) if save_trace else None
         carry = _advance(carry, z_new, t + dt, n, record, ctx, config)
         if solver is not None:
             carry = carry._replace(solver_state=new_state)
+        if buffer is not None:
+            carry = carry._replace(buffer=buffer)
         return carry, out
 
-    carry = _Carry(z0, init_metrics(), jnp.asarray(True), jnp.asarray(jnp.nan), solver_state)
+    carry = _Carry(
+        z0,
+        init_metrics(),
+        jnp.asarray(True),
+        jnp.asarray(jnp.nan),
+        solver_state,
+        _first_buffer(system, z0, params),
+    )
     return body, carry, config.num_steps
 
 
@@ -269,14 +319,20 @@ def _sampled_loop(system, gains, params, z0, config, ctx, save_trace):
 
     def sample_body(carry, k):
         t_k = k * ts_sample
-        _, u, _, _, integral_rate = system.control(t_k, carry.z, gains, params)
+        xi, held, buffer = _sensor_inputs(system, carry, params, k)
+        if system.sensor is not None and held is None:
+            # The law reads the sample's reading, held over the sample: the same one the
+            # estimator's update takes.
+            held = system.reading(carry.z, params, xi)
+        control = system.control(t_k, carry.z, gains, params, xi, held)
+        u = control.u
         solver_state = None if solver is None else solver.init(terms, t_k, t_k + dt, carry.z, u)
 
         def substep(inner, j):
             carry, solver_state = inner
             n = k * m + j
             t = n * dt
-            record = system.record(t, carry.z, u, integral_rate, gains, params)
+            record = system.record(t, carry.z, u, control.rate, gains, params)
             if solver is None:
 
                 def held(tt, zz):
@@ -301,11 +357,21 @@ def _sampled_loop(system, gains, params, z0, config, ctx, save_trace):
             out = None if out is None else jax.tree.map(lambda a: a[None], out)
         else:
             (carry, _), out = jax.lax.scan(substep, (carry, solver_state), jnp.arange(m))
-        # Forward-Euler integral update at the sample (gated by the anti-windup rule).
-        z = carry.z.at[-1].add(jnp.where(carry.alive, ts_sample * integral_rate, 0.0))
-        return carry._replace(z=z), out
+        # The controller's state update at the sample (gated by the anti-windup rule).
+        z = system.sample_update(carry.z, control, ts_sample, carry.alive, gains)
+        carry = carry._replace(z=z)
+        if buffer is not None:
+            carry = carry._replace(buffer=buffer)
+        return carry, out
 
-    carry = _Carry(z0, init_metrics(), jnp.asarray(True), jnp.asarray(jnp.nan), None)
+    carry = _Carry(
+        z0,
+        init_metrics(),
+        jnp.asarray(True),
+        jnp.asarray(jnp.nan),
+        None,
+        _first_buffer(system, z0, params),
+    )
     return sample_body, carry, config.num_steps // m
 
 
@@ -338,8 +404,8 @@ def _adaptive(system, gains, params, z0, config, ctx, save_trace):
     def body(carry, inputs):
         n, z_next = inputs
         t = n * config.dt
-        _, u, _, _, rate = system.control(t, carry.z, gains, params)
-        record = system.record(t, carry.z, u, rate, gains, params)
+        control = system.control(t, carry.z, gains, params)
+        record = system.record(t, carry.z, control.u, control.rate, gains, params)
         out = _trace_entry(system, carry, record, t, params) if save_trace else None
         return _advance(carry, z_next, t + config.dt, n, record, ctx, config), out
 
@@ -372,13 +438,16 @@ def rollout(
         The true plant's parameters (the controller's model is
         ``system.model_params(params)``).
     x0 : array
-        Initial plant state in display coordinates. The integral starts at 0.
+        Initial plant state in display coordinates. The loop's own states start at their
+        owners' ``init_state`` (the integral at 0).
     config : SimulationConfig
     save_trace : bool
         Keep the per-step trace (False while tuning: O(state) memory).
     """
     system, params, z0, ctx = _prepare(system, params, x0, config)
     if config.solver == "adaptive":
+        if system.sensor is not None:
+            raise ValueError("solver 'adaptive' runs without a sensor: its draws are per step")
         carry, trace = _adaptive(system, gains, params, z0, config, ctx, save_trace)
     else:
         body, carry, length = _loop(system, gains, params, z0, config, ctx, save_trace)
@@ -395,7 +464,8 @@ def _prepare(system, params, x0, config):
     if system.model is not None:
         system = eqx.tree_at(lambda s: s.model, system, system.plant.prepare(system.model))
     x0 = system.plant.to_state(jnp.asarray(x0, dtype=float), params)
-    z0 = jnp.concatenate([x0, jnp.zeros((1,))])
+    xi = None if system.sensor is None else system.sensor.draw(0)
+    z0 = system.initial_state(x0, params, xi)
     return system, params, z0, _metric_context(system, params, z0, config)
 
 
@@ -408,8 +478,10 @@ def _loop(system, gains, params, z0, config, ctx, save_trace):
 def _finish(system, gains, params, config, ctx, carry, trace, save_trace):
     """The :class:`Solution` from the scan's last carry and its trace (one row per step)."""
     # The last grid point t1 closes the trapezoid.
-    _, u, _, _, rate = system.control(config.t1, carry.z, gains, params)
-    record = system.record(config.t1, carry.z, u, rate, gains, params)
+    per_sample = config.substeps if config.mode == "sampled" else 1
+    xi, held, _ = _sensor_inputs(system, carry, params, config.num_steps // per_sample)
+    control = system.control(config.t1, carry.z, gains, params, xi, held)
+    record = system.record(config.t1, carry.z, control.u, control.rate, gains, params)
     metrics = _select(
         carry.alive, update_metrics(carry.metrics, record, 0.5 * config.dt, ctx), carry.metrics
     )
@@ -419,20 +491,21 @@ def _finish(system, gains, params, config, ctx, carry, trace, save_trace):
     metrics["divergence_time"] = carry.divergence_time
 
     if not save_trace:
-        return Solution(
-            None, None, None, None, None, None, None, metrics, diverged, carry.divergence_time
-        )
+        return Solution(*([None] * 9), metrics, diverged, carry.divergence_time)
     last = _trace_entry(system, carry, record, jnp.asarray(config.t1, dtype=float), params)
     full = jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), trace, last)
-    states = full.state
+    layout = system.layout
+    n, c = layout.plant_size, layout.controller.size
     return Solution(
         ts=jnp.arange(config.num_steps + 1) * config.dt,
-        states=states[:, :-1],
+        states=full.state[:, :n],
         u=full.record.u,
         e=full.record.e,
         s=full.record.s,
         reference=full.reference,
-        integral=states[:, -1],
+        controller_state=full.state[:, n : n + c],
+        actuator_state=full.state[:, n + c : n + c + layout.actuator.size],
+        estimator_state=full.state[:, n + c + layout.actuator.size :],
         metrics=metrics,
         diverged=diverged,
         divergence_time=carry.divergence_time,
@@ -512,7 +585,9 @@ def _simulate_in_pieces(system, gains, params, x0, config, progress) -> Solution
         e=rows("e"),
         s=rows("s"),
         reference=rows("reference"),
-        integral=rows("integral"),
+        controller_state=rows("controller_state"),
+        actuator_state=rows("actuator_state"),
+        estimator_state=rows("estimator_state"),
         metrics=last.metrics,
         diverged=last.diverged,
         divergence_time=last.divergence_time,

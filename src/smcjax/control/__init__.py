@@ -4,6 +4,7 @@
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
 from .._spec import registry
 from .base import AbstractController as AbstractController
+from .base import AbstractIntegralController as AbstractIntegralController
 from .base import ErrorSignals as ErrorSignals
 from .base import error_signals as error_signals
 from .none import NoControl as NoControl

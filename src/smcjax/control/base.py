@@ -2,9 +2,12 @@
 
 A controller is an :class:`equinox.Module` holding its static settings (reaching-law exponent,
 switching function, boundary layer); its gains are a separate dict of scalars so the tuner can
-vmap over them. Every integral state lives in the closed-loop state vector: a controller only
-sees the current value of its integral state, I = int_0^t e (3.6) unless its ``integrand``
-says otherwise, never keeps Python-side state.
+vmap over them. A law's own state (the PID-type laws' integral I = int_0^t e (3.6), the
+super-twisting law's v, an adaptive gain) is a pytree the law declares: its initial value
+(:meth:`AbstractController.init_state`), its rate in continuous mode
+(:meth:`AbstractController.state_rate`) and its update at the samples in sampled mode
+(:meth:`AbstractController.sample_update`). The closed loop integrates it beside the plant's
+state (``smcjax.ClosedLoop``); a law never keeps Python-side state.
 
 Convention (one for the whole toolkit, docs/derivations.md): e = y_d - y (3.5). Every
 sliding-mode law below computes the output derivative y^(r)* that makes the surface obey its
@@ -18,6 +21,7 @@ from types import MappingProxyType
 from typing import ClassVar
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from .._spec.errors import ConfigError
@@ -28,7 +32,8 @@ from ..sliding import switching_function
 
 
 class ErrorSignals(eqx.Module):
-    """e = y_d - y and its derivatives up to the plant's relative degree (those known from x)."""
+    """e = y_d - y and its derivatives e^(i), i < r, r the plant's relative degree (those
+    known from the state), with the reference's y_d, y_d', y_d''."""
 
     e: object
     de: object  # None for plants of relative degree 1
@@ -38,7 +43,7 @@ class ErrorSignals(eqx.Module):
 def error_signals(t, x, plant, params, reference) -> ErrorSignals:
     ref = reference(t)
     e = ref[0] - plant.output(x, params)
-    de = ref[1] - plant.output_rate(x, params) if plant.relative_degree == 2 else None
+    de = ref[1] - plant.output_rate(x, params) if plant.relative_degree >= 2 else None
     return ErrorSignals(e=e, de=de, ref=ref)
 
 
@@ -66,6 +71,10 @@ class AbstractController(eqx.Module):
     gain_intervals : dict of str to (lo, hi)
         Gains that must lie in the open interval lo < gain < hi (e.g. the terminal surface's
         exponent 1 < gamma < 2), checked at load like ``positive_gains``.
+    state_names : tuple of str
+        The names of the law's state components, in the order of the flattened
+        :meth:`init_state` (the trace's columns); ``()`` (the default) for a law without
+        state.
 
     Fields (declared by each concrete law)
     --------------------------------------
@@ -85,6 +94,8 @@ class AbstractController(eqx.Module):
     # Optional: most laws constrain their gains by sign only, so a law (a user's too) need not
     # declare intervals.
     gain_intervals: ClassVar[dict[str, tuple[float, float]]] = {}
+    # Optional: a law without state (a static feedback of the error) declares nothing.
+    state_names: ClassVar[tuple[str, ...]] = ()
 
     alpha: eqx.AbstractVar[float]
     switching: eqx.AbstractVar[str]
@@ -106,24 +117,53 @@ class AbstractController(eqx.Module):
         return switching_function(self.switching)(s, self.boundary)
 
     @abc.abstractmethod
-    def surface(self, sig: ErrorSignals, integral, gains):
+    def surface(self, sig: ErrorSignals, state, gains):
         """The sliding variable s (reported, and used by the reaching and Lyapunov metrics)."""
 
     @abc.abstractmethod
-    def control(self, t, x, integral, gains, plant, params, reference):
-        """Return ``(u_raw, s)``: the unsaturated input and the sliding variable."""
+    def control(self, t, x, state, gains, plant, params, reference):
+        """Return ``(u_raw, s)``: the unsaturated input and the sliding variable, at the
+        state ``x`` as the law knows it and the law's own ``state``."""
 
-    def integrand(self, sig: ErrorSignals, s, gains):
-        """What the closed loop's integral state integrates: I' = e (3.6) unless a law says
-        otherwise (the super-twisting law integrates v' = -k2 sw(s))."""
+    def init_state(self):
+        """The law's state at t = 0: a pytree of arrays (``()``: none)."""
+        return ()
+
+    def state_rate(self, sig: ErrorSignals, s, state, gains):
+        """The law's state's rate, a pytree like :meth:`init_state`'s: integrated with the
+        plant in continuous mode, and by :meth:`sample_update` at the samples in sampled
+        mode."""
+        return ()
+
+    def sample_update(self, state, rate, sample_time):
+        """The state at the next sample from its value and :meth:`state_rate` at this one:
+        forward Euler, x_(k+1) = x_k + T_s rate_k, as the real-time loop runs it
+        (``smcjax.bridge``)."""
+        return jax.tree.map(lambda x, r: x + sample_time * r, state, rate)
+
+    def windup_direction(self, x, plant, params):
+        """The sign of du/d(state) per state component, a pytree like :meth:`init_state`'s
+        (0 for a component the anti-windup leaves alone), for conditional integration: a
+        component stops integrating while its rate would push u further into saturation."""
+        return jax.tree.map(jnp.zeros_like, self.init_state())
+
+
+class AbstractIntegralController(AbstractController):
+    """A law whose state is the error's integral I = int_0^t e (3.6), the PID-type surfaces'.
+
+    Every sliding-mode law here raises the demanded y^(r) with I (all gains >= 0), so
+    du/dI has the sign of the plant's input gain G (:meth:`windup_direction`).
+    """
+
+    state_names: ClassVar[tuple[str, ...]] = ("I",)
+
+    def init_state(self):
+        return jnp.zeros(())
+
+    def state_rate(self, sig, s, state, gains):
         return sig.e
 
-    def integral_direction(self, x, plant, params):
-        """Sign of du/dI, for the conditional-integration anti-windup.
-
-        Every sliding-mode law here raises the demanded y^(r) with I (all gains >= 0), so
-        du/dI has the sign of the plant's input gain G.
-        """
+    def windup_direction(self, x, plant, params):
         _, G = plant.affine_terms(x, params)
         return jnp.where(G >= 0, 1.0, -1.0)
 
@@ -137,7 +177,15 @@ def controller_entry(obj, where: str, name: str | None = None) -> ControllerInfo
             "smcjax.control.AbstractController subclass"
         )
     # The scenario passes these settings: a class that cannot take them is refused now.
-    call_user_code(lambda: obj(alpha=0.5, switching="sat", boundary=0.05), where)
+    law = call_user_code(lambda: obj(alpha=0.5, switching="sat", boundary=0.05), where)
+    state = call_user_code(law.init_state, f"{where}: init_state")
+    size = sum(int(jnp.size(leaf)) for leaf in jax.tree.leaves(state))
+    names = tuple(obj.state_names)
+    if size != len(names):
+        raise ConfigError(
+            f"{where}: init_state has {size} components but state_names names {len(names)} "
+            f"({', '.join(names) or 'none'}); name each component of the flattened state"
+        )
     return ControllerInfo(
         name=obj.name if name is None else name,
         target=obj,

@@ -13,9 +13,9 @@ class NoControl(AbstractController, entry="none"):
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05
 
-    def surface(self, sig, integral, gains):
+    def surface(self, sig, state, gains):
         return sig.e
 
-    def control(self, t, x, integral, gains, plant, params, reference):
+    def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
-        return jnp.zeros_like(sig.e), self.surface(sig, integral, gains)
+        return jnp.zeros_like(sig.e), self.surface(sig, state, gains)

@@ -3,16 +3,16 @@
 import equinox as eqx
 
 from ..sliding import pi_surface, second_order
-from .base import AbstractController, error_signals
+from .base import AbstractIntegralController, error_signals
 
 
-def pi_2smc_target(sig, integral, gains, controller):
+def pi_2smc_target(sig, state, gains, controller):
     """The y''* that makes s = Kp e + Ki int e obey the second-order law (4.12).
 
     s' = Kp e' + Ki e and s'' = Kp (y_d'' - y'') + Ki e' (4.2)-(4.4), so
     y''* = y_d'' + (Ki e' - law(s, s')) / Kp. Returns ``(target, s)``.
     """
-    s = pi_surface(sig.e, integral, gains["Kp"], gains["Ki"])
+    s = pi_surface(sig.e, state, gains["Kp"], gains["Ki"])
     ds = gains["Kp"] * sig.de + gains["Ki"] * sig.e
     law = second_order(
         s,
@@ -28,7 +28,7 @@ def pi_2smc_target(sig, integral, gains, controller):
     return sig.ref[2] + (gains["Ki"] * sig.de - law) / gains["Kp"], s
 
 
-class PI2SMC(AbstractController, entry="pi_2smc"):
+class PI2SMC(AbstractIntegralController, entry="pi_2smc"):
     """s'' = -k1 s' - k2 s - eps1 |s|^alpha sw(s) - eps2 |s|^alpha sw(s') on s = Kp e + Ki int e.
 
     The PI surface has relative degree 2 on a second-order plant, so the law is imposed on s''.
@@ -42,10 +42,10 @@ class PI2SMC(AbstractController, entry="pi_2smc"):
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05
 
-    def surface(self, sig, integral, gains):
-        return pi_surface(sig.e, integral, gains["Kp"], gains["Ki"])
+    def surface(self, sig, state, gains):
+        return pi_surface(sig.e, state, gains["Kp"], gains["Ki"])
 
-    def control(self, t, x, integral, gains, plant, params, reference):
+    def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
-        target, s = pi_2smc_target(sig, integral, gains, self)
+        target, s = pi_2smc_target(sig, state, gains, self)
         return plant.invert(x, target, params), s

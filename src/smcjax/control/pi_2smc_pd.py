@@ -3,11 +3,11 @@
 import equinox as eqx
 
 from ..sliding import first_order_pd, pd_surface, pi_surface
-from .base import AbstractController, error_signals
+from .base import AbstractIntegralController, error_signals
 from .pi_2smc import pi_2smc_target
 
 
-class PI2SMCWithPD(AbstractController, entry="pi_2smc_pd"):
+class PI2SMCWithPD(AbstractIntegralController, entry="pi_2smc_pd"):
     """A blend of the PI-2SMC and PD-SMC demands on y''.
 
     The thesis describes the structure only in words (docs/derivations.md, "The laws"). smcjax's
@@ -28,16 +28,16 @@ class PI2SMCWithPD(AbstractController, entry="pi_2smc_pd"):
     boundary: float = 0.05
     blend: float = 0.5
 
-    def surface(self, sig, integral, gains):
-        return pi_surface(sig.e, integral, gains["Kp"], gains["Ki"])
+    def surface(self, sig, state, gains):
+        return pi_surface(sig.e, state, gains["Kp"], gains["Ki"])
 
     def pd_target(self, sig, gains):
         s_pd = pd_surface(sig.e, sig.de, gains["c"])
         law = first_order_pd(s_pd, self.sw(s_pd), gains["k1"], gains["eps1"], self.alpha)
         return sig.ref[2] + gains["c"] * sig.de - law
 
-    def control(self, t, x, integral, gains, plant, params, reference):
+    def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
-        target_pi, s = pi_2smc_target(sig, integral, gains, self)
+        target_pi, s = pi_2smc_target(sig, state, gains, self)
         target = (1.0 - self.blend) * target_pi + self.blend * self.pd_target(sig, gains)
         return plant.invert(x, target, params), s

@@ -3,10 +3,10 @@
 import equinox as eqx
 
 from ..sliding import pi_surface, power_rate_exponential
-from .base import AbstractController, error_signals
+from .base import AbstractIntegralController, error_signals
 
 
-class PISMC(AbstractController, entry="pi_smc"):
+class PISMC(AbstractIntegralController, entry="pi_smc"):
     """s = Kp e + Ki int e on a plant of relative degree 1 (the conical tank).
 
     s' = Kp (y_d' - F - G u) + Ki e; imposing (3.16) gives
@@ -22,12 +22,12 @@ class PISMC(AbstractController, entry="pi_smc"):
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05
 
-    def surface(self, sig, integral, gains):
-        return pi_surface(sig.e, integral, gains["Kp"], gains["Ki"])
+    def surface(self, sig, state, gains):
+        return pi_surface(sig.e, state, gains["Kp"], gains["Ki"])
 
-    def control(self, t, x, integral, gains, plant, params, reference):
+    def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
-        s = self.surface(sig, integral, gains)
+        s = self.surface(sig, state, gains)
         law = power_rate_exponential(s, self.sw(s), gains["k"], gains["ksc"], self.alpha)
         target = sig.ref[1] + (gains["Ki"] * sig.e - law) / gains["Kp"]
         return plant.invert(x, target, params), s

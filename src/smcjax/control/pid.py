@@ -1,11 +1,12 @@
 """The PID baseline of Figures 3.2-3.4."""
 
 import equinox as eqx
+import jax.numpy as jnp
 
-from .base import AbstractController, error_signals
+from .base import AbstractIntegralController, error_signals
 
 
-class PID(AbstractController, entry="pid"):
+class PID(AbstractIntegralController, entry="pid"):
     """u = sgn(G) (Kp e + Ki int e + Kd e').
 
     ``sgn(G)`` is the plant's ``input_sign`` (negative for the pendulum, whose cart force
@@ -24,16 +25,17 @@ class PID(AbstractController, entry="pid"):
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05
 
-    def surface(self, sig, integral, gains):
-        total = gains["Kp"] * sig.e + gains["Ki"] * integral
+    def surface(self, sig, state, gains):
+        total = gains["Kp"] * sig.e + gains["Ki"] * state
         if sig.de is not None:
             total = total + gains["Kd"] * sig.de
         return total
 
-    def control(self, t, x, integral, gains, plant, params, reference):
+    def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
-        s = self.surface(sig, integral, gains)
+        s = self.surface(sig, state, gains)
         return plant.input_sign * s, s
 
-    def integral_direction(self, x, plant, params):
-        return plant.input_sign
+    def windup_direction(self, x, plant, params):
+        """du/dI = sgn(G) Ki: the plant's input sign."""
+        return jnp.asarray(plant.input_sign, dtype=float)

@@ -3,10 +3,10 @@
 import equinox as eqx
 
 from ..sliding import pid_surface, power_rate_exponential
-from .base import AbstractController, error_signals
+from .base import AbstractIntegralController, error_signals
 
 
-class PIDSMC(AbstractController, entry="pid_smc"):
+class PIDSMC(AbstractIntegralController, entry="pid_smc"):
     """s = Kp e + Kd e' + Ki int e (3.6) with s' = -k s - ksc |s|^alpha sw(s) (3.16).
 
     From (3.18), Ki e + Kp e' + Kd (y_d'' - F - G u) = -k s - ksc |s|^alpha sw(s), so
@@ -20,12 +20,12 @@ class PIDSMC(AbstractController, entry="pid_smc"):
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05
 
-    def surface(self, sig, integral, gains):
-        return pid_surface(sig.e, sig.de, integral, gains["Kp"], gains["Ki"], gains["Kd"])
+    def surface(self, sig, state, gains):
+        return pid_surface(sig.e, sig.de, state, gains["Kp"], gains["Ki"], gains["Kd"])
 
-    def control(self, t, x, integral, gains, plant, params, reference):
+    def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
-        s = self.surface(sig, integral, gains)
+        s = self.surface(sig, state, gains)
         law = power_rate_exponential(s, self.sw(s), gains["k"], gains["ksc"], self.alpha)
         target = sig.ref[2] + (gains["Ki"] * sig.e + gains["Kp"] * sig.de - law) / gains["Kd"]
         return plant.invert(x, target, params), s

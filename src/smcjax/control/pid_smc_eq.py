@@ -3,10 +3,10 @@
 import equinox as eqx
 
 from ..sliding import constant_rate, pid_surface
-from .base import AbstractController, error_signals
+from .base import AbstractIntegralController, error_signals
 
 
-class PIDSMCEquivalent(AbstractController, entry="pid_smc_eq"):
+class PIDSMCEquivalent(AbstractIntegralController, entry="pid_smc_eq"):
     """u = u_eq + u_sw on s = Kp e + Kd e' + Ki int e (3.6).
 
     s' = Ki e + Kp e' + Kd (y_d'' - F - G u - d) (3.13). u_eq makes s' = 0 (3.14) and the
@@ -19,12 +19,12 @@ class PIDSMCEquivalent(AbstractController, entry="pid_smc_eq"):
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05
 
-    def surface(self, sig, integral, gains):
-        return pid_surface(sig.e, sig.de, integral, gains["Kp"], gains["Ki"], gains["Kd"])
+    def surface(self, sig, state, gains):
+        return pid_surface(sig.e, sig.de, state, gains["Kp"], gains["Ki"], gains["Kd"])
 
-    def control(self, t, x, integral, gains, plant, params, reference):
+    def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
-        s = self.surface(sig, integral, gains)
+        s = self.surface(sig, state, gains)
         law = constant_rate(self.sw(s), gains["eps"])
         target = sig.ref[2] + (gains["Ki"] * sig.e + gains["Kp"] * sig.de - law) / gains["Kd"]
         return plant.invert(x, target, params), s

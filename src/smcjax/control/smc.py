@@ -17,12 +17,12 @@ class SMC(AbstractController, entry="smc"):
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05
 
-    def surface(self, sig, integral, gains):
+    def surface(self, sig, state, gains):
         return linear_surface(sig.e, sig.de, gains["lam"])
 
-    def control(self, t, x, integral, gains, plant, params, reference):
+    def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
-        s = self.surface(sig, integral, gains)
+        s = self.surface(sig, state, gains)
         law = exponential(s, self.sw(s), gains["eps"], gains["k"])
         target = sig.ref[2] + gains["lam"] * sig.de - law
         return plant.invert(x, target, params), s

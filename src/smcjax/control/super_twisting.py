@@ -1,6 +1,8 @@
 """The super-twisting algorithm on the linear surface: a continuous second-order sliding mode
 (beyond the thesis; docs/derivations.md, "Super-twisting")."""
 
+from typing import ClassVar
+
 import equinox as eqx
 import jax.numpy as jnp
 
@@ -18,28 +20,33 @@ class SuperTwisting(AbstractController, entry="super_twisting"):
     (docs/derivations.md, "Super-twisting", gives the conditions). On s = 0, e' = -lam e: e
     then decays as exp(-lam t), it does not vanish in finite time. sat or tanh make it a
     boundary-layer approximation whose |e| settles near phi L / (k2 lam) (sat), whatever the
-    step. ``v`` is the closed loop's integral state (``integrand``): on s = 0 it equals the
-    disturbance the model lacks. ``alpha`` is not used: the exponent is the algorithm's 1/2.
+    step. ``v`` is the law's state: on s = 0 it equals the disturbance the model lacks.
+    ``alpha`` is not used: the exponent is the algorithm's 1/2.
     """
+
+    state_names: ClassVar[tuple[str, ...]] = ("v",)
 
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sign")
     boundary: float = 0.05
 
-    def surface(self, sig, integral, gains):
+    def surface(self, sig, state, gains):
         return linear_surface(sig.e, sig.de, gains["lam"])
 
-    def integrand(self, sig, s, gains):
+    def init_state(self):
+        return jnp.zeros(())
+
+    def state_rate(self, sig, s, state, gains):
         return -gains["k2"] * self.sw(s)
 
-    def control(self, t, x, integral, gains, plant, params, reference):
+    def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
-        s = self.surface(sig, integral, gains)
-        law = super_twisting(s, self.sw(s), integral, gains["k1"])
+        s = self.surface(sig, state, gains)
+        law = super_twisting(s, self.sw(s), state, gains["k1"])
         target = sig.ref[2] + gains["lam"] * sig.de - law
         return plant.invert(x, target, params), s
 
-    def integral_direction(self, x, plant, params):
+    def windup_direction(self, x, plant, params):
         """du/dv = -1/G: a larger v lowers the demanded y'' (the sign of -G)."""
         _, G = plant.affine_terms(x, params)
         return jnp.where(G >= 0, -1.0, 1.0)

@@ -29,14 +29,14 @@ class Terminal(AbstractController, entry="terminal"):
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05
 
-    def surface(self, sig, integral, gains):
+    def surface(self, sig, state, gains):
         return nonsingular_terminal_surface(
             sig.e, sig.de, gains["beta"], gains["gamma"], gains["eps"]
         )
 
-    def control(self, t, x, integral, gains, plant, params, reference):
+    def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
-        s = self.surface(sig, integral, gains)
+        s = self.surface(sig, state, gains)
         equivalent = gains["beta"] * terminal_equivalent(sig.de, gains["gamma"], gains["eps"])
         target = sig.ref[2] + equivalent + gains["k"] * self.sw(s)
         return plant.invert(x, target, params), s

@@ -15,6 +15,7 @@ from pathlib import Path
 from .. import registry
 from ..errors import ConfigError
 from ..text import cut, quoted
+from .actuator import ActuatorSpec, parse_actuator
 from .read import check_nesting, parse_toml, read_text
 from .robust import parse_robust
 from .signals import (
@@ -27,7 +28,16 @@ from .signals import (
 )
 from .values import MAX_MAGNITUDE, check_keys, choice, names, number, physical, table_of
 
-TABLES = ("plant", "controller", "reference", "disturbance", "simulation", "tuning", "robust")
+TABLES = (
+    "plant",
+    "controller",
+    "reference",
+    "disturbance",
+    "simulation",
+    "tuning",
+    "robust",
+    "actuator",
+)
 REQUIRED_TABLES = ("plant", "controller", "simulation")
 MODES = ("continuous", "sampled")
 # The fixed-step solvers written out in smcjax._sim.solvers, those stepped through diffrax, and
@@ -134,6 +144,7 @@ class Scenario:
     tuning: TuningSpec
     robust: dict = dataclasses.field(default_factory=dict)
     source: str | None = None
+    actuator: ActuatorSpec | None = None
 
     def replace(self, *, gains: dict | None = None, **simulation) -> "Scenario":
         """A copy with other gains and/or simulation settings (``t1``, ``dt``, ``mode`` ...)."""
@@ -171,6 +182,8 @@ class Scenario:
             }
         if self.robust:
             out["robust"] = self.robust
+        if self.actuator is not None:
+            out["actuator"] = self.actuator.to_dict()
         return out
 
 
@@ -506,7 +519,10 @@ def scenario_from_dict(data: dict, source: str | None = None) -> Scenario:
         plant.info.check_reference(plant.parameters(), levels, simulation.t1)
     tuning = parse_tuning(table_of(data, "tuning"), controller)
     robust = parse_robust(table_of(data, "robust"), plant, simulation)
-    return Scenario(plant, controller, reference, disturbance, simulation, tuning, robust, source)
+    actuator = parse_actuator(table_of(data, "actuator"), simulation.dt, simulation.solver)
+    return Scenario(
+        plant, controller, reference, disturbance, simulation, tuning, robust, source, actuator
+    )
 
 
 def load_scenario(path: str | Path) -> Scenario:

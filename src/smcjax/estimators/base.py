@@ -1,0 +1,66 @@
+"""The estimator interface: what fills the state a law needs from what the sensor measures.
+
+An estimator is an :class:`equinox.Module` holding its settings (an order, the gains it
+tunes); its state is a pytree the closed loop integrates beside the plant's in continuous
+mode and updates at the samples in sampled mode, as it does a law's
+(``smcjax.control.AbstractController``). Its parameters are a dict of scalars like the gains,
+so that the swarm tunes law and estimator together (``[tuning] bounds =
+{"estimator.L" = [1, 1000]}``).
+
+What it estimates is the plant's display state (the scenario's ``x0`` coordinates): the
+closed loop maps it into the law's model (``plant.to_state``) and hands it to the law in
+place of the true state.
+"""
+
+import abc
+
+import equinox as eqx
+
+
+class AbstractEstimator(eqx.Module):
+    """Abstract estimator of the plant's display state from the measured signals.
+
+    Class attributes
+    ----------------
+    name : str
+        Scenario name (``[estimator] kind``).
+    parameter_names : tuple of str
+        Its tunable parameters (``estimator.<name>`` in ``[tuning] bounds``).
+
+    Fields (declared by each concrete estimator)
+    --------------------------------------------
+    measured : tuple of int
+        Indices of the measured signals' states in the display state, in the sensor's order.
+    state_names : tuple of str
+        The names of its state's flattened components (the trace's columns).
+    """
+
+    name: eqx.AbstractClassVar[str]
+    parameter_names: eqx.AbstractClassVar[tuple[str, ...]]
+
+    measured: eqx.AbstractVar[tuple[int, ...]]
+    state_names: eqx.AbstractVar[tuple[str, ...]]
+
+    @abc.abstractmethod
+    def init_state(self, y0, x0):
+        """The state at t = 0 from the first measurement ``y0`` (one value per measured
+        signal) and the scenario's initial display state ``x0`` (the estimators here start
+        from the measurement and zero derivatives; the true x0 is for a user's estimator
+        that models a known start)."""
+
+    @abc.abstractmethod
+    def estimate(self, state, y, parameters):
+        """The display state as the law knows it, from the state and the measurement."""
+
+    @abc.abstractmethod
+    def rate(self, state, y, u, parameters):
+        """Continuous mode: the state's rate under the measurement y and the command u."""
+
+    @abc.abstractmethod
+    def sample_update(self, state, y, u, parameters, sample_time):
+        """Sampled mode: the state at the next sample from this sample's y and u."""
+
+    def disturbance(self, state, parameters):
+        """The estimate of the lumped disturbance on y^(r) that a law may cancel
+        (``compensate``), or None (default) for an estimator without one."""
+        return None
