@@ -77,8 +77,8 @@ TRACE_PROGRESS_ROWS = 20_000
 def write_trace_csv(path, system, solution, progress=None) -> None:
     """One row per grid point: t, the plant's state names, u, e, s, y_d, then the
     controller's state (its ``state_names``: ``I``, the PID-type laws' integral; ``v``,
-    the super-twisting law's) and the actuator's output ``u_actuator`` where the loop has
-    them (``system``: the :class:`smcjax.ClosedLoop` that gave ``solution``).
+    the super-twisting law's), the actuator's output ``u_actuator`` and the estimator's
+    state (its ``state_names``) where the loop has them (``system``: the :class:`smcjax.ClosedLoop` that gave ``solution``).
 
     ``progress``, optional: called as ``progress(rows_written, rows)`` every
     :data:`TRACE_PROGRESS_ROWS` rows and at the end (a 10^7-step trace takes minutes).
@@ -92,10 +92,12 @@ def write_trace_csv(path, system, solution, progress=None) -> None:
         np.asarray(solution.reference),
         *np.asarray(solution.controller_state).T,
         *np.asarray(solution.actuator_state).T,
+        *np.asarray(solution.estimator_state).T,
     ]
     actuator = ["u_actuator"] * np.asarray(solution.actuator_state).shape[1]
+    estimator = () if system.estimator is None else system.estimator.state_names
     header = ["t", *system.plant.state_names, "u", "e", "s", "y_d"]
-    header += [*system.controller.state_names, *actuator]
+    header += [*system.controller.state_names, *actuator, *estimator]
     with atomic_write(path, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(header)

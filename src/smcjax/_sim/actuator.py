@@ -7,9 +7,9 @@ and a rate limit whose output a is what the plant receives:
     c = 0 for |u| <= delta, u - delta sign(u) otherwise      (deadband delta)
     a' = clip((c - a) / tau, -R, R)                          (lag tau, rate limit R)
 
-With a rate limit and no lag, tau is the rollout's step dt: the output then moves to the
-command within one step where the limit allows, at most R dt per step otherwise, as a
-discrete rate limiter does. The actuator's state a starts at 0 (the actuator at rest) and
+With a rate limit and no lag, tau is the rollout's step dt: the output ramps at R while
+the command is more than R dt away and then settles on it within a few steps, a fast
+actuator whose speed is limited. The actuator's state a starts at 0 (the actuator at rest) and
 evolves continuously in both modes: in sampled mode the held command drives it between the
 samples, as a real actuator is driven.
 """

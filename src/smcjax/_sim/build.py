@@ -20,6 +20,7 @@ from ..signals import (
 )
 from .actuator import Actuator
 from .closed_loop import ClosedLoop
+from .sensor import Sensor, noise_key
 from .simulate import SimulationConfig
 
 REFERENCES = {"constant": ConstantReference, "step": StepReference, "sine": SineReference}
@@ -49,6 +50,30 @@ def build_disturbance(spec: SignalSpec | dict):
     return DISTURBANCES[spec.kind](**spec.fields)
 
 
+def build_sensor(scenario: Scenario):
+    """``(sensor, estimator)`` of a validated scenario's ``[sensor]`` and ``[estimator]``
+    (None each where it has none); the sensor draws realisation 0 of its seed."""
+    spec = scenario.sensor
+    if spec is None:
+        return None, None
+    states = scenario.plant.info.states
+    measured = tuple(states.index(name) for name in spec.measure)
+    sensor = Sensor(
+        measured=measured,
+        noise=tuple(spec.noise.get(name, 0.0) for name in spec.measure),
+        quantisation=tuple(spec.quantisation.get(name, 0.0) for name in spec.measure),
+        delay=spec.delay,
+        key=noise_key(spec.seed),
+    )
+    if scenario.estimator is None:
+        return sensor, None
+    est = scenario.estimator
+    estimator = est.info.load()(
+        measured=measured, fill=est.fill, order=est.order, **est.parameters
+    )
+    return sensor, estimator
+
+
 def build_closed_loop(scenario: Scenario, scale: dict | None = None, *, nominal_model=False):
     """``(system, params, x0, config)`` of a validated scenario, ready for
     :func:`smcjax.simulate`: the step where names become objects.
@@ -68,6 +93,7 @@ def build_closed_loop(scenario: Scenario, scale: dict | None = None, *, nominal_
     if scenario.actuator is not None:
         spec = scenario.actuator
         actuator = Actuator(spec.lag, spec.rate_limit, spec.deadband, step=sim.dt)
+    sensor, estimator = build_sensor(scenario)
     system = ClosedLoop(
         plant=plant,
         controller=scenario.controller.controller(),
@@ -76,6 +102,9 @@ def build_closed_loop(scenario: Scenario, scale: dict | None = None, *, nominal_
         u_limit=float("inf") if u_limit is None else u_limit,
         model=model,
         actuator=actuator,
+        sensor=sensor,
+        estimator=estimator,
+        compensate=bool(scenario.estimator is not None and scenario.estimator.compensate),
     )
     config = SimulationConfig(
         t1=sim.t1,

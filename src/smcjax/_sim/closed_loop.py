@@ -121,6 +121,7 @@ class Control(NamedTuple):
     rate: jax.Array
     controller_rate: object
     reading: object = None
+    known: object = None
 
 
 class ClosedLoop(eqx.Module):
@@ -153,6 +154,9 @@ class ClosedLoop(eqx.Module):
         What fills the state the law needs from the sensor's readings
         (``smcjax.estimators``); needs a sensor. Default: none, the law reads the readings
         themselves (then every state must be measured).
+    compensate : bool
+        Cancel the estimator's disturbance estimate d^ (an extended state observer's): the
+        law's input becomes u - d^ / G, so that y^(r) = F + G u + d - d^ (False).
 
     The record (the trace and the metrics) is the true loop's: e = y_d - y of the true
     output, s of the true state; what the law saw is its own business.
@@ -167,8 +171,14 @@ class ClosedLoop(eqx.Module):
     actuator: Actuator | None = None
     sensor: Sensor | None = None
     estimator: AbstractEstimator | None = None
+    compensate: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
+        if self.compensate and (
+            self.estimator is None
+            or type(self.estimator).disturbance is AbstractEstimator.disturbance
+        ):
+            raise ValueError("compensate needs an estimator with a disturbance estimate")
         n = len(self.plant.state_names)
         if self.estimator is not None and self.sensor is None:
             raise ValueError("an estimator needs a sensor: give the loop a Sensor")
@@ -269,6 +279,10 @@ class ClosedLoop(eqx.Module):
         u_raw, s = self.controller.control(
             t, x, parts.controller, gains, self.plant, model, self.reference
         )
+        if self.compensate:
+            d_hat = self.estimator.disturbance(parts.estimator, self.estimator_parameters(gains))
+            _, G = self.plant.affine_terms(x, model)
+            u_raw = u_raw - d_hat / self.plant.regularised_gain(G, model)
         lo, hi = self.input_bounds(params)
         u = jnp.clip(u_raw, lo, hi)
         sig = error_signals(t, x, self.plant, model, self.reference)
@@ -280,13 +294,15 @@ class ClosedLoop(eqx.Module):
             lambda r, d: jnp.where(d * r * (u_raw - u) > 0.0, 0.0, r), rate, direction
         )
         actuator = () if self.actuator is None else self.actuator.rate(u, parts.actuator)
-        estimator = ()
+        estimator, known = (), None
         if self.estimator is not None:
+            F, G = self.plant.affine_terms(x, model)
+            known = F + G * u
             estimator = self.estimator.rate(
-                parts.estimator, reading, u, self.estimator_parameters(gains)
+                parts.estimator, reading, u, known, self.estimator_parameters(gains)
             )
         flat = self.layout.join_loop(rate, actuator, estimator)
-        return Control(u_raw, u, s, sig.e, flat, rate, reading)
+        return Control(u_raw, u, s, sig.e, flat, rate, reading, known)
 
     def plant_input(self, z, u):
         """What the plant receives for the command u: the actuator's output (u itself
@@ -336,6 +352,7 @@ class ClosedLoop(eqx.Module):
                 estimator,
                 control.reading,
                 control.u,
+                control.known,
                 self.estimator_parameters(gains),
                 sample_time,
             )

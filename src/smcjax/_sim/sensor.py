@@ -14,6 +14,8 @@ samples of transport delay hold the readings in a buffer: the controller reads a
 the reading taken at sample k - delay (the first reading until then).
 """
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -32,16 +34,17 @@ class Sensor(eqx.Module):
         Quantiser step per measured signal (0: none).
     delay : int
         Whole samples of transport delay.
-    key : PRNG key data
-        The noise realisation's key (``jax.random.key_data`` of ``PRNGKey(seed)``), data so
-        that a batch of noise seeds is a vmap over it.
+    key : PRNG key (a uint32 pair), optional
+        The noise realisation's key (:func:`noise_key`), data so that a batch of noise
+        realisations is a vmap over it; None in a closed loop held as a static template
+        (a tuning cost's, which brings its keys).
     """
 
     measured: tuple = eqx.field(static=True)
     noise: tuple = eqx.field(static=True)
     quantisation: tuple = eqx.field(static=True)
     delay: int = eqx.field(static=True, default=0)
-    key: jax.Array = eqx.field(default_factory=lambda: jax.random.PRNGKey(0))
+    key: jax.Array | None = None
 
     @property
     def noisy(self) -> bool:
@@ -76,6 +79,24 @@ class Sensor(eqx.Module):
         if self.delay == 0:
             return reading, buffer
         return buffer[0], jnp.concatenate([buffer[1:], reading[None]])
+
+
+def noise_key(seed: int, realisation: int = 0):
+    """The key of realisation ``realisation`` of seed ``seed``: simulate runs realisation 0,
+    a tuning cost averages realisations 0 .. noise_seeds - 1."""
+    return jax.random.fold_in(jax.random.PRNGKey(seed), realisation)
+
+
+def without_key(system):
+    """The closed loop with its sensor's key removed (a hashable, static template)."""
+    if system.sensor is None:
+        return system
+    return dataclasses.replace(system, sensor=dataclasses.replace(system.sensor, key=None))
+
+
+def with_key(system, key):
+    """The closed loop with its sensor's noise drawn from ``key``."""
+    return dataclasses.replace(system, sensor=dataclasses.replace(system.sensor, key=key))
 
 
 def noise_realisation(sensor: Sensor, samples: int):

@@ -79,6 +79,13 @@ class PlantInfo:
         cannot hold (the tank's inflow limit).
     defaults : NamedTuple, optional
         The default parameters when ``params()`` does not give them (a user's plant).
+    derivatives : mapping of str to str
+        State -> the state it is the time derivative of (the pendulum's omega of theta), in
+        display coordinates: how an estimator fills an unmeasured state from a measured one.
+        Default: the normal form, each state the derivative of the one before.
+    outputs : tuple of str
+        The controlled outputs' states (one per channel; the SISO plants' first state by
+        default), whose relative degrees are ``relative_degrees``.
     """
 
     name: str
@@ -93,6 +100,8 @@ class PlantInfo:
     check_state: Callable | None = None
     check_reference: Callable | None = None
     defaults: Any = None
+    derivatives: Mapping | None = None
+    outputs: tuple | None = None
 
     def __post_init__(self):
         if isinstance(self.params, Mapping):
@@ -103,6 +112,26 @@ class PlantInfo:
             and set(self.rules.values()) <= set(PARAMETER_RULES)
         ):
             raise ValueError(f"plant entry {self.name!r}: rules {dict(self.rules)} are malformed")
+        if self.derivatives is None:
+            chain = dict(zip(self.states[1:], self.states[:-1], strict=False))
+            object.__setattr__(self, "derivatives", MappingProxyType(chain))
+        if self.outputs is None:
+            object.__setattr__(self, "outputs", self.states[:1])
+        known = set(self.states)
+        if not (
+            set(self.derivatives) <= known
+            and set(self.derivatives.values()) <= known
+            and set(self.outputs) <= known
+        ):
+            raise ValueError(
+                f"plant entry {self.name!r}: derivatives {dict(self.derivatives)} or outputs "
+                f"{self.outputs} name a state it does not have ({', '.join(self.states)})"
+            )
+
+    @property
+    def relative_degrees(self) -> tuple:
+        """The relative degree of each output (SISO: ``(relative_degree,)``)."""
+        return (self.relative_degree,) * len(self.outputs)
 
     def class_attributes(self) -> tuple:
         """``(name, state_names, relative_degree, input_sign)`` for the plant's class body."""
@@ -228,6 +257,8 @@ PLANTS: dict[str, PlantInfo] = _table(
         -1.0,
         _MECHANICS | _MOTOR,
         MappingProxyType({"motor": False}),
+        derivatives=MappingProxyType({"v": "x", "omega": "theta"}),
+        outputs=("theta",),
     ),
     PlantInfo(
         "van_der_pol",
@@ -346,15 +377,83 @@ CONTROLLERS: dict[str, ControllerInfo] = _table(
 )
 """The built-in controllers (one entry each)."""
 
-ENTRY_POINT_GROUPS = {"plant": "smcjax.plants", "controller": "smcjax.controllers"}
+
+@dataclasses.dataclass(frozen=True)
+class EstimatorInfo:
+    """What the schema knows of an estimator without importing it.
+
+    Attributes
+    ----------
+    name : str
+        The scenario name (``[estimator] kind``).
+    target : str or type
+        ``"module:attribute"`` of the class (built-ins), or the class.
+    parameters : mapping of str to Setting
+        Its numeric parameters with their defaults and closed intervals (Levant's L): set in
+        ``[estimator]``, tuned as ``estimator.<name>`` in ``[tuning] bounds``.
+    order : Setting, optional
+        For an estimator of derivatives: how many it estimates per measured signal (an
+        integer setting ``order``; Levant's 1 to 5).
+    fills : str
+        How it fills the state the law needs: ``"derivatives"``, each measured signal and its
+        derivatives up to ``order`` along the plant's ``derivatives`` (a differentiator per
+        signal); ``"output"``, the controlled output's chain y, ..., y^(r-1) from the
+        plant's model, the other states measured (an extended state observer).
+    compensate : bool, optional
+        Whether the estimator has a disturbance estimate the law may cancel
+        (``[estimator] compensate``, False by default), None if it has none.
+    """
+
+    name: str
+    target: Any
+    parameters: Mapping = dataclasses.field(default_factory=dict)
+    order: Setting | None = None
+    fills: str = "derivatives"
+    compensate: bool | None = None
+
+    def load(self) -> type:
+        """The estimator class (imports its module)."""
+        return _resolve(self.target)
+
+
+_BANDWIDTH = Setting(50.0, 1e-9, 1e9)
+ESTIMATORS: dict[str, EstimatorInfo] = _table(
+    EstimatorInfo(
+        "levant",
+        "smcjax.estimators.levant:Levant",
+        MappingProxyType({"L": Setting(50.0, 1e-9, 1e15)}),
+        order=Setting(2, 1, 5),
+    ),
+    EstimatorInfo(
+        "high_gain",
+        "smcjax.estimators.high_gain:HighGain",
+        MappingProxyType({"omega": _BANDWIDTH}),
+        order=Setting(1, 1, 5),
+    ),
+    EstimatorInfo(
+        "eso",
+        "smcjax.estimators.eso:ESO",
+        MappingProxyType({"omega_o": Setting(40.0, 1e-9, 1e9)}),
+        fills="output",
+        compensate=False,
+    ),
+)
+"""The built-in estimators (``[estimator] kind``; ``none`` is the law reading the sensor)."""
+
+ENTRY_POINT_GROUPS = {
+    "plant": "smcjax.plants",
+    "controller": "smcjax.controllers",
+    "estimator": "smcjax.estimators",
+}
 # The JAX side makes a user object's entry (it checks the object against its base class), so
 # the registry names it, as it names the classes, and imports it only when a user object comes.
 _ENTRY_MAKERS = {
     "plant": "smcjax.plants.base:plant_entry",
     "controller": "smcjax.control.base:controller_entry",
+    "estimator": "smcjax.estimators.base:estimator_entry",
 }
-_USER: dict[str, dict[str, Any]] = {"plant": {}, "controller": {}}
-_TABLES = {"plant": PLANTS, "controller": CONTROLLERS}
+_USER: dict[str, dict[str, Any]] = {"plant": {}, "controller": {}, "estimator": {}}
+_TABLES = {"plant": PLANTS, "controller": CONTROLLERS, "estimator": ESTIMATORS}
 _RESOLVED: dict[tuple, Any] = {}
 
 
@@ -385,6 +484,19 @@ def register_controller(controller) -> ControllerInfo:
     return info
 
 
+def register_estimator(estimator) -> EstimatorInfo:
+    """Make ``estimator`` (an :class:`smcjax.estimators.AbstractEstimator` subclass)
+    available by its ``name`` as ``[estimator] kind``. Returns its registry entry."""
+    info = _user_entry("estimator", estimator, cut(repr(estimator)), None)
+    _USER["estimator"][info.name] = info
+    return info
+
+
+def estimator_info(name, *, base: str | Path | None = None) -> EstimatorInfo:
+    """The entry for an estimator kind (as :func:`plant_info`)."""
+    return _lookup("estimator", name, base)
+
+
 def plant_info(name, *, base: str | Path | None = None) -> PlantInfo:
     """The entry for a plant name, a registered name, an entry point or ``module:attribute``
     (the module looked up in folder ``base`` first, then on ``sys.path``)."""
@@ -397,8 +509,9 @@ def controller_info(name, *, base: str | Path | None = None) -> ControllerInfo:
 
 
 def _lookup(kind: str, name, base):
+    key_name = "kind" if kind == "estimator" else "name"
     if not isinstance(name, str):
-        raise ConfigError(f"[{kind}] name must be a string, got {quoted(name)}")
+        raise ConfigError(f"[{kind}] {key_name} must be a string, got {quoted(name)}")
     table = _TABLES[kind]
     if name in table:
         return table[name]
@@ -415,5 +528,6 @@ def _lookup(kind: str, name, base):
         info = _user_entry(kind, obj, name, name)
         _USER[kind][name] = info
         return info
-    valid = ", ".join(quoted(n)[1:-1] for n in (*table, *_USER[kind]))
+    none = ("none",) if kind == "estimator" else ()
+    valid = ", ".join(quoted(n)[1:-1] for n in (*none, *table, *_USER[kind]))
     raise ConfigError(f"unknown {kind} {quoted(name)}; valid: {valid} (or 'module:attribute')")

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
 from .._sim.build import build_closed_loop
+from .._sim.sensor import noise_key, with_key, without_key
 from .._sim.simulate import SimulationConfig, rollout
 from .._spec.errors import ConfigError
 from .._spec.schema import OBJECTIVES as OBJECTIVES
@@ -47,6 +48,25 @@ def objective_value(metrics: dict, objective: str = "ise", weights: dict | None 
             value = jnp.where(jnp.isnan(value), t1, value)
         cost = cost + weight * value
     return jnp.where(metrics["diverged"] | ~jnp.isfinite(cost), jnp.inf, cost)
+
+
+def noise_keys(scenario):
+    """The keys of the noise realisations a cost averages over ((noise_seeds, 2): realisations
+    0 .. noise_seeds - 1 of ``[sensor] seed``), or None for a scenario without sensor noise.
+    The same realisations for every particle (common random numbers): particles' costs
+    compare."""
+    sensor = scenario.sensor
+    if sensor is None or not any(v > 0 for v in sensor.noise.values()):
+        return None
+    return jnp.stack([noise_key(sensor.seed, i) for i in range(sensor.noise_seeds)])
+
+
+def mean_over_noise(cost_of, system, keys):
+    """``cost_of(system)`` averaged over the noise realisations ``keys`` (None: one run of
+    ``system`` as it is); +inf if any realisation diverges."""
+    if keys is None:
+        return cost_of(system)
+    return jnp.mean(jax.vmap(lambda key: cost_of(with_key(system, key)))(keys))
 
 
 def gains_from_vector(vector, names: Sequence[str], fixed: dict) -> dict:
@@ -122,17 +142,24 @@ class ScenarioCost(AbstractCost):
     fixed: tuple = eqx.field(static=True)
     names: tuple = eqx.field(static=True)
     objective: str = eqx.field(static=True)
+    # The sensor's noise realisations (noise_keys), data; None without sensor noise.
+    keys: jax.Array | None = None
 
     @property
     def rollouts(self) -> int:
-        """Rollouts per evaluation (one; a robust grid's cost has one per scenario)."""
-        return 1
+        """Rollouts per evaluation (one per noise realisation; a robust grid's cost has one
+        per scenario)."""
+        return 1 if self.keys is None else int(self.keys.shape[0])
 
     def __call__(self, vector, params=None):
         params = self.params if params is None else params
         gains = gains_from_vector(vector, self.names, dict(self.fixed))
-        sol = rollout(self.system, gains, params, self.x0, self.config, save_trace=False)
-        return objective_value(sol.metrics, self.objective, self.weights, self.config.t1)
+
+        def cost_of(system):
+            sol = rollout(system, gains, params, self.x0, self.config, save_trace=False)
+            return objective_value(sol.metrics, self.objective, self.weights, self.config.t1)
+
+        return mean_over_noise(cost_of, self.system, self.keys)
 
 
 def make_cost(scenario, names: Sequence[str] | None = None, objective: str | None = None):
@@ -150,7 +177,8 @@ def make_cost(scenario, names: Sequence[str] | None = None, objective: str | Non
     return ScenarioCost(
         params=as_data(params0),
         x0=jnp.asarray(x0, dtype=float),
-        system=system,
+        system=without_key(system),
+        keys=noise_keys(scenario),
         fixed=untuned_gains(scenario, names),
         weights=as_data(dict(tuning.weights)),
         config=config,

@@ -34,6 +34,7 @@ import numpy as np
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
 from .._sim.build import build_closed_loop, build_disturbance
+from .._sim.sensor import without_key
 from .._sim.simulate import rollout
 from .._spec.errors import ConfigError
 from .._spec.schema import AGGREGATES as AGGREGATES
@@ -43,6 +44,8 @@ from .cost import (
     as_data,
     evaluate_cost,
     gains_from_vector,
+    mean_over_noise,
+    noise_keys,
     objective_value,
     untuned_gains,
 )
@@ -186,11 +189,14 @@ class GridCosts(AbstractCost):
     groups: tuple = eqx.field(static=True)
     num_params: int = eqx.field(static=True)
     devices: int = eqx.field(static=True)
+    # The sensor's noise realisations (smcjax._tuning.cost.noise_keys), None without noise.
+    keys: jax.Array | None = None
 
     @property
     def rollouts(self) -> int:
-        """Rollouts per evaluation: the grid's size."""
-        return self.num_params * sum(len(indices) for indices in self.groups)
+        """Rollouts per evaluation: the grid's size (times the noise realisations)."""
+        noise = 1 if self.keys is None else int(self.keys.shape[0])
+        return noise * self.num_params * sum(len(indices) for indices in self.groups)
 
     def _one(self, vector, params, disturbance):
         gains = gains_from_vector(vector, self.names, dict(self.fixed))
@@ -200,8 +206,12 @@ class GridCosts(AbstractCost):
             (disturbance, self.model),
             is_leaf=lambda node: node is None,
         )
-        sol = rollout(loop, gains, params, self.x0, self.config, save_trace=False)
-        return objective_value(sol.metrics, self.objective, self.weights, self.config.t1)
+
+        def cost_of(system):
+            sol = rollout(system, gains, params, self.x0, self.config, save_trace=False)
+            return objective_value(sol.metrics, self.objective, self.weights, self.config.t1)
+
+        return mean_over_noise(cost_of, loop, self.keys)
 
     def __call__(self, vector):
         over_params = shard_batch(
@@ -246,7 +256,7 @@ def grid_costs(scenario, names=None, *, devices: int | str = 1) -> GridCosts:
     rollouts = num_params * len(built)
     names = tuple(names if names is not None else tuning.names)
     model = as_data(system.model)
-    system = eqx.tree_at(lambda s: s.model, system, None)
+    system = without_key(eqx.tree_at(lambda s: s.model, system, None))
     return GridCosts(
         params=grid.params,
         disturbances=stacked,
@@ -258,6 +268,7 @@ def grid_costs(scenario, names=None, *, devices: int | str = 1) -> GridCosts:
         fixed=untuned_gains(scenario, names),
         names=names,
         objective=tuning.objective,
+        keys=noise_keys(scenario),
         groups=tuple(tuple(ix) for ix in groups.values()),
         num_params=num_params,
         devices=resolve_devices(

@@ -13,8 +13,14 @@ place of the true state.
 """
 
 import abc
+import math
+from types import MappingProxyType
 
 import equinox as eqx
+
+from .._spec.errors import ConfigError
+from .._spec.registry import EstimatorInfo, Setting
+from .._spec.text import quoted
 
 
 class AbstractEstimator(eqx.Module):
@@ -53,14 +59,44 @@ class AbstractEstimator(eqx.Module):
         """The display state as the law knows it, from the state and the measurement."""
 
     @abc.abstractmethod
-    def rate(self, state, y, u, parameters):
-        """Continuous mode: the state's rate under the measurement y and the command u."""
+    def rate(self, state, y, u, known, parameters):
+        """Continuous mode: the state's rate under the measurement y and the command u;
+        ``known`` is the model's y^(r) = F + G u at the estimate (an observer's model
+        input)."""
 
     @abc.abstractmethod
-    def sample_update(self, state, y, u, parameters, sample_time):
-        """Sampled mode: the state at the next sample from this sample's y and u."""
+    def sample_update(self, state, y, u, known, parameters, sample_time):
+        """Sampled mode: the state at the next sample from this sample's y, u and
+        ``known`` (as for :meth:`rate`), held over the sample."""
 
     def disturbance(self, state, parameters):
         """The estimate of the lumped disturbance on y^(r) that a law may cancel
         (``compensate``), or None (default) for an estimator without one."""
         return None
+
+
+def estimator_entry(obj, where: str, name: str | None = None):
+    """The registry entry of a user's estimator class ``obj`` (an
+    :class:`AbstractEstimator` subclass); ``name`` is its scenario name (default: its own).
+    Its parameters are its ``parameter_names`` with their class defaults, any positive
+    value allowed."""
+    if not (isinstance(obj, type) and issubclass(obj, AbstractEstimator)):
+        raise ConfigError(
+            f"{quoted(where)} is {quoted(getattr(obj, '__name__', type(obj).__name__))}, not an "
+            "smcjax.estimators.AbstractEstimator subclass"
+        )
+    parameters = {}
+    for parameter in obj.parameter_names:
+        default = getattr(obj, parameter, None)
+        if not isinstance(default, int | float) or isinstance(default, bool):
+            raise ConfigError(
+                f"{where}: parameter {parameter} needs a numeric class default "
+                f"(``{parameter}: float = 1.0``)"
+            )
+        parameters[parameter] = Setting(float(default), 0.0, math.inf)
+    return EstimatorInfo(
+        name=obj.name if name is None else name,
+        target=obj,
+        parameters=MappingProxyType(parameters),
+        order=getattr(obj, "order_setting", None),
+    )

@@ -169,6 +169,13 @@ class AbstractPlant(eqx.Module):
         """Physical input range before any controller limit (default unbounded)."""
         return jnp.asarray(-jnp.inf), jnp.asarray(jnp.inf)
 
+    def state_derivatives(self) -> dict | None:
+        """State name -> the state it is the time derivative of (display coordinates), for
+        the estimators that fill an unmeasured state from a measured one; None for the
+        normal form x = (y, y', ...). Default: none known (a state layout of your own:
+        override it, e.g. ``{"omega": "theta"}``)."""
+        return {}
+
 
 class AbstractNormalFormPlant(AbstractPlant):
     """A plant whose state is its output and the output's derivatives, x = (y, y', ...,
@@ -188,6 +195,9 @@ class AbstractNormalFormPlant(AbstractPlant):
 
     def output_rate(self, x, params):
         return x[1]
+
+    def state_derivatives(self):
+        return None
 
 
 def check_plant(plant: AbstractPlant, params, x0, where: str) -> None:
@@ -242,6 +252,17 @@ def plant_entry(obj, where: str, name: str | None = None) -> PlantInfo:
     params = call_user_code(plant.default_params, where)
     x0 = tuple(float(v) for v in call_user_code(plant.default_x0, where))
     check_plant(plant, params, x0, where)
+    derivatives = call_user_code(plant.state_derivatives, f"{where}: state_derivatives")
+    states = tuple(plant.state_names)
+    if derivatives is not None and not (
+        isinstance(derivatives, dict)
+        and set(derivatives) <= set(states)
+        and set(derivatives.values()) <= set(states)
+    ):
+        raise ConfigError(
+            f"{where}: state_derivatives must map state names to state names "
+            f"({', '.join(states)}), got {cut(repr(derivatives))}"
+        )
     return PlantInfo(
         name=plant.name if name is None else name,
         target=plant,
@@ -251,4 +272,5 @@ def plant_entry(obj, where: str, name: str | None = None) -> PlantInfo:
         x0=x0,
         input_sign=float(plant.input_sign),
         defaults=params,
+        derivatives=derivatives,
     )

@@ -162,6 +162,13 @@ class ControlAffine(AbstractNormalFormPlant):
     def gain_floor(self, params):
         return jnp.asarray(self.g_min)
 
+    def state_derivatives(self):
+        if self.dynamics_fn is None:
+            return None  # the normal form
+        # Given dynamics: y = x[0] and, for relative degree 2, y' = x[1].
+        states = self.state_names
+        return {states[1]: states[0]} if self.relative_degree == 2 else {}
+
     def input_bounds(self, params):
         if callable(self.bounds):
             plain = params.params if isinstance(params, PreparedParams) else params

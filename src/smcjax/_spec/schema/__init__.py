@@ -4,8 +4,8 @@ JAX-free (NumPy is not needed either): the core, the command line and the NumPy 
 documents through this package. Every problem is one :class:`ConfigError` line naming the key
 and, where there is a fixed set, the valid choices; quoted input is cut
 (:func:`smcjax._spec.text.quoted`). One module a document part: :mod:`.read` (files),
-:mod:`.values`, :mod:`.signals`, :mod:`.robust`, :mod:`.actuator`, :mod:`.scenario`,
-:mod:`.gains`.
+:mod:`.values`, :mod:`.signals`, :mod:`.robust`, :mod:`.actuator`, :mod:`.sensor`,
+:mod:`.scenario`, :mod:`.gains`.
 """
 
 from .actuator import ActuatorSpec as ActuatorSpec
@@ -40,6 +40,9 @@ from .scenario import check_gain_values as check_gain_values
 from .scenario import check_time_grid as check_time_grid
 from .scenario import load_scenario as load_scenario
 from .scenario import scenario_from_dict as scenario_from_dict
+from .sensor import EstimatorSpec as EstimatorSpec
+from .sensor import SensorSpec as SensorSpec
+from .sensor import estimator_fill as estimator_fill
 from .signals import DISTURBANCE_FIELDS as DISTURBANCE_FIELDS
 from .signals import REFERENCE_FIELDS as REFERENCE_FIELDS
 from .signals import SignalSpec as SignalSpec

@@ -9,7 +9,13 @@ from ..errors import ConfigError
 from ..text import cut, quoted
 from ..user_code import module_beside
 from .read import read_json
-from .scenario import Scenario, check_gain_names, check_gain_values, scenario_from_dict
+from .scenario import (
+    ESTIMATOR_PREFIX,
+    Scenario,
+    check_gain_names,
+    check_gain_values,
+    scenario_from_dict,
+)
 
 GAINS_SCHEMA = "smcjax.gains/1"
 
@@ -25,11 +31,16 @@ def gains_document(scenario: Scenario, gains: dict, **fields) -> dict:
         # Where a "module:attribute" plant or controller of the scenario was found: refine
         # looks there when the module is not beside the gains file (scenario_from_gains_document).
         head["scenario_file"] = str(Path(scenario.source).resolve())
+    # Tuned estimator parameters (estimator.<name>) are the scenario's [estimator] values,
+    # recorded apart from the law's gains, which every reader checks against the law.
+    tuned = {k: v for k, v in gains.items() if k.startswith(ESTIMATOR_PREFIX)}
+    estimator = {"estimator": {k[len(ESTIMATOR_PREFIX) :]: v for k, v in tuned.items()}}
     return {
         **head,
         "scenario": scenario.replace(gains=gains).to_dict(),
         "controller": scenario.controller.name,
-        "gains": dict(gains),
+        "gains": {k: v for k, v in gains.items() if k not in tuned},
+        **(estimator if tuned else {}),
         **fields,
     }
 

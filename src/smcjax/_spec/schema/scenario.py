@@ -18,6 +18,7 @@ from ..text import cut, quoted
 from .actuator import ActuatorSpec, parse_actuator
 from .read import check_nesting, parse_toml, read_text
 from .robust import parse_robust
+from .sensor import EstimatorSpec, SensorSpec, parse_estimator, parse_sensor
 from .signals import (
     DISTURBANCE_FIELDS,
     REFERENCE_FIELDS,
@@ -37,6 +38,8 @@ TABLES = (
     "tuning",
     "robust",
     "actuator",
+    "sensor",
+    "estimator",
 )
 REQUIRED_TABLES = ("plant", "controller", "simulation")
 MODES = ("continuous", "sampled")
@@ -145,12 +148,19 @@ class Scenario:
     robust: dict = dataclasses.field(default_factory=dict)
     source: str | None = None
     actuator: ActuatorSpec | None = None
+    sensor: SensorSpec | None = None
+    estimator: EstimatorSpec | None = None
 
     def replace(self, *, gains: dict | None = None, **simulation) -> "Scenario":
         """A copy with other gains and/or simulation settings (``t1``, ``dt``, ``mode`` ...)."""
         data = self.to_dict()
         if gains is not None:
-            data["controller"]["gains"] = {**data["controller"]["gains"], **gains}
+            # Tuned estimator parameters (estimator.<name>) go to the [estimator] table.
+            own = {k: v for k, v in gains.items() if not k.startswith(ESTIMATOR_PREFIX)}
+            data["controller"]["gains"] = {**data["controller"]["gains"], **own}
+            for key, value in gains.items():
+                if key.startswith(ESTIMATOR_PREFIX) and "estimator" in data:
+                    data["estimator"][key[len(ESTIMATOR_PREFIX) :]] = value
         data["simulation"].update(simulation)
         return scenario_from_dict(data, source=self.source)
 
@@ -184,6 +194,10 @@ class Scenario:
             out["robust"] = self.robust
         if self.actuator is not None:
             out["actuator"] = self.actuator.to_dict()
+        if self.sensor is not None:
+            out["sensor"] = self.sensor.to_dict()
+        if self.estimator is not None:
+            out["estimator"] = self.estimator.to_dict()
         return out
 
 
@@ -424,7 +438,28 @@ def parse_simulation(table: dict, plant: PlantSpec) -> SimulationSpec:
     return SimulationSpec(t1, dt, x0, solver, mode, sample_time, band, hf_tau)
 
 
-def parse_tuning(table: dict, controller: ControllerSpec) -> TuningSpec:
+ESTIMATOR_PREFIX = "estimator."
+
+
+def _estimator_bounds(name: str, lo: float, hi: float, estimator) -> None:
+    """An ``estimator.<parameter>`` bound: the scenario's estimator has that parameter and
+    the box stays inside its interval."""
+    parameter = name[len(ESTIMATOR_PREFIX) :]
+    if estimator is None or parameter not in estimator.parameters:
+        valid = [] if estimator is None else [f"estimator.{k}" for k in estimator.parameters]
+        raise ConfigError(
+            f"tuning bounds name {quoted(name)}, which the scenario's estimator does not have; "
+            f"valid: {', '.join(valid) or '(none: the scenario has no [estimator])'}"
+        )
+    setting = estimator.info.parameters[parameter]
+    if not setting.lo <= lo < hi <= setting.hi:
+        raise ConfigError(
+            f"tuning.bounds.{name}: {parameter} of {estimator.kind} must be in "
+            f"[{setting.lo:g}, {setting.hi:g}]; the bounds [{lo:g}, {hi:g}] leave it"
+        )
+
+
+def parse_tuning(table: dict, controller: ControllerSpec, estimator=None) -> TuningSpec:
     check_keys(table, ("bounds", "objective", "log_scale", "weights"), "tuning")
     bounds = table.get("bounds", {})
     if not isinstance(bounds, dict):
@@ -432,17 +467,22 @@ def parse_tuning(table: dict, controller: ControllerSpec) -> TuningSpec:
     info = controller.info
     parsed = {}
     for name, pair in bounds.items():
-        if name not in info.gain_names:
+        tunes_estimator = isinstance(name, str) and name.startswith(ESTIMATOR_PREFIX)
+        if name not in info.gain_names and not tunes_estimator:
             raise ConfigError(
                 f"tuning bounds name gain {quoted(name)}, which controller "
                 f"{quoted(controller.name)} does not have; valid: "
-                f"{', '.join(info.gain_names) or '(none)'}"
+                f"{', '.join(info.gain_names) or '(none)'} (and estimator.<parameter>)"
             )
         if not isinstance(pair, list) or len(pair) != 2:
             raise ConfigError(f"tuning.bounds.{name} must be [lo, hi]")
         lo, hi = (number(v, f"tuning.bounds.{name}") for v in pair)
         if lo >= hi:
             raise ConfigError(f"tuning.bounds.{name}: lo ({lo}) must be below hi ({hi})")
+        if tunes_estimator:
+            _estimator_bounds(name, lo, hi, estimator)
+            parsed[name] = (lo, hi)
+            continue
         if name in info.positive_gains and lo <= 0:
             raise ConfigError(f"tuning.bounds.{name}: gain {name} must stay positive, lo = {lo}")
         if lo < 0:
@@ -517,11 +557,26 @@ def scenario_from_dict(data: dict, source: str | None = None) -> Scenario:
     if plant.info.check_reference is not None:
         levels = reference_levels(reference)
         plant.info.check_reference(plant.parameters(), levels, simulation.t1)
-    tuning = parse_tuning(table_of(data, "tuning"), controller)
-    robust = parse_robust(table_of(data, "robust"), plant, simulation)
     actuator = parse_actuator(table_of(data, "actuator"), simulation.dt, simulation.solver)
+    steps = round(simulation.t1 / simulation.dt)
+    if simulation.mode == "sampled":
+        steps //= round(simulation.sample_time / simulation.dt)
+    sensor = parse_sensor(table_of(data, "sensor"), plant.info.states, steps, simulation.solver)
+    estimator = parse_estimator(table_of(data, "estimator"), plant.info, sensor, base)
+    tuning = parse_tuning(table_of(data, "tuning"), controller, estimator)
+    robust = parse_robust(table_of(data, "robust"), plant, simulation)
     return Scenario(
-        plant, controller, reference, disturbance, simulation, tuning, robust, source, actuator
+        plant,
+        controller,
+        reference,
+        disturbance,
+        simulation,
+        tuning,
+        robust,
+        source,
+        actuator,
+        sensor,
+        estimator,
     )
 
 
