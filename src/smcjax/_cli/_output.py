@@ -78,7 +78,8 @@ def write_trace_csv(path, system, solution, progress=None) -> None:
     """One row per grid point: t, the plant's state names, u, e, s, y_d, then the
     controller's state (its ``state_names``: ``I``, the PID-type laws' integral; ``v``,
     the super-twisting law's), the actuator's output ``u_actuator`` and the estimator's
-    state (its ``state_names``) where the loop has them (``system``: the :class:`smcjax.ClosedLoop` that gave ``solution``).
+    state (its ``state_names``) where the loop has them (``system``: the
+    :class:`smcjax.ClosedLoop` that gave ``solution``).
 
     ``progress``, optional: called as ``progress(rows_written, rows)`` every
     :data:`TRACE_PROGRESS_ROWS` rows and at the end (a 10^7-step trace takes minutes).

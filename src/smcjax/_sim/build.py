@@ -8,6 +8,7 @@ metadata; this module imports the classes and assembles :class:`smcjax.ClosedLoo
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
 from .._spec.schema import Scenario, SignalSpec
+from ..estimators.base import Wiring
 from ..signals import (
     ConstantDisturbance,
     ConstantReference,
@@ -68,10 +69,17 @@ def build_sensor(scenario: Scenario):
     if scenario.estimator is None:
         return sensor, None
     est = scenario.estimator
-    estimator = est.info.load()(
-        measured=measured, fill=est.fill, order=est.order, **est.parameters
+    info = scenario.plant.info
+    output = info.outputs[0]
+    wiring = Wiring(
+        measured=measured,
+        signals=tuple(spec.measure),
+        fill=est.fill,
+        output=spec.measure.index(output) if output in spec.measure else -1,
+        relative_degree=info.relative_degree,
     )
-    return sensor, estimator
+    order = {} if est.order is None else {"order": est.order}
+    return sensor, est.info.load()(wiring=wiring, **order, **est.parameters)
 
 
 def build_closed_loop(scenario: Scenario, scale: dict | None = None, *, nominal_model=False):

@@ -428,7 +428,7 @@ ESTIMATORS: dict[str, EstimatorInfo] = _table(
         "high_gain",
         "smcjax.estimators.high_gain:HighGain",
         MappingProxyType({"omega": _BANDWIDTH}),
-        order=Setting(1, 1, 5),
+        order=Setting(1, 1, 4),
     ),
     EstimatorInfo(
         "eso",

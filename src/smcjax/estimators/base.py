@@ -15,6 +15,7 @@ place of the true state.
 import abc
 import math
 from types import MappingProxyType
+from typing import NamedTuple
 
 import equinox as eqx
 
@@ -23,29 +24,61 @@ from .._spec.registry import EstimatorInfo, Setting
 from .._spec.text import quoted
 
 
+class Wiring(NamedTuple):
+    """Where an estimator sits in the loop (static; ``smcjax.build_closed_loop`` makes it from
+    the scenario).
+
+    Attributes
+    ----------
+    measured : tuple of int
+        Display-state indices of the measured signals, in the sensor's order.
+    signals : tuple of str
+        Their names.
+    fill : tuple of (int, int)
+        Per display state, the source (j, k): measured signal j's k-th derivative
+        (``smcjax._spec.schema.estimator_fill``).
+    output : int
+        The controlled output's index among the measured signals (-1: not measured).
+    relative_degree : int
+        The controlled output's relative degree r.
+    """
+
+    measured: tuple
+    signals: tuple
+    fill: tuple
+    output: int
+    relative_degree: int
+
+
 class AbstractEstimator(eqx.Module):
     """Abstract estimator of the plant's display state from the measured signals.
+
+    A concrete estimator is built as ``Estimator(wiring=..., order=..., **parameters)``
+    (``order`` where its registry entry has one; ``parameters`` its ``parameter_names``).
 
     Class attributes
     ----------------
     name : str
         Scenario name (``[estimator] kind``).
     parameter_names : tuple of str
-        Its tunable parameters (``estimator.<name>`` in ``[tuning] bounds``).
+        Its tunable parameters (``estimator.<name>`` in ``[tuning] bounds``), each a field
+        with its default.
 
-    Fields (declared by each concrete estimator)
-    --------------------------------------------
-    measured : tuple of int
-        Indices of the measured signals' states in the display state, in the sensor's order.
-    state_names : tuple of str
-        The names of its state's flattened components (the trace's columns).
+    Fields
+    ------
+    wiring : Wiring
+        What it measures and fills (static).
     """
 
     name: eqx.AbstractClassVar[str]
     parameter_names: eqx.AbstractClassVar[tuple[str, ...]]
 
-    measured: eqx.AbstractVar[tuple[int, ...]]
-    state_names: eqx.AbstractVar[tuple[str, ...]]
+    wiring: eqx.AbstractVar[Wiring]
+
+    @property
+    @abc.abstractmethod
+    def state_names(self) -> tuple[str, ...]:
+        """The names of its state's flattened components (the trace's columns)."""
 
     @abc.abstractmethod
     def init_state(self, y0, x0):
