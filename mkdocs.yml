@@ -94,6 +94,7 @@ nav:
       - Precision: precision.md
       - Extending smcjax: extending.md
       - Identification: identify.md
+      - python-control: python-control.md
   - Derivations: derivations.md
   - Reproducing the thesis:
       - The cases: reproduction.md

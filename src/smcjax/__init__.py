@@ -42,6 +42,8 @@ _LAZY = {
     "robust_report": "._tuning.robust",
     "register_plant": "._spec.registry",
     "register_controller": "._spec.registry",
+    "to_control": ".interop.python_control",
+    "linearise": ".interop.python_control",
     "plants": ".plants",
     "control": ".control",
     "sliding": ".sliding",
@@ -79,6 +81,8 @@ if TYPE_CHECKING:
     from ._tuning.robust import robust_report as robust_report
     from ._tuning.tune import TuneResult as TuneResult
     from ._tuning.tune import tune as tune
+    from .interop.python_control import linearise as linearise
+    from .interop.python_control import to_control as to_control
 
 
 def __getattr__(name):

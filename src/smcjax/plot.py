@@ -1,6 +1,9 @@
 """Matplotlib figures for responses, errors, control, sliding phase portraits, convergence
 curves and metric tables. Used by the CLI, ``smcjax reproduce`` and the notebooks.
 
+:func:`phase_portrait` is the one that simulates: it runs a scenario's closed loop from a
+grid of initial states (JAX is imported when it is called).
+
 Every function takes rollouts by duck typing: anything with ``ts``, ``states``, ``u``, ``e``,
 ``s`` and ``reference`` arrays (a :class:`smcjax.Solution`, or the NumPy runs of
 ``smcjax reproduce``). Each returns the figure and, given ``path``, writes it as a PNG and
@@ -20,7 +23,9 @@ if "MPLBACKEND" not in os.environ:
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ._spec.errors import ConfigError  # noqa: E402
 from ._spec.files import atomic_write  # noqa: E402
+from ._spec.text import quoted  # noqa: E402
 
 DPI = 100
 STATE_UNITS = {
@@ -234,6 +239,152 @@ def plot_phase_portrait(solutions, path=None, *, labels=None, boundaries=None, t
         ax.grid(True, alpha=0.3)
         ax.legend(loc="lower left", fontsize=7)
     fig.suptitle(title or "sliding phase portraits (red: s s' > 0)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+# The most initial states per axis of a phase portrait: 50 x 50 rollouts in one call.
+MAX_PORTRAIT_POINTS = 50
+# Points per axis of the grid on which the portrait evaluates the sliding variable.
+SURFACE_RESOLUTION = 121
+
+
+def _portrait_axes(states, state_names, where):
+    """The indices of the two display components a phase portrait plots."""
+    names = list(state_names)
+    if len(names) < 2:
+        raise ConfigError(
+            f"{where}: a phase portrait needs a plant with two states or more; the plant has "
+            f"{len(names)} ({', '.join(names)})"
+        )
+    if states is None:
+        first = names.index(_output_column(names))
+        return (first, first + 1) if first + 1 < len(names) else (first - 1, first)
+    if (
+        not isinstance(states, list | tuple)
+        or len(states) != 2
+        or not all(isinstance(n, str) and n in names for n in states)
+        or states[0] == states[1]
+    ):
+        raise ConfigError(
+            f"{where}: states must be two different names among {', '.join(names)}, got "
+            f"{quoted(states)}"
+        )
+    return names.index(states[0]), names.index(states[1])
+
+
+def _portrait_span(span, x0, axes, where):
+    """``((lo, hi), (lo, hi))`` of the plotted plane (default +-2 |x0_i|, +-1 where 0)."""
+    if span is None:
+        widths = [2.0 * abs(x0[i]) or 1.0 for i in axes]
+        return tuple((-w, w) for w in widths)
+    try:
+        box = np.asarray(span, dtype=float)
+    except (TypeError, ValueError):
+        box = None
+    if box is None or box.shape != (2, 2) or not np.all(np.isfinite(box)):
+        raise ConfigError(
+            f"{where}: span must be ((lo, hi), (lo, hi)), finite, got {quoted(span)}"
+        )
+    if not np.all(box[:, 0] < box[:, 1]):
+        raise ConfigError(f"{where}: span needs lo < hi on both axes, got {box.tolist()}")
+    return tuple(tuple(float(v) for v in row) for row in box)
+
+
+def phase_portrait(
+    scenario,
+    path=None,
+    *,
+    gains=None,
+    states=None,
+    span=None,
+    points=5,
+    t1=None,
+    title=None,
+):
+    """The closed loop's phase portrait: trajectories from a grid of initial states in the
+    plane of two display states, with the sliding surface s = 0 drawn.
+
+    The ``points`` x ``points`` rollouts run as one vmapped, compiled call of the scenario's
+    own rollout (its solver, mode and disturbance); the other state components start at the
+    scenario's x0. The surface is s = 0 on the plane at t = 0 with the controller's states at
+    rest (I = 0), the surface every trajectory starts from (a PID surface moves with I); a
+    ``sat`` or ``tanh`` law's boundary layer |s| <= phi is shaded. Not to be confused with
+    :func:`plot_phase_portrait`, the sliding variable's (s, s') plane of given rollouts.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    path : figure to write (the figure is returned either way)
+    gains : GAINS document, its path or a mapping of every gain (default: the scenario's)
+    states : two display state names (default: the output and its rate, e.g. theta, omega)
+    span : ((lo, hi), (lo, hi)) of the initial states and the plotted plane (default
+        +-2 |x0_i| of the scenario's x0 on each axis, +-1 where that is 0)
+    points : initial states per axis, 2 to :data:`MAX_PORTRAIT_POINTS`
+    t1 : horizon [s] (default the scenario's)
+    title : figure title
+    """
+    from ._spec.schema import Scenario
+    from ._spec.schema.values import whole_number
+
+    where = "phase_portrait"
+    if not isinstance(scenario, Scenario):
+        raise ConfigError(
+            f"{where}: expected a Scenario (smcjax.load_scenario), got "
+            f"{quoted(type(scenario).__name__)}"
+        )
+    names = scenario.plant.info.states
+    axes = _portrait_axes(states, names, where)
+    x0 = tuple(scenario.simulation.x0)
+    box = _portrait_span(span, x0, axes, where)
+    points = whole_number(points, f"{where}: points", 2)
+    if points > MAX_PORTRAIT_POINTS:
+        raise ConfigError(f"{where}: points must be <= {MAX_PORTRAIT_POINTS}, got {points}")
+    if gains is not None:
+        from .interop.base import scenario_with_gains
+
+        scenario = scenario_with_gains(scenario, gains, where)
+    if t1 is not None:
+        scenario = scenario.replace(t1=t1)
+
+    from ._sim.portrait import portrait
+
+    grid_x, grid_y = (np.linspace(lo, hi, points) for lo, hi in box)
+    starts = np.tile(np.asarray(x0, dtype=float), (points * points, 1))
+    mesh = np.stack(np.meshgrid(grid_x, grid_y, indexing="xy"), axis=-1)
+    starts[:, list(axes)] = mesh.reshape(-1, 2)
+    fine = [np.linspace(lo, hi, SURFACE_RESOLUTION) for lo, hi in box]
+    data = portrait(scenario, axes, starts, x0, np.stack(np.meshgrid(*fine), axis=-1))
+
+    fig, ax = plt.subplots(figsize=(6.4, 5.2))
+    X, Y, S = data.grid[..., 0], data.grid[..., 1], data.surface
+    controller = scenario.controller
+    if controller.switching in ("sat", "tanh") and np.any(np.isfinite(S)):
+        phi = controller.boundary
+        ax.contourf(X, Y, S, levels=[-phi, phi], colors=["0.5"], alpha=0.25)
+        ax.plot([], [], color="0.5", alpha=0.5, lw=6, label=f"|s| <= phi = {phi:g}")
+    if np.nanmin(S) < 0.0 < np.nanmax(S):
+        ax.contour(X, Y, S, levels=[0.0], colors="k", linestyles="--", linewidths=1.2)
+        ax.plot([], [], "k--", lw=1.2, label="s = 0 (t = 0, I = 0)")
+    i, j = axes
+    for k, trajectory in enumerate(data.states):
+        color = "C3" if data.diverged[k] else "C0"
+        ax.plot(
+            trajectory[:, i], trajectory[:, j], color=color, lw=0.9, alpha=0.85, gid="trajectory"
+        )
+    ax.plot(starts[:, i], starts[:, j], "o", color="C1", ms=3, label="initial states")
+    if data.diverged.any():
+        ax.plot([], [], color="C3", lw=0.9, label=f"diverged ({int(data.diverged.sum())})")
+    pad = [0.05 * (hi - lo) for lo, hi in box]
+    ax.set_xlim(box[0][0] - pad[0], box[0][1] + pad[0])
+    ax.set_ylim(box[1][0] - pad[1], box[1][1] + pad[1])
+    ax.set_xlabel(_with_unit(names[i], STATE_UNITS.get(names[i], "")))
+    ax.set_ylabel(_with_unit(names[j], STATE_UNITS.get(names[j], "")))
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(
+        title or f"phase portrait: {scenario.plant.name} under {controller.name}", fontsize=10
+    )
     fig.tight_layout()
     return _save(fig, path)
 

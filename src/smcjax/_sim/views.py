@@ -1,0 +1,69 @@
+"""The closed loop as plain functions of its state, for the tools that drive it from outside
+a rollout: python-control's systems (:mod:`smcjax.interop`) and the phase portrait
+(:func:`smcjax.plot.phase_portrait`)."""
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .._spec.schema import Scenario
+from ..signals import ConstantReference
+from .build import build_closed_loop
+from .closed_loop import ClosedLoop
+
+
+class LoopFunctions(NamedTuple):
+    """The closed loop as plain functions of its state z (:func:`loop_functions`).
+
+    Attributes
+    ----------
+    system : ClosedLoop
+    controller_states : tuple of str
+        The names of z's components after the plant's.
+    initial : callable
+        ``(x) -> z``: the plant at ``x`` (integrated state), the controller's states at rest.
+    rate : callable
+        ``(t, z, params, y_d=None) -> z'``.
+    outputs : callable
+        ``(t, z, params, y_d=None) -> (y, u, s)``: the output, the applied (limited) input and
+        the sliding variable.
+
+    ``y_d`` None follows the scenario's reference; a value holds the reference at it (its
+    derivatives 0: a set-point, as a rig's operator gives it).
+    """
+
+    system: ClosedLoop
+    controller_states: tuple
+    initial: Callable
+    rate: Callable
+    outputs: Callable
+
+
+def loop_functions(scenario: Scenario) -> LoopFunctions:
+    """The closed loop of ``scenario`` (its gains) as functions of z.
+
+    The one place outside the rollout that knows the closed loop's state layout, z = (x, I)
+    (:class:`~smcjax.ClosedLoop`); it uses only ``vector_field`` and ``control``.
+    """
+    system, _, _, _ = build_closed_loop(scenario)
+    gains = scenario.controller.gains
+
+    def at(y_d):
+        if y_d is None:
+            return system
+        return eqx.tree_at(lambda s: s.reference, system, ConstantReference(y_d))
+
+    def initial(x):
+        return jnp.concatenate([jnp.asarray(x, dtype=float), jnp.zeros((1,))])
+
+    def rate(t, z, params, y_d=None):
+        return at(y_d).vector_field(t, z, gains, params)
+
+    def outputs(t, z, params, y_d=None):
+        _, u, s, _, _ = at(y_d).control(t, z, gains, params)
+        return system.plant.output(z[:-1], params), u, s
+
+    return LoopFunctions(system, ("I",), initial, rate, outputs)
