@@ -19,6 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import smcjax as sj
+from smcjax._spec.registry import PLANTS
 
 control = pytest.importorskip("control")
 
@@ -26,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
 FAMILIES = settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
 # python-control's solve_ivp, tight enough that its own error is far below the 1e-6 compared.
-TIGHT = {"solve_ivp_method": "DOP853", "solve_ivp_kwargs": {"rtol": 1e-10, "atol": 1e-12}}
+TIGHT = {"solve_ivp_method": "DOP853", "solve_ivp_kwargs": {"rtol": 1e-11, "atol": 1e-12}}
 
 
 def read_trace(path):
@@ -108,6 +109,25 @@ def test_linearise_a_scenario_uses_its_plant_and_parameters():
     np.testing.assert_allclose(lin.A, A, rtol=0, atol=1e-12)
     np.testing.assert_allclose(lin.B, [[0.0], [p.b]], rtol=0, atol=1e-12)
     assert lin.name == "vdp"
+
+
+def test_a_users_plant_linearises_and_simulates_as_the_built_in_ones():
+    # examples/dc_motor.py: theta'' = -(b/J + K^2/(J R)) omega - (mgl/J) sin(theta)
+    # + K/(J R) u, its coefficients from ``prepare``; a parameter override reaches them.
+    scenario = sj.load_scenario(EXAMPLES / "dc_motor_position.toml")
+    p = scenario.plant.parameters()._replace(R=2.0)
+    damping, gravity, gain = p.b / p.J + p.K**2 / (p.J * p.R), p.mgl / p.J, p.K / (p.J * p.R)
+    theta, omega, u = 0.7, 0.3, 1.5
+    lin = sj.linearise(scenario, [theta, omega], u, params={"R": 2.0})
+    A = [[0.0, 1.0], [-gravity * math.cos(theta), -damping]]
+    np.testing.assert_allclose(lin.A, A, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(lin.B, [[0.0], [gain]], rtol=0, atol=1e-12)
+    assert lin.state_labels == ["theta", "omega"]
+    motor = sj.to_control(scenario.plant.plant())
+    assert motor.params == scenario.plant.info.default_params()._asdict()
+    rate = motor.dynamics(0.0, [theta, omega], [u, 0.0], params={"R": 2.0})
+    expected = [omega, -damping * omega - gravity * math.sin(theta) + gain * u]
+    np.testing.assert_allclose(rate, expected, rtol=1e-14)
 
 
 # --- to_control: the nonlinear systems against smcjax simulate ----------------------------
@@ -285,7 +305,7 @@ def test_a_state_that_is_not_finite_numbers_is_one_line(x):
 @FAMILIES
 @given(name=st.from_regex(r"[A-Za-z_][A-Za-z0-9_ .-]{0,15}", fullmatch=True))
 def test_an_unknown_plant_is_one_line_with_the_valid_names(name):
-    if name in sj._spec.registry.PLANTS:  # the registry's own names are valid
+    if name in PLANTS:  # the registry's own names are valid
         return
     for call in (lambda: sj.to_control(name), lambda: sj.linearise(name, [0.0], 0.0)):
         with pytest.raises(sj.ConfigError) as error:
