@@ -9,6 +9,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .._spec.errors import ConfigError
 from .._spec.schema import Scenario
 from ..signals import ConstantReference
 from .build import build_closed_loop
@@ -45,11 +46,20 @@ class LoopFunctions(NamedTuple):
 def loop_functions(scenario: Scenario) -> LoopFunctions:
     """The closed loop of ``scenario`` (its gains) as functions of z.
 
-    The one place outside the rollout that knows the closed loop's state layout, z = (x, I)
-    (:class:`~smcjax.ClosedLoop`); it uses only ``vector_field`` and ``control``.
+    The one place outside the rollout that reads the closed loop's state layout (the plant's
+    state, then the loop's own: :class:`~smcjax.ClosedLoop`'s ``layout``); it uses only
+    ``initial_state``, ``vector_field`` and ``control``. A loop with a sensor is refused: its
+    noise is drawn per step of a rollout, which python-control's solvers do not have.
     """
     system, _, _, _ = build_closed_loop(scenario)
+    if system.sensor is not None:
+        raise ConfigError(
+            "the python-control view needs the exact-state loop; remove [sensor] and "
+            "[estimator] (their draws are per rollout step)"
+        )
     gains = scenario.controller.gains
+    n = system.layout.plant_size
+    actuator = () if system.actuator is None else ("u_actuator",)
 
     def at(y_d):
         if y_d is None:
@@ -57,13 +67,14 @@ def loop_functions(scenario: Scenario) -> LoopFunctions:
         return eqx.tree_at(lambda s: s.reference, system, ConstantReference(y_d))
 
     def initial(x):
-        return jnp.concatenate([jnp.asarray(x, dtype=float), jnp.zeros((1,))])
+        return system.initial_state(jnp.asarray(x, dtype=float))
 
     def rate(t, z, params, y_d=None):
         return at(y_d).vector_field(t, z, gains, params)
 
     def outputs(t, z, params, y_d=None):
-        _, u, s, _, _ = at(y_d).control(t, z, gains, params)
-        return system.plant.output(z[:-1], params), u, s
+        control = at(y_d).control(t, z, gains, params)
+        return system.plant.output(z[:n], params), control.u, control.s
 
-    return LoopFunctions(system, ("I",), initial, rate, outputs)
+    names = (*system.controller.state_names, *actuator)
+    return LoopFunctions(system, names, initial, rate, outputs)
