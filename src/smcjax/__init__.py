@@ -42,15 +42,18 @@ _LAZY = {
     "robust_report": "._tuning.robust",
     "register_plant": "._spec.registry",
     "register_controller": "._spec.registry",
+    "differentiate": ".estimators.differentiate",
     "plants": ".plants",
     "control": ".control",
     "sliding": ".sliding",
     "signals": ".signals",
     "optim": ".optim",
+    "estimators": ".estimators",
 }
 
 if TYPE_CHECKING:
     from . import control as control
+    from . import estimators as estimators
     from . import optim as optim
     from . import plants as plants
     from . import signals as signals
@@ -79,6 +82,7 @@ if TYPE_CHECKING:
     from ._tuning.robust import robust_report as robust_report
     from ._tuning.tune import TuneResult as TuneResult
     from ._tuning.tune import tune as tune
+    from .estimators.differentiate import differentiate as differentiate
 
 
 def __getattr__(name):
