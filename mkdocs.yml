@@ -113,5 +113,6 @@ nav:
       - smcjax.control: api/control.md
       - smcjax.sliding: api/sliding.md
       - smcjax.signals: api/signals.md
+      - smcjax.estimators: api/estimators.md
       - smcjax.optim: api/optim.md
       - smcjax.bridge: api/bridge.md

@@ -26,6 +26,7 @@ API_PAGES = {
     "smcjax.control": "api/control.html",
     "smcjax.sliding": "api/sliding.html",
     "smcjax.signals": "api/signals.html",
+    "smcjax.estimators": "api/estimators.html",
     "smcjax.optim": "api/optim.html",
     "smcjax.bridge": "api/bridge.html",
 }

@@ -42,7 +42,7 @@ _LAZY = {
     "robust_report": "._tuning.robust",
     "register_plant": "._spec.registry",
     "register_controller": "._spec.registry",
-    "differentiate": ".estimators.differentiate",
+    "differentiate": ".estimators.differentiation",
     "plants": ".plants",
     "control": ".control",
     "sliding": ".sliding",
@@ -82,7 +82,7 @@ if TYPE_CHECKING:
     from ._tuning.robust import robust_report as robust_report
     from ._tuning.tune import TuneResult as TuneResult
     from ._tuning.tune import tune as tune
-    from .estimators.differentiate import differentiate as differentiate
+    from .estimators.differentiation import differentiate as differentiate
 
 
 def __getattr__(name):

@@ -12,8 +12,8 @@ from .. import _jax_setup  # noqa: F401  (float64 before any array)
 from .._spec.estimators import LEVANT_LAMBDAS as LEVANT_LAMBDAS
 from .._spec.estimators import LEVANT_ORDERS as LEVANT_ORDERS
 from .._spec.estimators import levant_gains as levant_gains
-from .differentiate import DIFFERENTIATION_METHODS as DIFFERENTIATION_METHODS
-from .differentiate import differentiate as differentiate
+from .differentiation import DIFFERENTIATION_METHODS as DIFFERENTIATION_METHODS
+from .differentiation import differentiate as differentiate
 from .eso import EsoParams as EsoParams
 from .eso import eso_disturbance as eso_disturbance
 from .eso import eso_rate as eso_rate

@@ -60,12 +60,12 @@ def differentiate(y, dt, *, order=2, L, method="levant", **unknown):
     Runs Livne and Levant's sampled form of Levant's differentiator
     (:func:`smcjax.estimators.levant_step`, docs/derivations.md "Levant's differentiator")
     over the samples. It starts from z = (y_0, 0, ..., 0), so the derivatives' first rows are
-    its transient, which ends in a finite time that shrinks as L grows (as L^(-1/(order+1))
-    for a given initial error). Row k is the estimate at t_k = k dt from the samples before
-    t_k (a one-step predictor: row 0 is the initial state). Without noise the accuracy of
-    y^(i) after the transient is of order L dt^(order+1-i); with noise of amplitude eps it is
-    of order L^(i/(order+1)) eps^((order+1-i)/(order+1)), and L is best chosen just above
-    the bound on |y^(order+1)|.
+    its transient, which ends in a finite time, shorter the larger L. Row k is the estimate
+    at t_k = k dt from the samples before t_k (a one-step predictor: row 0 is the initial
+    state). Without noise the accuracy of y^(i) after the transient is of order
+    L dt^(order+1-i); with noise of amplitude eps it is of order
+    L^(i/(order+1)) eps^((order+1-i)/(order+1)), and L is best chosen just above the bound on
+    |y^(order+1)|.
 
     Compiled once per ``order`` and signal length; ``dt``, ``L`` and ``y`` may be traced
     (``jax.grad`` through it, ``jax.vmap`` over signals or L).

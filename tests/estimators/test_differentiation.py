@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 import smcjax as sj
 from smcjax._spec.errors import ConfigError
 from smcjax.estimators import differentiate, levant_step
-from smcjax.estimators.differentiate import _levant_scan
+from smcjax.estimators.differentiation import _levant_scan
 
 HYPOTHESIS = settings(max_examples=20, deadline=None, database=None)
 DT = 1e-4
