@@ -46,7 +46,7 @@ _LAZY = {
     "register_estimator": "._spec.registry",
     "to_control": ".interop.python_control",
     "linearise": ".interop.python_control",
-    "differentiate": ".estimators.differentiate",
+    "differentiate": ".estimators.differentiation",
     "plants": ".plants",
     "control": ".control",
     "sliding": ".sliding",
@@ -88,7 +88,7 @@ if TYPE_CHECKING:
     from ._tuning.robust import robust_report as robust_report
     from ._tuning.tune import TuneResult as TuneResult
     from ._tuning.tune import tune as tune
-    from .estimators.differentiate import differentiate as differentiate
+    from .estimators.differentiation import differentiate as differentiate
     from .interop.python_control import linearise as linearise
     from .interop.python_control import to_control as to_control
 

@@ -20,7 +20,8 @@ rate = jax.jit(eso_rate)
 
 
 @HYPOTHESIS
-@given(st.integers(1, 5), st.floats(0.1, 1e3), st.floats(-5.0, 5.0))
+# b0 normal: XLA:CPU flushes subnormal products to 0, where NumPy keeps them.
+@given(st.integers(1, 5), st.floats(0.1, 1e3), st.floats(-5.0, 5.0, allow_subnormal=False))
 def test_the_gains_are_gaos_bandwidth_parameterisation(r, omega_o, b0):
     params = EsoParams(omega_o=omega_o, b0=b0)
     injection = np.asarray(rate(np.zeros(r + 1), 1.0, 0.0, params))

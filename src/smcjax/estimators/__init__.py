@@ -16,8 +16,8 @@ from .._spec.estimators import LEVANT_ORDERS as LEVANT_ORDERS
 from .._spec.estimators import levant_gains as levant_gains
 from .base import AbstractEstimator as AbstractEstimator
 from .base import Wiring as Wiring
-from .differentiate import DIFFERENTIATION_METHODS as DIFFERENTIATION_METHODS
-from .differentiate import differentiate as differentiate
+from .differentiation import DIFFERENTIATION_METHODS as DIFFERENTIATION_METHODS
+from .differentiation import differentiate as differentiate
 from .eso import ESO as ESO
 from .eso import EsoParams as EsoParams
 from .eso import eso_disturbance as eso_disturbance
