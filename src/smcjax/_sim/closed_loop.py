@@ -158,6 +158,8 @@ class ClosedLoop(eqx.Module):
         Cancel the estimator's disturbance estimate d^ (an extended state observer's): the
         law's input becomes u - d^ / G, so that y^(r) = F + G u + d - d^ (False).
 
+    Notes
+    -----
     The record (the trace and the metrics) is the true loop's: e = y_d - y of the true
     output, s of the true state; what the law saw is its own business.
     """
