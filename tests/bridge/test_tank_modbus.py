@@ -53,9 +53,8 @@ from smcjax.bridge.io.modbus import (
     IR_STATUS,
     IR_TIME_MS_HI,
     IR_TIME_MS_LO,
-    STATUS_LEAK_OPEN,
-    STATUS_SENSOR_FAULT,
 )
+from smcjax.bridge.io.served import STATUS_LEAK_OPEN, STATUS_SENSOR_FAULT
 
 RIG = TankParams(**RIG_PARAMS)
 

@@ -29,7 +29,7 @@ from .._spec.errors import ConfigError
 from .._spec.tank import MODEL_LEVEL_FLOOR
 from .._spec.text import quoted
 from ..bridge import LoopConfig, ProcessConfig
-from ..bridge.io.modbus import DEFAULT_TIMEOUT_S
+from ..bridge.io.net import DEFAULT_TIMEOUT_S
 from ..bridge.loop import HIGH_HIGH_PCT, HIGH_PCT, START_MODES
 from ..bridge.signals import DEFAULT_RANGEABILITY, SAFE_VALVE_MA
 from ._output import MAX_SEED, bounded_int

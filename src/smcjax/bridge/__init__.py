@@ -43,8 +43,8 @@ from .io.base import ProcessTooSlowError as ProcessTooSlowError
 from .io.modbus import REGISTER_MAP as REGISTER_MAP
 from .io.modbus import ModbusProcessIO as ModbusProcessIO
 from .io.modbus import TankModbusServer as TankModbusServer
-from .io.modbus import check_host as check_host
 from .io.modbus import parse_modbus_url as parse_modbus_url
+from .io.net import check_host as check_host
 from .io.sim import Fault as Fault
 from .io.sim import ProcessConfig as ProcessConfig
 from .io.sim import SimIO as SimIO

@@ -49,23 +49,17 @@ eight input registers with one function-4 request: two round trips per step.
 
 from __future__ import annotations
 
-import asyncio
-import ipaddress
 import logging
 import math
-import re
-import threading
-import time
 from collections.abc import Callable
-from dataclasses import replace
 from typing import Any
 
 from ..._spec.errors import ConfigError
-from ..._spec.text import quoted
-from ..loop import ScaledClock
 from ..signals import SAFE_VALVE_MA
-from .base import IO_URLS, ProcessIOError, ProcessTooSlowError
-from .sim import Fault, SimProcess, with_leak
+from .base import ProcessIOError
+from .net import DEFAULT_TIMEOUT_S, check_timeout, parse_host_port_url, shown_host
+from .served import ServedRig
+from .sim import SimProcess
 
 # Input registers.
 IR_LEVEL_UA = 0
@@ -84,11 +78,6 @@ HR_FAULT_SENSOR_UA = 2
 HR_FAULT_INFLOW_DCM3S = 3
 HR_FAULT_LEAK = 4
 HOLDING_REGISTER_COUNT = 5
-# STATUS bits.
-STATUS_OVERFLOWING = 1 << 0
-STATUS_LEAK_OPEN = 1 << 1
-STATUS_SENSOR_FAULT = 1 << 2
-STATUS_EXTRA_INFLOW = 1 << 3
 
 #: The register map as data: (table, address, name, unit, meaning).
 REGISTER_MAP: tuple[tuple[str, int, str, str, str], ...] = (
@@ -108,8 +97,6 @@ REGISTER_MAP: tuple[tuple[str, int, str, str, str], ...] = (
 )
 
 DEFAULT_DEVICE_ID = 1
-#: The client's connect and response timeout [wall s] (``--timeout``).
-DEFAULT_TIMEOUT_S = 0.5
 
 
 def _u16(value: float) -> int:
@@ -130,80 +117,13 @@ def quiet_pymodbus(level: int = logging.CRITICAL) -> None:
         logger.setLevel(level)
 
 
-#: One label of a host name (RFC 1123): 1 to 63 ASCII letters, digits and hyphens, neither
-#: first nor last a hyphen.
-_HOST_LABEL = re.compile(r"[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?")
-
-
-def check_timeout(timeout: float) -> float:
-    """``timeout`` [wall s] if it is a finite number > 0 (``--timeout``), else a ConfigError."""
-    if not (timeout > 0.0 and math.isfinite(timeout)):
-        raise ConfigError(f"--timeout must be a finite number > 0 s, got {timeout}")
-    return float(timeout)
-
-
-def check_host(host: str, what: str) -> str:
-    """``host`` if it is an IPv4 or IPv6 address or a valid host name, else a ConfigError.
-
-    ``what`` names the option in the one-line message (e.g. ``--io 'modbus://...'``).
-    """
-    valid = "valid: a host name (labels of 1-63 letters, digits, '-'), an IPv4 or an IPv6 address"
-    if not host:
-        raise ConfigError(f"{what}: no host; {valid}")
-    if ":" in host:
-        try:
-            return str(ipaddress.IPv6Address(host))
-        except ValueError:
-            raise ConfigError(f"{what}: {quoted(host)} is not an IPv6 address") from None
-    if host.replace(".", "").isdecimal():
-        try:
-            return str(ipaddress.IPv4Address(host))
-        except ValueError:
-            raise ConfigError(f"{what}: {quoted(host)} is not an IPv4 address") from None
-    if len(host) > 253:
-        raise ConfigError(f"{what}: the host name has {len(host)} characters (at most 253)")
-    for label in host.split("."):
-        if len(label) > 63:
-            raise ConfigError(
-                f"{what}: the host label {quoted(label)} has {len(label)} characters; {valid}"
-            )
-        if not _HOST_LABEL.fullmatch(label):
-            raise ConfigError(f"{what}: {quoted(label)} is not a host-name label; {valid}")
-    return host
-
-
 def parse_modbus_url(url: str) -> tuple[str, int]:
     """``modbus://HOST:PORT`` -> (host, port); HOST a name, an IPv4 or a bracketed IPv6 address.
 
     Anything else is a :class:`ConfigError` with one line that names the problem (the URL
-    quoted, cut to a bounded length).
+    quoted, cut to a bounded length); the rules are :func:`.net.parse_host_port_url`'s.
     """
-    what = f"--io {quoted(url)}"
-    usage = f"{what} is not valid; valid: {IO_URLS}"
-    if not url.startswith("modbus://"):
-        raise ConfigError(usage)
-    rest = url[len("modbus://") :]
-    if rest.endswith("/"):
-        rest = rest[:-1]
-    if rest.startswith("["):
-        host, sep, port_text = rest[1:].partition("]:")
-        if not sep or not host:
-            raise ConfigError(usage)
-        host = check_host(host, what)
-        if ":" not in host:
-            raise ConfigError(f"{what}: {quoted(host)} in brackets is not an IPv6 address")
-    else:
-        host, sep, port_text = rest.rpartition(":")
-        if not sep:
-            raise ConfigError(usage)
-        host = check_host(host, what)
-    # str.isdigit() accepts '²' and other digits int() refuses: ASCII digits only.
-    if not (port_text.isascii() and port_text.isdigit()) or len(port_text) > 5:
-        raise ConfigError(f"{what}: the port {quoted(port_text)} is not a number 1..65535")
-    port = int(port_text)
-    if not 0 < port < 65536:
-        raise ConfigError(f"{what}: port must be 1..65535, got {port}")
-    return host, port
+    return parse_host_port_url(url, "modbus")
 
 
 class ModbusProcessIO:
@@ -231,8 +151,7 @@ class ModbusProcessIO:
 
         quiet_pymodbus()
         self.host, self.port, self.device_id = host, int(port), device_id
-        shown = f"[{host}]" if ":" in host else host  # an IPv6 address, as the URL writes it
-        self.description = f"modbus://{shown}:{port}"
+        self.description = f"modbus://{shown_host(host)}:{port}"
         # pymodbus's own retries would block the loop for several timeouts; the loop retries
         # with its own back-off instead.
         self._client = ModbusTcpClient(
@@ -311,7 +230,7 @@ class ModbusProcessIO:
             pass
 
 
-class TankModbusServer:
+class TankModbusServer(ServedRig):
     """The simulated rig behind the register map, served with pymodbus.
 
     Parameters
@@ -330,6 +249,8 @@ class TankModbusServer:
         :meth:`serve_forever` raises :class:`~smcjax.bridge.ProcessTooSlowError`.
     """
 
+    protocol = "Modbus"
+
     def __init__(
         self,
         process: SimProcess,
@@ -340,52 +261,16 @@ class TankModbusServer:
         tick: float = 0.02,
         max_wall_s: float = 1.0,
     ) -> None:
-        self.clock = ScaledClock(speed)
-        self.process = process
-        self.host, self.port, self.speed, self.tick = host, int(port), self.clock.speed, tick
-        self.max_wall_s = float(max_wall_s)
-        self.too_slow: ProcessTooSlowError | None = None
-        self._leak_forced = False
-        self._sensor_fault: Fault | None = None
-        self._inflow_fault: Fault | None = None
-        self._base_faults = list(process.faults)
-        self.ready = threading.Event()
-        self._stop: threading.Event | None = None
-
-    # ----------------------------------------------------------- process side
-    def process_time(self) -> float:
-        """Process time since the server was made [s]."""
-        return self.clock.now()
-
-    def _advance(self) -> None:
-        """Integrate up to the process time; once too slow, the rig's time stands still."""
-        if self.too_slow is not None:
-            return
-        target = self.process_time()
-        behind = target - self.process.time
-        deadline = time.perf_counter() + self.max_wall_s
-        if not self.process.advance_to(target, wall_deadline=deadline):
-            self.too_slow = ProcessTooSlowError(
-                f"the simulated rig cannot keep up: {behind:.3g} s of process time at "
-                f"dt = {self.process.config.dt:g} s took over {self.max_wall_s:g} wall s to "
-                f"integrate (speed {self.speed:g}); lower --speed or use a longer dt"
-            )
+        super().__init__(
+            process, host=host, port=port, speed=speed, tick=tick, max_wall_s=max_wall_s
+        )
 
     def _input_registers(self) -> list[int]:
         process = self.process
         ms = int(max(process.time, 0.0) * 1000.0) & 0xFFFFFFFF
-        status = 0
-        if process.overflowed and process.level >= process.config.plant.H - 1e-9:
-            status |= STATUS_OVERFLOWING
-        if process.leak_open():
-            status |= STATUS_LEAK_OPEN
-        if process.fault_value("sensor") is not None:
-            status |= STATUS_SENSOR_FAULT
-        if process.fault_value("inflow") is not None:
-            status |= STATUS_EXTRA_INFLOW
         return [
             _u16(process.sensor_current() * 1000.0),
-            status,
+            self.status_word(),
             ms >> 16,
             ms & 0xFFFF,
             _u16(process.level * 100.0),
@@ -395,28 +280,16 @@ class TankModbusServer:
         ]
 
     def _apply_write(self, address: int, values: list[int]) -> None:
-        process = self.process
-        now = process.time
         for offset, value in enumerate(values):
             register = address + offset
             if register == HR_VALVE_UA:
-                process.command_valve(value / 1000.0)
+                self.process.command_valve(value / 1000.0)
             elif register == HR_FAULT_SENSOR_UA:
-                self._sensor_fault = (
-                    Fault("sensor", start=now, value=value / 1000.0) if value else None
-                )
+                self.set_sensor_fault(value / 1000.0 if value else None)
             elif register == HR_FAULT_INFLOW_DCM3S:
-                self._inflow_fault = (
-                    Fault("inflow", start=now, value=value / 10.0) if value else None
-                )
-            elif register == HR_FAULT_LEAK and value and not self._leak_forced:
-                self._leak_forced = True
-                plant = with_leak(process.config.plant, start=now)
-                process.config = replace(process.config, plant=plant)
-        # Register faults come before the scheduled ones, so they win while set.
-        process.faults = [
-            fault for fault in (self._sensor_fault, self._inflow_fault) if fault is not None
-        ] + self._base_faults
+                self.set_inflow_fault(value / 10.0 if value else None)
+            elif register == HR_FAULT_LEAK and value:
+                self.open_leak()
 
     async def _action(
         self,
@@ -429,8 +302,7 @@ class TankModbusServer:
     ) -> Any:
         from pymodbus.constants import ExcCodes
 
-        self._advance()
-        if self.too_slow is not None or not self.process.reachable():
+        if not self.serving():
             # A rig that cannot keep up, or an injected io fault: the device does not serve.
             return ExcCodes.DEVICE_FAILURE
         if function_code == 4:
@@ -478,48 +350,6 @@ class TankModbusServer:
         if on_ready is not None:
             on_ready(self.host, self.port)
         try:
-            while self._stop is None or not self._stop.is_set():
-                self._advance()
-                if self.too_slow is not None:
-                    raise self.too_slow
-                await asyncio.sleep(self.tick)
+            await self._run_until_stopped()
         finally:
             await server.shutdown()
-
-    def serve_forever(
-        self,
-        stop: threading.Event | None = None,
-        on_ready: Callable[[str, int], None] | None = None,
-    ) -> None:
-        """Run the server in this thread until ``stop`` is set."""
-        self._stop = stop if stop is not None else threading.Event()
-        asyncio.run(self.serve_async(on_ready))
-
-    def start_thread(self, timeout: float = 10.0) -> threading.Thread:
-        """Serve from a daemon thread; returns once listening (tests and notebooks)."""
-        self._stop = threading.Event()
-        errors: list[BaseException] = []
-
-        def target() -> None:
-            try:
-                asyncio.run(self.serve_async())
-            except BaseException as exc:  # reported to the caller below
-                errors.append(exc)
-                self.ready.set()
-
-        thread = threading.Thread(target=target, name="smcjax-tank-modbus", daemon=True)
-        thread.start()
-        if not self.ready.wait(timeout):
-            raise RuntimeError("the Modbus server did not start in time")
-        if errors:
-            raise errors[0]
-        self._thread = thread
-        return thread
-
-    def stop(self, timeout: float = 5.0) -> None:
-        """Stop serving (from any thread) and wait for a thread started by start_thread."""
-        if self._stop is not None:
-            self._stop.set()
-        thread = getattr(self, "_thread", None)
-        if thread is not None:
-            thread.join(timeout)
