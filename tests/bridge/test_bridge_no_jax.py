@@ -1,4 +1,5 @@
-"""The bridge is NumPy-only: importing and running it (and ``smcjax tank``) never imports JAX."""
+"""The bridge is NumPy-only: importing and running it (and ``smcjax tank``) never imports JAX,
+nor a protocol package (pymodbus, asyncua) before its backend is opened."""
 
 from __future__ import annotations
 
@@ -32,7 +33,11 @@ SCRIPT = textwrap.dedent(
          "--duration", "3", "--speed", "100"]
     )
     assert args.func(args) == 0
+    # The protocol packages (the `hardware` extra) only with their backends.
+    assert "pymodbus" not in sys.modules and "asyncua" not in sys.modules
     bridge.open_io("modbus://127.0.0.1:9", timeout=0.1).close()  # the Modbus client too
+    assert "asyncua" not in sys.modules
+    bridge.open_io("opc.tcp://127.0.0.1:9", timeout=0.1).close()  # and the OPC UA client
     from smcjax._cli import main
     main.build_parser()  # what `python -m smcjax tank ...` goes through
 

@@ -1,5 +1,6 @@
 """``--io URL`` and ``open_io(url)``: families of bad URLs (unknown schemes, garbage hosts and
-ports) get one line and exit 2, never a traceback; the good ones open their backend.
+ports, for ``modbus://`` and ``opc.tcp://`` alike) get one line and exit 2, never a
+traceback; the good ones open their backend.
 
 Found by fuzzing: ``modbus://host:²`` (``'²'.isdigit()`` is true, ``int('²')`` fails) and a
 host label over 63 characters (the resolver's IDNA codec raises) gave tracebacks.
@@ -23,11 +24,13 @@ from smcjax._cli.main import main
 from smcjax.bridge import (
     IoAddress,
     ModbusProcessIO,
+    OpcUaProcessIO,
     ProcessConfig,
     SimIO,
     open_io,
     parse_io_url,
     parse_modbus_url,
+    parse_opcua_url,
 )
 
 # A host-name label that starts with a letter (an all-digit name reads as an IPv4 address).
@@ -72,12 +75,18 @@ BAD_HOST = st.one_of(
 )
 
 
+#: The networked schemes and their parsers: the same rules for both.
+PARSERS = {"modbus": parse_modbus_url, "opc.tcp": parse_opcua_url}
+SCHEME = st.sampled_from(sorted(PARSERS))
+
+
 @settings(max_examples=100, deadline=None)
-@given(host=GOOD_HOST, port=GOOD_PORT)
-def test_valid_urls_parse(host, port):
-    parsed_host, parsed_port = parse_modbus_url(f"modbus://{host}:{port}")
+@given(scheme=SCHEME, host=GOOD_HOST, port=GOOD_PORT)
+def test_valid_urls_parse(scheme, host, port):
+    parsed_host, parsed_port = PARSERS[scheme](f"{scheme}://{host}:{port}")
     assert parsed_port == port
     assert parsed_host.lower() == host.strip("[]").lower() or ":" in parsed_host
+    assert parse_io_url(f"{scheme}://{host}:{port}/") == IoAddress(scheme, parsed_host, port)
 
 
 def _assert_one_line(message: str) -> None:
@@ -85,20 +94,32 @@ def _assert_one_line(message: str) -> None:
     assert len(message) < 400  # the URL is quoted, cut: a 1 MB argument gives a short line
 
 
+def _url(parts: tuple) -> str:
+    scheme, host, port = parts
+    return f"{scheme}://{host}:{port}"
+
+
 @settings(max_examples=150, deadline=None)
 @given(
+    scheme=SCHEME,
     url=st.one_of(
-        st.tuples(GOOD_HOST, BAD_PORT).map(lambda hp: f"modbus://{hp[0]}:{hp[1]}"),
-        st.tuples(BAD_HOST, GOOD_PORT).map(lambda hp: f"modbus://{hp[0]}:{hp[1]}"),
-        st.tuples(BAD_HOST, BAD_PORT).map(lambda hp: f"modbus://{hp[0]}:{hp[1]}"),
-        GOOD_HOST.map(lambda h: f"modbus://{h}"),  # no port
-        st.text(max_size=40).filter(lambda u: not u.startswith("modbus://") and u != "sim"),
-    )
+        st.tuples(SCHEME, GOOD_HOST, BAD_PORT).map(_url),
+        st.tuples(SCHEME, BAD_HOST, GOOD_PORT).map(_url),
+        st.tuples(SCHEME, BAD_HOST, BAD_PORT).map(_url),
+        st.tuples(SCHEME, GOOD_HOST).map(lambda sh: f"{sh[0]}://{sh[1]}"),  # no port
+        st.text(max_size=40),
+    ),
 )
-def test_bad_urls_are_one_line_config_errors(url):
+def test_bad_urls_are_one_line_config_errors(scheme, url):
+    # Each parser refuses the other scheme's URLs, and whatever is not a URL of its own.
+    valid = url.startswith(f"{scheme}://")
     with pytest.raises(ConfigError) as caught:
-        parse_modbus_url(url)
+        PARSERS[scheme](url)
     _assert_one_line(str(caught.value))
+    if valid:
+        with pytest.raises(ConfigError) as caught:
+            parse_io_url(url)
+        _assert_one_line(str(caught.value))
 
 
 @pytest.fixture(scope="module")
@@ -113,8 +134,8 @@ def gains_path(tmp_path_factory):
 )
 @given(
     url=st.one_of(
-        st.tuples(GOOD_HOST, BAD_PORT).map(lambda hp: f"modbus://{hp[0]}:{hp[1]}"),
-        st.tuples(BAD_HOST, GOOD_PORT).map(lambda hp: f"modbus://{hp[0]}:{hp[1]}"),
+        st.tuples(SCHEME, GOOD_HOST, BAD_PORT).map(_url),
+        st.tuples(SCHEME, BAD_HOST, GOOD_PORT).map(_url),
     )
 )
 def test_tank_run_refuses_bad_urls_with_exit_2(url, gains_path, tmp_path):
@@ -153,7 +174,7 @@ def test_tank_serve_refuses_bad_hosts_with_exit_2(host):
 
 # --------------------------------------------------------------------------- open_io(url)
 UNKNOWN_SCHEME = st.from_regex(r"\A[A-Za-z][A-Za-z0-9+.-]{0,12}\Z").filter(
-    lambda scheme: scheme not in ("sim", "modbus")
+    lambda scheme: scheme not in ("sim", "modbus", "opc.tcp")
 )
 NOT_A_URL = st.one_of(
     st.tuples(UNKNOWN_SCHEME, st.sampled_from([":", "://"]), st.text(max_size=30)).map("".join),
@@ -200,9 +221,25 @@ def test_modbus_urls_open_a_client(url, description):
         io_.close()
 
 
+@pytest.mark.parametrize(
+    ("url", "description"),
+    [
+        ("opc.tcp://127.0.0.1:4840", "opc.tcp://127.0.0.1:4840"),
+        ("opc.tcp://localhost:4840/", "opc.tcp://localhost:4840"),
+        ("opc.tcp://[::1]:48400", "opc.tcp://[::1]:48400"),
+    ],
+)
+def test_opc_tcp_urls_open_a_client(url, description):
+    io_ = open_io(url, timeout=0.1)
+    try:
+        assert isinstance(io_, OpcUaProcessIO) and io_.description == description
+    finally:
+        io_.close()
+
+
 @pytest.mark.parametrize("timeout", [0.0, -1.0, math.inf, math.nan])
 def test_a_bad_timeout_is_refused_whatever_the_backend(timeout):
-    for url in ("sim", "modbus://127.0.0.1:5020"):
+    for url in ("sim", "modbus://127.0.0.1:5020", "opc.tcp://127.0.0.1:4840"):
         with pytest.raises(ConfigError, match="--timeout"):
             open_io(url, timeout=timeout)
 

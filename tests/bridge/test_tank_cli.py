@@ -380,6 +380,7 @@ OPTION_VALUES = {
     "--speed": st.one_of(st.floats(max_value=0.0), st.just(math.inf)),
     "--lost-after": st.one_of(st.floats(max_value=0.0, exclude_max=True), st.just(math.inf)),
     "--timeout": st.one_of(st.floats(max_value=0.0), st.just(math.inf)),
+    "--stale-after": st.one_of(st.floats(max_value=0.0), st.just(math.inf)),
     "--level0": st.one_of(st.floats(max_value=0.0, exclude_max=True), st.floats(70.0001)),
     "--leak-at": st.one_of(st.floats(max_value=0.0, exclude_max=True), st.just(math.inf)),
     "--leak": st.one_of(st.floats(max_value=0.0, exclude_max=True), st.just(math.inf)),
@@ -457,10 +458,11 @@ def test_the_seed_bounds_are_accepted(seed, gains_path, tmp_path, instant_clock)
         ["--rig-param", "R=17.5"],
     ],
 )
-def test_a_rig_option_given_for_a_modbus_process_is_refused(option, gains_path, tmp_path):
+@pytest.mark.parametrize("url", ["modbus://127.0.0.1:5020", "opc.tcp://127.0.0.1:4840"])
+def test_a_rig_option_given_for_a_served_process_is_refused(option, url, gains_path, tmp_path):
     # Even with its default value (--valve0 4, --seed 0) or a falsy one (--leak-at 0): the
     # option would be silently ignored, the served rig having its own.
-    done, log = _run(gains_path, tmp_path, "--io", "modbus://127.0.0.1:5020", *option)
+    done, log = _run(gains_path, tmp_path, "--io", url, *option)
     assert_one_error_line(done, f"{option[0]} applies to --io sim only", "tank serve")
     assert not log.exists()
 

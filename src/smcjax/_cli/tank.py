@@ -1,15 +1,16 @@
 """``smcjax tank``: run tuned gains on the conical-tank loop, or serve the simulated rig.
 
 ``smcjax tank run`` runs the PI-SMC law at a fixed rate against the in-process simulated rig
-(``--io sim``) or a process reached over Modbus TCP (``--io modbus://HOST:PORT``), logging
-every step to a CSV and printing a summary (also written as JSON next to the log).
-``smcjax tank serve`` puts the simulated rig behind the Modbus TCP register map of
+(``--io sim``) or a process reached over Modbus TCP (``--io modbus://HOST:PORT``) or OPC UA
+(``--io opc.tcp://HOST:PORT``), logging every step to a CSV and printing a summary (also
+written as JSON next to the log). ``smcjax tank serve`` puts the simulated rig behind the
+Modbus TCP register map or (``--protocol opcua``) the OPC UA node map of
 docs/tank-bridge.md, advancing its own time at ``--speed``.
 
 This module parses the options and prints; what they mean, their checks and defaults are the
 bridge's (:class:`~smcjax.bridge.LoopConfig`, :class:`~smcjax.bridge.ProcessConfig`,
-:func:`~smcjax.bridge.open_io`). It imports only the NumPy bridge (never JAX); pymodbus only
-for Modbus.
+:func:`~smcjax.bridge.open_io`, :func:`~smcjax.bridge.open_server`). It imports only the
+NumPy bridge (never JAX); pymodbus only for Modbus, asyncua only for OPC UA.
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from .._spec.tank import MODEL_LEVEL_FLOOR
 from .._spec.text import quoted
 from ..bridge import LoopConfig, ProcessConfig
 from ..bridge.io.net import DEFAULT_TIMEOUT_S
+from ..bridge.io.opcua import DEFAULT_STALE_AFTER_S
+from ..bridge.io.url import SERVE_PROTOCOLS
 from ..bridge.loop import HIGH_HIGH_PCT, HIGH_PCT, START_MODES
 from ..bridge.signals import DEFAULT_RANGEABILITY, SAFE_VALVE_MA
 from ._output import MAX_SEED, bounded_int
@@ -45,22 +48,26 @@ examples:
       --log run.csv
   smcjax tank run --gains GAINS.json --fault sensor:2.0@60:70 --speed 50 --log run.csv
   smcjax tank run --gains GAINS.json --io modbus://127.0.0.1:5020 --log run.csv
+  smcjax tank run --gains GAINS.json --io opc.tcp://127.0.0.1:4840 --log run.csv
   smcjax tank run --gains GAINS.json --speed 50 --json --log run.csv > summary.json
 
 Times (--duration, --period, --leak-at, --fault, --lost-after) are process seconds: at
 --speed X they pass X times faster than the wall clock. Exit codes: 0 completed or stopped
-(Ctrl-C, SIGTERM), 2 bad input, 3 the process was lost for longer than --lost-after, never
-reached, or unreachable at the end, 4 the loop or the simulated rig could not keep its period.
+(Ctrl-C, SIGTERM), 2 bad input, 3 the process was lost for longer than --lost-after (no
+answer, bad quality codes or stale values all count as lost), never reached, or unreachable
+at the end, 4 the loop or the simulated rig could not keep its period.
 """
 
 SERVE_EPILOG = """\
-example:
+examples:
   smcjax tank serve --gains GAINS.json --port 5020 --speed 10
+  smcjax tank serve --gains GAINS.json --protocol opcua --port 4840 --speed 10
 
-The register map is in docs/tank-bridge.md (input register 0: transmitter current in uA;
-holding register 0: valve command in uA). --port 0 picks a free port; the line printed at
-start-up gives the address. Ctrl-C or SIGTERM stops the server (exit code 0); a rig that
-cannot keep up with --speed stops it with exit code 4.
+The register map and the node map are in docs/tank-bridge.md (Modbus input register 0:
+transmitter current in uA, holding register 0: valve command in uA; OPC UA namespace
+urn:smcjax:conical-tank, Tank.LevelCurrent and Tank.ValveCommand in mA). --port 0 picks a
+free port; the line printed at start-up gives the address. Ctrl-C or SIGTERM stops the
+server (exit code 0); a rig that cannot keep up with --speed stops it with exit code 4.
 """
 
 
@@ -68,7 +75,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``tank`` (with ``run`` and ``serve``) to the top-level subparsers."""
     tank = subparsers.add_parser(
         "tank",
-        help="run tuned gains on the conical-tank loop (sim or Modbus TCP), or serve the rig",
+        help="run tuned gains on the conical-tank loop (sim, Modbus TCP or OPC UA), or serve "
+        "the rig",
         description=(
             "The real-time conical-tank loop of the thesis's chapter 5: a NumPy-only runtime "
             "for gains tuned with `smcjax tune`."
@@ -80,8 +88,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         "run",
         help="run the PI-SMC law at a fixed rate, log every step",
         description=(
-            "Run the tuned PI-SMC law against the simulated rig or a Modbus TCP process at a "
-            "fixed period, with NAMUR sensor-fault, high-high and lost-process handling."
+            "Run the tuned PI-SMC law against the simulated rig, a Modbus TCP or an OPC UA "
+            "process at a fixed period, with NAMUR sensor-fault, high-high and lost-process "
+            "handling."
         ),
         epilog=RUN_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -106,9 +115,10 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     run.add_argument(
         "--io",
         default="sim",
-        metavar="sim|modbus://HOST:PORT",
-        help="the process: the in-process simulator (default; also sim: or sim://) or a "
-        "Modbus TCP server (HOST a name, an IPv4 or an [IPv6] address; PORT 1..65535)",
+        metavar="sim|modbus://HOST:PORT|opc.tcp://HOST:PORT",
+        help="the process: the in-process simulator (default; also sim: or sim://), a "
+        "Modbus TCP or an OPC UA server (HOST a name, an IPv4 or an [IPv6] address; PORT "
+        "1..65535)",
     )
     run.add_argument(
         "--speed",
@@ -130,7 +140,15 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         type=float,
         default=DEFAULT_TIMEOUT_S,
         metavar="S",
-        help=f"Modbus connect/response timeout in wall seconds ({DEFAULT_TIMEOUT_S:g})",
+        help=f"Modbus or OPC UA connect/response timeout in wall seconds ({DEFAULT_TIMEOUT_S:g})",
+    )
+    run.add_argument(
+        "--stale-after",
+        type=float,
+        default=DEFAULT_STALE_AFTER_S,
+        metavar="S",
+        help="OPC UA: the values are stale (the process counts as lost) once the server's "
+        f"ProcessTime has stood still for S wall seconds ({DEFAULT_STALE_AFTER_S:g})",
     )
     run.add_argument(
         "--start",
@@ -189,13 +207,26 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
     serve = commands.add_parser(
         "serve",
-        help="serve the simulated rig over Modbus TCP",
-        description="Serve the simulated conical-tank rig over Modbus TCP (pymodbus).",
+        help="serve the simulated rig over Modbus TCP or OPC UA",
+        description="Serve the simulated conical-tank rig over Modbus TCP (pymodbus) or OPC "
+        "UA (asyncua).",
         epilog=SERVE_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    serve.add_argument(
+        "--protocol",
+        default="modbus",
+        metavar="|".join(SERVE_PROTOCOLS),
+        help="Modbus TCP (default) or OPC UA",
+    )
     serve.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1)")
-    serve.add_argument("--port", type=int, default=5020, help="TCP port (5020; 0: a free one)")
+    serve.add_argument(
+        "--port",
+        type=int,
+        help="TCP port ("
+        + ", ".join(f"{port} for {name}" for name, port in SERVE_PROTOCOLS.items())
+        + "; 0: a free one)",
+    )
     serve.add_argument(
         "--speed",
         type=float,
@@ -223,7 +254,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _add_rig_arguments(group: Any) -> None:
-    # Defaults are None, so that `tank run --io modbus://...` can refuse any that is given.
+    # Defaults are None, so that `tank run --io modbus://...` (or opc.tcp) can refuse any that
+    # is given.
     group.add_argument(
         "--level0",
         type=float,
@@ -287,7 +319,7 @@ def _add_rig_arguments(group: Any) -> None:
     )
 
 
-#: The rig options, by flag and namespace name: `tank run --io modbus://...` refuses them.
+#: The rig options, by flag and namespace name: `tank run` over a network refuses them.
 RIG_OPTIONS = (
     ("--level0", "level0"),
     ("--valve0", "valve0"),
@@ -354,7 +386,7 @@ def _refuse_rig_options(args: argparse.Namespace) -> None:
     if given:
         raise ConfigError(
             f"{', '.join(given)} {'applies' if len(given) == 1 else 'apply'} to --io sim "
-            "only; give the rig's options to `smcjax tank serve` for a Modbus process"
+            "only; give the rig's options to `smcjax tank serve` for a served process"
         )
 
 
@@ -439,7 +471,9 @@ def run_command(args: argparse.Namespace) -> int:
     else:
         _refuse_rig_options(args)
         rig = None
-    io = open_io(address, clock=clock.now, rig=rig, timeout=args.timeout)
+    io = open_io(
+        address, clock=clock.now, rig=rig, timeout=args.timeout, stale_after=args.stale_after
+    )
     law = PiSmcLaw(
         config.gains,
         config.settings,
@@ -488,31 +522,31 @@ def serve_command(args: argparse.Namespace) -> int:
         ProcessTooSlowError,
         SimProcess,
         check_host,
+        check_protocol,
         load_gains,
+        open_server,
     )
 
     host = check_host(args.host, "--host")
-    if not 0 <= args.port < 65536:
-        raise ConfigError(f"--port must be 0..65535, got {args.port}")
+    protocol = check_protocol(args.protocol)
+    port = SERVE_PROTOCOLS[protocol] if args.port is None else args.port
+    if not 0 <= port < 65536:
+        raise ConfigError(f"--port must be 0..65535, got {port}")
     if args.gains is not None:
         config = load_gains(args.gains)
         plant, level0, dt = config.plant, config.simulation.x0, config.simulation.dt
     else:
         plant, level0, dt = RIG_DEFAULTS.plant, RIG_DEFAULTS.level0, RIG_DEFAULTS.dt
     rig = _rig_config(args, plant, level0, dt)
-    try:
-        import pymodbus  # noqa: F401 - fail early with a clear message
-    except ImportError:
-        raise ConfigError("tank serve needs pymodbus; install smcjax[hardware]") from None
-    from ..bridge import TankModbusServer
-
-    server = TankModbusServer(SimProcess(rig), host=host, port=args.port, speed=args.speed)
+    server = open_server(protocol, SimProcess(rig), host=host, port=port, speed=args.speed)
     speed = server.speed
+    scheme = "opc.tcp" if protocol == "opcua" else protocol
     stop = threading.Event()
 
     def ready(host: str, port: int) -> None:
+        shown = f"[{host}]" if ":" in host else host
         print(
-            f"smcjax tank serve: conical tank on modbus://{host}:{port} (speed {speed:g}, "
+            f"smcjax tank serve: conical tank on {scheme}://{shown}:{port} (speed {speed:g}, "
             f"H {plant.H:g} cm, F_in_max {plant.F_in_max:g} cm^3/s); Ctrl-C stops",
             flush=True,
         )

@@ -1,7 +1,8 @@
 """The NumPy bridge: run gains tuned in JAX on a real (or simulated) conical-tank loop.
 
 Nothing here imports JAX: a lab PC needs only NumPy (and pymodbus for ``--io modbus://...``,
-which is imported only when used). The pieces, from file to valve, one module each:
+asyncua for ``--io opc.tcp://...``: the ``hardware`` extra, each imported only when used).
+The pieces, from file to valve, one module each:
 
 * ``gains``: :func:`load_gains` reads and validates a ``GAINS.json`` (schema
   ``smcjax.gains/1``) through the JAX-free schema the core uses;
@@ -13,8 +14,10 @@ which is imported only when used). The pieces, from file to valve, one module ea
 * ``io``: the process. :class:`ProcessIO` is what the loop needs from one (``io.base``);
   :class:`SimProcess` is the simulated rig and :class:`SimIO` connects it in-process
   (``io.sim``); :class:`TankModbusServer` / :class:`ModbusProcessIO` put it behind Modbus
-  TCP (``io.modbus``); :func:`open_io` picks one by URL, ``sim`` or
-  ``modbus://HOST:PORT`` (``io.url``);
+  TCP (``io.modbus``), :class:`TankOpcUaServer` / :class:`OpcUaProcessIO` behind OPC UA
+  (``io.opcua``), both on :class:`ServedRig` (``io.served``); :func:`open_io` picks a
+  backend by URL, ``sim``, ``modbus://HOST:PORT`` or ``opc.tcp://HOST:PORT``, and
+  :func:`open_server` a served rig by protocol (``io.url``);
 * ``loop``: :class:`RealTimeLoop` runs the law at a fixed rate with interlocks and a
   line-by-line log, configured by :class:`LoopConfig`;
 * ``summary``: :class:`RunSummary`, what a run did (with its ISE and TV(u),
@@ -22,7 +25,7 @@ which is imported only when used). The pieces, from file to valve, one module ea
 * ``simulate``: :func:`simulate_sampled` is the ideal sampled closed loop, which reproduces
   the JAX core's ``smcjax simulate --mode sampled``.
 
-See docs/tank-bridge.md for the signal chain, the register map and the faults.
+See docs/tank-bridge.md for the signal chain, the register map, the node map and the faults.
 """
 
 from .gains import CONTROLLER_NAME as CONTROLLER_NAME
@@ -45,6 +48,12 @@ from .io.modbus import ModbusProcessIO as ModbusProcessIO
 from .io.modbus import TankModbusServer as TankModbusServer
 from .io.modbus import parse_modbus_url as parse_modbus_url
 from .io.net import check_host as check_host
+from .io.opcua import NAMESPACE_URI as NAMESPACE_URI
+from .io.opcua import NODE_MAP as NODE_MAP
+from .io.opcua import OpcUaProcessIO as OpcUaProcessIO
+from .io.opcua import TankOpcUaServer as TankOpcUaServer
+from .io.opcua import parse_opcua_url as parse_opcua_url
+from .io.served import ServedRig as ServedRig
 from .io.sim import Fault as Fault
 from .io.sim import ProcessConfig as ProcessConfig
 from .io.sim import SimIO as SimIO
@@ -53,8 +62,11 @@ from .io.sim import parse_fault as parse_fault
 from .io.sim import process_config_for as process_config_for
 from .io.sim import with_leak as with_leak
 from .io.url import IO_SCHEMES as IO_SCHEMES
+from .io.url import SERVE_PROTOCOLS as SERVE_PROTOCOLS
 from .io.url import IoAddress as IoAddress
+from .io.url import check_protocol as check_protocol
 from .io.url import open_io as open_io
+from .io.url import open_server as open_server
 from .io.url import parse_io_url as parse_io_url
 from .law import SAFE_INFLOW as SAFE_INFLOW
 from .law import LawStep as LawStep

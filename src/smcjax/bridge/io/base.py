@@ -1,8 +1,11 @@
 """What the real-time loop needs from a process, and how a process fails.
 
 A backend (:mod:`.sim`: the simulated rig in the same Python process; :mod:`.modbus`: a
-Modbus TCP server, the simulated rig served by ``smcjax tank serve`` or a PLC) implements
-:class:`ProcessIO`; :func:`smcjax.bridge.open_io` picks one by its URL.
+Modbus TCP server; :mod:`.opcua`: an OPC UA server; either the simulated rig served by
+``smcjax tank serve`` or a PLC) implements :class:`ProcessIO`;
+:func:`smcjax.bridge.open_io` picks one by its URL. A backend reports every failure to
+reach the process, whatever the protocol calls it (a timeout, a lost connection, a bad
+quality code, stale values), as :class:`ProcessIOError`: the loop handles them all alike.
 """
 
 from __future__ import annotations
@@ -10,7 +13,7 @@ from __future__ import annotations
 from typing import Protocol
 
 #: The process URLs :func:`smcjax.bridge.open_io` takes, as the one-line messages list them.
-IO_URLS = "sim, modbus://HOST:PORT (PORT 1..65535)"
+IO_URLS = "sim, modbus://HOST:PORT, opc.tcp://HOST:PORT (PORT 1..65535)"
 
 
 class ProcessIOError(RuntimeError):
