@@ -40,6 +40,7 @@ from smcjax.bridge import (
     NODE_MAP,
     SERVE_PROTOCOLS,
     EqualPercentageValve,
+    Fault,
     LoopConfig,
     OpcUaProcessIO,
     PiSmcGains,
@@ -293,7 +294,8 @@ def test_a_server_stopped_mid_run_ends_the_run_with_exit_3(gains_file, tmp_path)
 
 
 #: Values a served rig can be made to give that the loop must not use: frozen (stale), and
-#: quality codes other than Good (Bad and Uncertain alike).
+#: quality codes other than Good (Bad and Uncertain alike): a simulation-only variable and
+#: what it is set to.
 UNUSABLE = {
     "stale": ("FaultFreeze", ua.Variant(True, ua.VariantType.Boolean), "stale values"),
     "bad": (
@@ -309,13 +311,21 @@ UNUSABLE = {
 }
 
 
-@pytest.mark.parametrize("case", sorted(UNUSABLE))
+def _inject(rig: TankOpcUaServer, case: str) -> None:
+    if case == "io":  # the rig's scheduled io fault (`tank serve --fault io@T0`), from now on
+        rig.process.faults.append(Fault("io", start=0.0))
+    else:
+        name, value, _ = UNUSABLE[case]
+        write_node(url_of(rig), name, value)
+
+
+@pytest.mark.parametrize("case", [*sorted(UNUSABLE), "io"])
 def test_unusable_values_end_the_run_with_exit_3_and_the_valve_closed(
     case, rig, gains_file, tmp_path
 ):
-    name, value, reason = UNUSABLE[case]
+    reason = "quality BadNoCommunication (0x80310000)" if case == "io" else UNUSABLE[case][2]
     log = tmp_path / "run.csv"
-    helper = _stop_after(log, 20, lambda: write_node(url_of(rig), name, value))
+    helper = _stop_after(log, 20, lambda: _inject(rig, case))
     try:
         done = cli(
             "tank", "run", "--gains", gains_file(), "--io", url_of(rig), "--speed", SPEED,
@@ -324,6 +334,7 @@ def test_unusable_values_end_the_run_with_exit_3_and_the_valve_closed(
     finally:
         helper.join()
         rig.frozen, rig.forced_quality = False, 0
+        rig.process.faults = [fault for fault in rig.process.faults if fault.kind != "io"]
     assert done.code == 3, done.err
     assert "Traceback" not in done.err
     error = done.errors[-1]
@@ -331,9 +342,13 @@ def test_unusable_values_end_the_run_with_exit_3_and_the_valve_closed(
     assert reason in error, error
     summary = json.loads((tmp_path / "run.summary.json").read_text())
     _assert_lost_after_ok_steps(log, summary, 20)
-    # The server still answers: the valve on the rig itself is closed.
-    assert summary["safe_stop_sent"] is True
-    assert rig.process.valve_command_ma == 4.0
+    if case == "io":
+        # The device behind the server does not answer: nor does it take a command.
+        assert summary["safe_stop_sent"] is False
+    else:
+        # The server still answers: the valve on the rig itself is closed.
+        assert summary["safe_stop_sent"] is True
+        assert rig.process.valve_command_ma == 4.0
 
 
 @pytest.mark.slow  # two servers, one after the other on the same port

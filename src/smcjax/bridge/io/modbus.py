@@ -121,7 +121,7 @@ def parse_modbus_url(url: str) -> tuple[str, int]:
     """``modbus://HOST:PORT`` -> (host, port); HOST a name, an IPv4 or a bracketed IPv6 address.
 
     Anything else is a :class:`ConfigError` with one line that names the problem (the URL
-    quoted, cut to a bounded length); the rules are :func:`.net.parse_host_port_url`'s.
+    quoted, cut to a bounded length); the rules are those of every networked URL (``net``).
     """
     return parse_host_port_url(url, "modbus")
 

@@ -194,7 +194,7 @@ def quiet_asyncua(level: int = logging.CRITICAL) -> None:
 
 def parse_opcua_url(url: str) -> tuple[str, int]:
     """``opc.tcp://HOST:PORT`` -> (host, port); HOST a name, an IPv4 or a bracketed IPv6
-    address, PORT 1 to 65535. The rules and messages are :func:`.net.parse_host_port_url`'s."""
+    address, PORT 1 to 65535. The rules and messages are the Modbus URL's (``net``)."""
     return parse_host_port_url(url, "opc.tcp")
 
 
@@ -247,8 +247,9 @@ class _LoopThread:
 
 
 #: What a failed exchange with the server raises, besides asyncua's own UaError: a refused
-#: or lost connection and a timeout (OSError, TimeoutError among them), a missing namespace
-#: (ValueError), a closed loop (RuntimeError), a cancelled request.
+#: or lost connection and a timeout (OSError, TimeoutError among them), a value the
+#: resolver or a decoder refuses (ValueError), a closed loop or a missing namespace
+#: (RuntimeError, ProcessIOError among them), a cancelled request.
 _COMMUNICATION_ERRORS: tuple[type[BaseException], ...] = (
     OSError,
     ValueError,
@@ -281,9 +282,11 @@ class OpcUaProcessIO:
     ) -> None:
         # Imported once, here: an ImportError names the missing extra (open_io), and the
         # calls below never import again.
-        from asyncua import Client, ua
+        import asyncua
+        from asyncua.client.client import Client
 
-        self._ua, self._client_class = ua, Client
+        self._ua: Any = asyncua.ua
+        self._client_class: Any = Client
         quiet_asyncua()
         self.host, self.port = host, int(port)
         self.description = f"opc.tcp://{shown_host(host)}:{self.port}"
@@ -336,7 +339,7 @@ class OpcUaProcessIO:
         try:
             namespaces = await client.get_namespace_array()
             if NAMESPACE_URI not in namespaces:
-                raise ValueError(
+                raise ProcessIOError(
                     f"the server has no namespace {NAMESPACE_URI} (not `smcjax tank serve "
                     "--protocol opcua`, nor a server with its node map)"
                 )
@@ -412,8 +415,7 @@ class OpcUaProcessIO:
                 f"stale values: the server's ProcessTime has stood at {process_time:.6g} s "
                 f"for {now - self._advanced_at:.3g} wall s (--stale-after {self.stale_after:g})"
             )
-        self.last_values = {"LevelCurrent": current, "ProcessTime": process_time}
-        self.last_values["Status"] = status
+        self.last_values = {"LevelCurrent": current, "ProcessTime": process_time, "Status": status}
         return self.last_values
 
     def read_sensor_ma(self) -> float:
@@ -484,12 +486,15 @@ class TankOpcUaServer(ServedRig):
         tick: float = 0.02,
         max_wall_s: float = 1.0,
     ) -> None:
-        from asyncua import ua  # once: the serving code never imports again
+        # Imported once: the serving code never imports again.
+        import asyncua
+        from asyncua.server.server import Server
 
         super().__init__(
             process, host=host, port=port, speed=speed, tick=tick, max_wall_s=max_wall_s
         )
-        self._ua = ua
+        self._ua: Any = asyncua.ua
+        self._server_class: Any = Server
         self.frozen = False
         self.forced_quality = 0
         self.namespace_index: int | None = None
@@ -714,12 +719,11 @@ class TankOpcUaServer(ServedRig):
 
     async def serve_async(self, on_ready: Callable[[str, int], None] | None = None) -> None:
         """Serve until :meth:`stop` is called (or the task is cancelled)."""
-        from asyncua import Server
         from asyncua.common.callback import CallbackType
 
         ua = self._ua
         quiet_asyncua()
-        server = Server()
+        server = self._server_class()
         await server.init()
         server.set_endpoint(f"opc.tcp://{shown_host(self.host)}:{self.port}/")
         server.set_server_name("smcjax conical tank")
@@ -736,7 +740,8 @@ class TankOpcUaServer(ServedRig):
                 f"cannot listen on {self.host}:{self.port} (in use or not an address here)"
             ) from exc
         self._server = server
-        self.port = int(server.bserver.port)
+        if server.bserver is not None:  # the port it bound (port 0: a free one)
+            self.port = int(server.bserver.port)
         try:
             await self.refresh()
             self.ready.set()
