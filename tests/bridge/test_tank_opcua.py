@@ -14,6 +14,7 @@ import asyncio
 import json
 import math
 import re
+import socket
 import string
 import sys
 import threading
@@ -413,6 +414,14 @@ def test_a_server_restarted_mid_run_is_reconnected_with_the_valve_closed():
 
 
 # ------------------------------------------------------------------------ bad input
+def test_tank_serve_refuses_a_port_in_use():
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        done = cli("tank", "serve", "--protocol", "opcua", "--port", taken.getsockname()[1])
+    assert assert_one_error_line(done).startswith("smcjax: error: cannot listen on 127.0.0.1:")
+
+
 @settings(max_examples=25, deadline=None)
 @given(
     protocol=st.one_of(

@@ -54,7 +54,6 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from ..._spec.errors import ConfigError
 from ..signals import SAFE_VALVE_MA
 from .base import ProcessIOError
 from .net import DEFAULT_TIMEOUT_S, check_timeout, parse_host_port_url, shown_host
@@ -340,9 +339,7 @@ class TankModbusServer(ServedRig):
         try:
             await server.serve_forever(background=True)
         except RuntimeError as exc:
-            raise ConfigError(
-                f"cannot listen on {self.host}:{self.port} (in use or not an address here)"
-            ) from exc
+            raise self.listen_error() from exc
         sockets = getattr(server.transport, "sockets", None) or []
         if sockets:
             self.port = int(sockets[0].getsockname()[1])

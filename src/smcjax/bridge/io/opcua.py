@@ -81,7 +81,6 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any
 
-from ..._spec.errors import ConfigError
 from ..._spec.text import quoted
 from ..signals import (
     LOOP_HIGH_MA,
@@ -615,7 +614,7 @@ class TankOpcUaServer(ServedRig):
             if name is None or item.AttributeId != ua.AttributeIds.Value or not result.is_good():
                 continue
             self._apply(name, item.Value.Value.Value)
-        await self.refresh()
+        # No refresh here: the next Read (or tick) publishes what the command changed.
 
     def _apply(self, name: str, value: Any) -> None:
         if name == "ValveCommand":
@@ -723,6 +722,7 @@ class TankOpcUaServer(ServedRig):
 
         ua = self._ua
         quiet_asyncua()
+        self.check_listenable()
         server = self._server_class()
         await server.init()
         server.set_endpoint(f"opc.tcp://{shown_host(self.host)}:{self.port}/")
@@ -736,9 +736,7 @@ class TankOpcUaServer(ServedRig):
         try:
             await server.start()
         except OSError as exc:
-            raise ConfigError(
-                f"cannot listen on {self.host}:{self.port} (in use or not an address here)"
-            ) from exc
+            raise self.listen_error() from exc
         self._server = server
         if server.bserver is not None:  # the port it bound (port 0: a free one)
             self.port = int(server.bserver.port)

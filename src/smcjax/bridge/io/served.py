@@ -12,11 +12,13 @@ is the protocol's, the rig and its faults are the same on both.
 from __future__ import annotations
 
 import asyncio
+import socket
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import replace
 
+from ..._spec.errors import ConfigError
 from ..loop import ScaledClock
 from .base import ProcessTooSlowError
 from .sim import Fault, SimProcess, with_leak
@@ -142,6 +144,29 @@ class ServedRig:
         ] + self._base_faults
 
     # ------------------------------------------------------------- serving
+    def listen_error(self) -> ConfigError:
+        """The one-line error of an address this host cannot listen on."""
+        return ConfigError(
+            f"cannot listen on {self.host}:{self.port} (in use or not an address here)"
+        )
+
+    def check_listenable(self) -> None:
+        """Bind the address once and let it go: a server whose start-up takes seconds (OPC
+        UA's address space) refuses a port in use at once, not after them. The real bind
+        later is checked again; asyncio's servers, like this, set SO_REUSEADDR."""
+        if self.port == 0:
+            return
+        try:
+            infos = socket.getaddrinfo(
+                self.host, self.port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE
+            )
+            for family, kind, proto, _, address in infos:
+                with socket.socket(family, kind, proto) as probe:
+                    probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                    probe.bind(address)
+        except OSError as exc:
+            raise self.listen_error() from exc
+
     async def serve_async(self, on_ready: Callable[[str, int], None] | None = None) -> None:
         """Serve until :meth:`stop` is called (or the task is cancelled): the protocol's."""
         raise NotImplementedError
