@@ -8,6 +8,7 @@ metadata; this module imports the classes and assembles :class:`smcjax.ClosedLoo
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
 from .._spec.schema import Scenario, SignalSpec
+from ..estimators.base import Wiring
 from ..signals import (
     ConstantDisturbance,
     ConstantReference,
@@ -18,7 +19,9 @@ from ..signals import (
     StepReference,
     SumDisturbance,
 )
+from .actuator import Actuator
 from .closed_loop import ClosedLoop
+from .sensor import Sensor, noise_key
 from .simulate import SimulationConfig
 
 REFERENCES = {"constant": ConstantReference, "step": StepReference, "sine": SineReference}
@@ -48,6 +51,37 @@ def build_disturbance(spec: SignalSpec | dict):
     return DISTURBANCES[spec.kind](**spec.fields)
 
 
+def build_sensor(scenario: Scenario):
+    """``(sensor, estimator)`` of a validated scenario's ``[sensor]`` and ``[estimator]``
+    (None each where it has none); the sensor draws realisation 0 of its seed."""
+    spec = scenario.sensor
+    if spec is None:
+        return None, None
+    states = scenario.plant.info.states
+    measured = tuple(states.index(name) for name in spec.measure)
+    sensor = Sensor(
+        measured=measured,
+        noise=tuple(spec.noise.get(name, 0.0) for name in spec.measure),
+        quantisation=tuple(spec.quantisation.get(name, 0.0) for name in spec.measure),
+        delay=spec.delay,
+        key=noise_key(spec.seed),
+    )
+    if scenario.estimator is None:
+        return sensor, None
+    est = scenario.estimator
+    info = scenario.plant.info
+    output = info.outputs[0]
+    wiring = Wiring(
+        measured=measured,
+        signals=tuple(spec.measure),
+        fill=est.fill,
+        output=spec.measure.index(output) if output in spec.measure else -1,
+        relative_degree=info.relative_degree,
+    )
+    order = {} if est.order is None else {"order": est.order}
+    return sensor, est.info.load()(wiring=wiring, **order, **est.parameters)
+
+
 def build_closed_loop(scenario: Scenario, scale: dict | None = None, *, nominal_model=False):
     """``(system, params, x0, config)`` of a validated scenario, ready for
     :func:`smcjax.simulate`: the step where names become objects.
@@ -63,6 +97,11 @@ def build_closed_loop(scenario: Scenario, scale: dict | None = None, *, nominal_
     if nominal_model or scenario.plant.scale or scale:
         model = plant.model_params(scenario.plant.nominal())
     u_limit = scenario.controller.u_limit
+    actuator = None
+    if scenario.actuator is not None:
+        spec = scenario.actuator
+        actuator = Actuator(spec.lag, spec.rate_limit, spec.deadband, step=sim.dt)
+    sensor, estimator = build_sensor(scenario)
     system = ClosedLoop(
         plant=plant,
         controller=scenario.controller.controller(),
@@ -70,6 +109,10 @@ def build_closed_loop(scenario: Scenario, scale: dict | None = None, *, nominal_
         disturbance=build_disturbance(scenario.disturbance),
         u_limit=float("inf") if u_limit is None else u_limit,
         model=model,
+        actuator=actuator,
+        sensor=sensor,
+        estimator=estimator,
+        compensate=bool(scenario.estimator is not None and scenario.estimator.compensate),
     )
     config = SimulationConfig(
         t1=sim.t1,
