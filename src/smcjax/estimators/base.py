@@ -111,8 +111,12 @@ class AbstractEstimator(eqx.Module):
 def estimator_entry(obj, where: str, name: str | None = None):
     """The registry entry of a user's estimator class ``obj`` (an
     :class:`AbstractEstimator` subclass); ``name`` is its scenario name (default: its own).
-    Its parameters are its ``parameter_names`` with their class defaults, any positive
-    value allowed."""
+
+    Its parameters are its ``parameter_names`` with their class defaults, any value >= 0
+    allowed. Optional class attributes: ``order_setting``, a ``Setting(default, lo, hi)`` of
+    the derivative orders it takes (``[estimator] order``; it then receives ``order``), and
+    ``fills`` (``"derivatives"``, the default, or ``"output"``: how its state fills the law's,
+    ``smcjax._spec.schema.estimator_fill``)."""
     if not (isinstance(obj, type) and issubclass(obj, AbstractEstimator)):
         raise ConfigError(
             f"{quoted(where)} is {quoted(getattr(obj, '__name__', type(obj).__name__))}, not an "
@@ -127,9 +131,19 @@ def estimator_entry(obj, where: str, name: str | None = None):
                 f"(``{parameter}: float = 1.0``)"
             )
         parameters[parameter] = Setting(float(default), 0.0, math.inf)
+    order = getattr(obj, "order_setting", None)
+    if order is not None and not isinstance(order, Setting):
+        raise ConfigError(
+            f"{where}: order_setting must be an smcjax Setting(default, lo, hi) of the orders "
+            f"it takes, got {quoted(order)}"
+        )
+    fills = getattr(obj, "fills", "derivatives")
+    if fills not in ("derivatives", "output"):
+        raise ConfigError(f"{where}: fills must be 'derivatives' or 'output', got {quoted(fills)}")
     return EstimatorInfo(
         name=obj.name if name is None else name,
         target=obj,
         parameters=MappingProxyType(parameters),
-        order=getattr(obj, "order_setting", None),
+        order=order,
+        fills=fills,
     )
