@@ -147,3 +147,30 @@ def test_the_double_integrator_is_tuned_like_any_plant():
     start = float(sj.swarm_cost(scenario)(np.array([[2.0, 1.0]]))[0])
     result = sj.tune(scenario, particles=10, subswarms=2, iterations=5, seed=0)
     assert math.isfinite(result.cost) and result.cost < start
+
+
+def test_a_plant_of_several_outputs_needs_a_multi_channel_law():
+    """The plumbing declares outputs per channel; the laws here are single-output and say so."""
+    import smcjax as sj
+    from smcjax._spec.schema import scenario_from_dict
+    from smcjax.plants import DoubleIntegrator
+
+    class TwoOutputs(DoubleIntegrator):
+        name = "two_outputs"
+        output_names = ("y", "v")
+
+    from smcjax._spec import registry
+
+    info = sj.register_plant(TwoOutputs())
+    try:
+        assert info.outputs == ("y", "v") and info.relative_degrees == (2, 2)
+        assert TwoOutputs().relative_degrees == (2, 2)
+        document = {
+            "plant": {"name": "two_outputs"},
+            "controller": {"name": "smc", "gains": {"lam": 1.0, "k": 1.0, "eps": 1.0}},
+            "simulation": {"t1": 1.0, "dt": 0.01},
+        }
+        with pytest.raises(sj.ConfigError, match="is single-output; two_outputs has 2 outputs"):
+            scenario_from_dict(document)
+    finally:  # the registry is the process's: leave it as the other tests expect it
+        registry._USER["plant"].pop("two_outputs")

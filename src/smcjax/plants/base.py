@@ -49,6 +49,10 @@ class AbstractPlant(eqx.Module):
         Relative degree of the controlled output with respect to u (1 or 2).
     input_sign : float
         Sign of G near the operating point; the PID baseline multiplies its output by it.
+    output_names : tuple of str
+        Class attribute, optional: the controlled outputs, one per channel, by the state each
+        is (default: the first state); their relative degrees are ``relative_degrees``. The
+        laws here are single-output: a plant of several outputs needs a multi-channel law.
     keep_stages : bool
         Class attribute, default False: keep each RK stage's rate once computed
         (``smcjax._sim.fusion.computed_once``) instead of letting XLA recompute it in the next
@@ -58,6 +62,9 @@ class AbstractPlant(eqx.Module):
     """
 
     keep_stages: ClassVar[bool] = False
+    # The controlled outputs, one per channel, by the state each is (SISO: one). A user's
+    # plant whose output is not its first state names it.
+    output_names: ClassVar[tuple[str, ...] | None] = None
 
     def __init_subclass__(cls, entry: str | None = None, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -68,6 +75,7 @@ class AbstractPlant(eqx.Module):
             )
             cls.default_params = lambda self: info.default_params()
             cls.default_x0 = lambda self: info.x0
+            cls.output_names = info.outputs
 
     name: eqx.AbstractVar[str]
     state_names: eqx.AbstractVar[tuple[str, ...]]
@@ -169,6 +177,16 @@ class AbstractPlant(eqx.Module):
         """Physical input range before any controller limit (default unbounded)."""
         return jnp.asarray(-jnp.inf), jnp.asarray(jnp.inf)
 
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        """The controlled outputs' state names (``output_names``; default the first state)."""
+        return self.state_names[:1] if self.output_names is None else tuple(self.output_names)
+
+    @property
+    def relative_degrees(self) -> tuple[int, ...]:
+        """The relative degree of each output channel (SISO: ``(relative_degree,)``)."""
+        return (self.relative_degree,) * len(self.outputs)
+
     def state_derivatives(self) -> dict | None:
         """State name -> the state it is the time derivative of (display coordinates), for
         the estimators that fill an unmeasured state from a measured one; None for the
@@ -263,6 +281,12 @@ def plant_entry(obj, where: str, name: str | None = None) -> PlantInfo:
             f"{where}: state_derivatives must map state names to state names "
             f"({', '.join(states)}), got {cut(repr(derivatives))}"
         )
+    outputs = call_user_code(lambda: plant.outputs, f"{where}: output_names")
+    if not (outputs and set(outputs) <= set(states)):
+        raise ConfigError(
+            f"{where}: output_names must name states of {', '.join(states)}, got "
+            f"{cut(repr(outputs))}"
+        )
     return PlantInfo(
         name=plant.name if name is None else name,
         target=plant,
@@ -273,4 +297,5 @@ def plant_entry(obj, where: str, name: str | None = None) -> PlantInfo:
         input_sign=float(plant.input_sign),
         defaults=params,
         derivatives=derivatives,
+        outputs=tuple(outputs),
     )

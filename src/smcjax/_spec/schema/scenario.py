@@ -318,6 +318,12 @@ def parse_controller(table: dict, plant: PlantSpec, base: str | None = None) -> 
         table, info.settings, "controller", _owners(registry.CONTROLLERS, "settings")
     )
     check_keys(table, allowed, "controller")
+    channels = len(plant.info.outputs)
+    if channels != 1:
+        raise ConfigError(
+            f"controller {quoted(name)} is single-output; {quoted(plant.name)[1:-1]} has "
+            f"{channels} outputs ({', '.join(plant.info.outputs)})"
+        )
     degree = plant.info.relative_degree
     if degree not in info.relative_degrees:
         hint = "pi_smc" if degree == 1 else "pid_smc"
