@@ -71,12 +71,19 @@ def build_sensor(scenario: Scenario):
     est = scenario.estimator
     info = scenario.plant.info
     output = info.outputs[0]
+    # The output's chain y, y', ..., y^(r-1) along the plant's derivatives, as measured.
+    next_of = {base: state for state, base in info.derivatives.items()}
+    chain, state = [], output
+    for _ in range(info.relative_degree):
+        chain.append(spec.measure.index(state) if state in spec.measure else -1)
+        state = next_of.get(state)
     wiring = Wiring(
         measured=measured,
         signals=tuple(spec.measure),
         fill=est.fill,
         output=spec.measure.index(output) if output in spec.measure else -1,
         relative_degree=info.relative_degree,
+        chain=tuple(chain),
     )
     order = {} if est.order is None else {"order": est.order}
     return sensor, est.info.load()(wiring=wiring, **order, **est.parameters)

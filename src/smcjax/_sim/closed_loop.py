@@ -282,7 +282,9 @@ class ClosedLoop(eqx.Module):
             t, x, parts.controller, gains, self.plant, model, self.reference
         )
         if self.compensate:
-            d_hat = self.estimator.disturbance(parts.estimator, self.estimator_parameters(gains))
+            d_hat = self.estimator.disturbance(
+                parts.estimator, reading, self.estimator_parameters(gains)
+            )
             _, G = self.plant.affine_terms(x, model)
             u_raw = u_raw - d_hat / self.plant.regularised_gain(G, model)
         lo, hi = self.input_bounds(params)

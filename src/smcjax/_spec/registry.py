@@ -395,10 +395,11 @@ class EstimatorInfo:
         For an estimator of derivatives: how many it estimates per measured signal (an
         integer setting ``order``; Levant's 1 to 5).
     fills : str
-        How it fills the state the law needs: ``"derivatives"``, each measured signal and its
-        derivatives up to ``order`` along the plant's ``derivatives`` (a differentiator per
-        signal); ``"output"``, the controlled output's chain y, ..., y^(r-1) from the
-        plant's model, the other states measured (an extended state observer).
+        How it fills the state the law needs (:data:`FILLS`): ``"derivatives"``, each measured
+        signal and its derivatives up to ``order`` along the plant's ``derivatives`` (a
+        differentiator per signal); ``"output"``, the controlled output's chain y, ...,
+        y^(r-1) from the plant's model, the other states measured (an extended state
+        observer); ``"measured"``, every state measured (a disturbance observer).
     compensate : bool, optional
         Whether the estimator has a disturbance estimate the law may cancel
         (``[estimator] compensate``, False by default), None if it has none.
@@ -416,6 +417,7 @@ class EstimatorInfo:
         return _resolve(self.target)
 
 
+FILLS = ("derivatives", "output", "measured")
 _BANDWIDTH = Setting(50.0, 1e-9, 1e9)
 ESTIMATORS: dict[str, EstimatorInfo] = _table(
     EstimatorInfo(
@@ -435,6 +437,13 @@ ESTIMATORS: dict[str, EstimatorInfo] = _table(
         "smcjax.estimators.eso:ESO",
         MappingProxyType({"omega_o": Setting(40.0, 1e-9, 1e9)}),
         fills="output",
+        compensate=False,
+    ),
+    EstimatorInfo(
+        "dob",
+        "smcjax.estimators.dob:DOB",
+        MappingProxyType({"bandwidth": Setting(20.0, 1e-9, 1e9)}),
+        fills="measured",
         compensate=False,
     ),
 )

@@ -18,6 +18,7 @@ from .base import AbstractEstimator as AbstractEstimator
 from .base import Wiring as Wiring
 from .differentiation import DIFFERENTIATION_METHODS as DIFFERENTIATION_METHODS
 from .differentiation import differentiate as differentiate
+from .dob import DOB as DOB
 from .eso import ESO as ESO
 from .eso import EsoParams as EsoParams
 from .eso import eso_disturbance as eso_disturbance

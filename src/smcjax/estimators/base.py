@@ -20,7 +20,7 @@ from typing import NamedTuple
 import equinox as eqx
 
 from .._spec.errors import ConfigError
-from .._spec.registry import EstimatorInfo, Setting
+from .._spec.registry import FILLS, EstimatorInfo, Setting
 from .._spec.text import quoted
 
 
@@ -41,6 +41,9 @@ class Wiring(NamedTuple):
         The controlled output's index among the measured signals (-1: not measured).
     relative_degree : int
         The controlled output's relative degree r.
+    chain : tuple of int
+        The measured signals' indices of y, y', ..., y^(r-1) along the plant's derivative
+        chain (-1 where one is not measured).
     """
 
     measured: tuple
@@ -48,6 +51,7 @@ class Wiring(NamedTuple):
     fill: tuple
     output: int
     relative_degree: int
+    chain: tuple = ()
 
 
 class AbstractEstimator(eqx.Module):
@@ -102,9 +106,10 @@ class AbstractEstimator(eqx.Module):
         """Sampled mode: the state at the next sample from this sample's y, u and
         ``known`` (as for :meth:`rate`), held over the sample."""
 
-    def disturbance(self, state, parameters):
+    def disturbance(self, state, y, parameters):
         """The estimate of the lumped disturbance on y^(r) that a law may cancel
-        (``compensate``), or None (default) for an estimator without one."""
+        (``compensate``), from the state and the reading; None (default) for an estimator
+        without one."""
         return None
 
 
@@ -138,8 +143,8 @@ def estimator_entry(obj, where: str, name: str | None = None):
             f"it takes, got {quoted(order)}"
         )
     fills = getattr(obj, "fills", "derivatives")
-    if fills not in ("derivatives", "output"):
-        raise ConfigError(f"{where}: fills must be 'derivatives' or 'output', got {quoted(fills)}")
+    if fills not in FILLS:
+        raise ConfigError(f"{where}: fills must be one of {', '.join(FILLS)}, got {quoted(fills)}")
     return EstimatorInfo(
         name=obj.name if name is None else name,
         target=obj,

@@ -85,5 +85,5 @@ class ESO(AbstractEstimator):
         params = EsoParams(omega_o=parameters["omega_o"])
         return eso_step(state, y[self.wiring.output], known, params, sample_time)
 
-    def disturbance(self, state, parameters):
+    def disturbance(self, state, y, parameters):
         return eso_disturbance(state)

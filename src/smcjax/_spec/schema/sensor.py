@@ -10,10 +10,11 @@ seed = 0                     # the noise realisation's seed
 noise_seeds = 1              # the tuning cost: the mean over this many realisations
 
 [estimator]
-kind = "levant"              # none | levant | high_gain | eso | "module:attribute"
+kind = "levant"              # none | levant | high_gain | eso | dob | "module:attribute"
 order = 2                    # levant, high_gain: estimates y, y', ..., y^(order)
 L = 50.0                     # levant: the bound on |y^(order+1)|
-# high_gain: omega = 50.0 (its poles); eso: omega_o = 40.0, compensate = false
+# high_gain: omega = 50.0 (its poles); eso: omega_o = 40.0, compensate = false;
+# dob: bandwidth = 20.0, compensate = false
 ```
 
 Without ``[sensor]`` the law reads the exact state (smcjax's behaviour before sensors). The
@@ -151,7 +152,10 @@ def estimator_fill(info: registry.EstimatorInfo, plant: registry.PlantInfo, meas
     derivative_of = dict(plant.derivatives)
     next_of = {base: state for state, base in derivative_of.items()}
     source: dict[str, tuple[int, int]] = {}
-    if info.fills == "output":
+    if info.fills == "measured":
+        chains = []
+        source.update({name: (j, 0) for name, j in index.items()})
+    elif info.fills == "output":
         output = plant.outputs[0]
         if output not in index:
             raise ConfigError(
@@ -172,11 +176,11 @@ def estimator_fill(info: registry.EstimatorInfo, plant: registry.PlantInfo, meas
             state = next_of[state]
     missing = [s for s in states if s not in source]
     if missing:
-        how = (
-            f"measure them or raise estimator.order (now {order})"
-            if info.fills == "derivatives"
-            else f"measure them ({info.name} estimates the output's chain only)"
-        )
+        how = {
+            "derivatives": f"measure them or raise estimator.order (now {order})",
+            "output": f"measure them ({info.name} estimates the output's chain only)",
+            "measured": f"measure them ({info.name} estimates no state, only the disturbance)",
+        }[info.fills]
         raise ConfigError(
             f"estimator {quoted(info.name)} cannot fill {', '.join(missing)} from "
             f"{', '.join(measure)} (the plant's derivatives: "
@@ -198,7 +202,7 @@ def parse_estimator(
             raise ConfigError(
                 f"[estimator] kind 'none' reads the sensor as the state, but "
                 f"{', '.join(unmeasured)} is not measured; measure every state or choose an "
-                f"estimator: levant, high_gain, eso"
+                f"estimator: levant, high_gain, eso, dob"
             )
         return None
     info = registry.estimator_info(kind, base=base)
