@@ -347,7 +347,17 @@ class ClosedLoop(eqx.Module):
         anti-windup-gated rate, ``AbstractController.sample_update``) and the estimator's
         (``AbstractEstimator.sample_update`` from the sample's reading and command), unless
         the rollout has diverged."""
-        parts = self.layout.split(z)
+        layout = self.layout
+        euler = type(self.controller).sample_update is AbstractController.sample_update
+        if euler and self.estimator is None:
+            # Forward Euler added in place: the update XLA compiled for the integral when it
+            # was the loop's only own state, the same program (benchmarks/README.md).
+            n, c = layout.plant_size, layout.controller.size
+            step = layout.join_loop(control.controller_rate, (), ()) * sample_time
+            if c == 1:
+                return z.at[n].add(jnp.where(alive, step[0], 0.0))
+            return z.at[n : n + c].add(jnp.where(alive, step, 0.0))
+        parts = layout.split(z)
         new = self.controller.sample_update(parts.controller, control.controller_rate, sample_time)
         new = jax.tree.map(lambda a, b: jnp.where(alive, a, b), new, parts.controller)
         estimator = parts.estimator
