@@ -12,6 +12,7 @@ exclude_docs: |
   /_hooks.py
   /_griffe.py
   /_notebooks.py
+  /_tank_leak_eso.py
 hooks:
   - docs/_hooks.py
 

@@ -32,6 +32,7 @@ _LAZY = {
     "load_scenario": "._spec.schema",
     "scenario_from_dict": "._spec.schema",
     "build_closed_loop": "._sim.build",
+    "sensor_noise": "._sim.build",
     "tune": "._tuning.tune",
     "TuneResult": "._tuning.tune",
     "refine": "._tuning.refine",
@@ -67,6 +68,7 @@ if TYPE_CHECKING:
     from ._identify import read_log as read_log
     from ._sim.actuator import Actuator as Actuator
     from ._sim.build import build_closed_loop as build_closed_loop
+    from ._sim.build import sensor_noise as sensor_noise
     from ._sim.closed_loop import ClosedLoop as ClosedLoop
     from ._sim.metrics import METRIC_NAMES as METRIC_NAMES
     from ._sim.simulate import SimulationConfig as SimulationConfig

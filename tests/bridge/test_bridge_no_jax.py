@@ -23,6 +23,17 @@ SCRIPT = textwrap.dedent(
     gains.write_text(json.dumps(gains_document()))
     config = bridge.load_gains(gains)
     bridge.simulate_sampled(config, t1=5.0)
+    # The scenario's sensor and estimator, with a replayed noise file, in NumPy too.
+    document = gains_document()
+    document["scenario"]["sensor"] = {{"measure": ["h"], "noise": {{"h": 0.01}}}}
+    document["scenario"]["estimator"] = {{"kind": "eso", "omega_o": 20.0, "compensate": True}}
+    observed = folder / "OBSERVED.json"
+    observed.write_text(json.dumps(document))
+    from smcjax._spec.noise import read_noise, write_noise
+    write_noise(folder / "noise.csv", ["h"], [0.1 * k for k in range(51)], [[0.0]] * 51)
+    bridge.simulate_sampled(
+        bridge.load_gains(observed), t1=5.0, noise=read_noise(folder / "noise.csv")
+    )
 
     # A whole `tank run` through the command's own function, against the sim, sped up.
     import argparse
@@ -30,6 +41,11 @@ SCRIPT = textwrap.dedent(
     tank.register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(
         ["tank", "run", "--gains", str(gains), "--log", str(folder / "run.csv"),
+         "--duration", "3", "--speed", "100"]
+    )
+    assert args.func(args) == 0
+    args = parser.parse_args(
+        ["tank", "run", "--gains", str(observed), "--log", str(folder / "observed.csv"),
          "--duration", "3", "--speed", "100"]
     )
     assert args.func(args) == 0

@@ -20,6 +20,13 @@ def register(sub) -> None:
     p.add_argument("--mode", choices=("continuous", "sampled"), help="override [simulation].mode")
     p.add_argument("--out", required=True, help="trace CSV to write")
     p.add_argument("--plot", help="PNG of the response, error and control")
+    p.add_argument(
+        "--export-noise",
+        metavar="FILE",
+        help="write the [sensor] noise realisation the run draws (CSV k,t,<signal>: one row "
+        "per sample, sigma*xi before quantisation) for a replay in the NumPy bridge "
+        "(docs/tank-bridge.md)",
+    )
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=run)
@@ -30,9 +37,10 @@ def run(args: argparse.Namespace) -> int:
 
     check_output_file(args.out, "--out")
     check_output_file(args.plot, "--plot", formats=FIGURE_FORMATS)
+    check_output_file(args.export_noise, "--export-noise")
     check_paths(
         inputs={"scenario": args.scenario, "--gains file": args.gains},
-        outputs={"--out": args.out, "--plot": args.plot},
+        outputs={"--out": args.out, "--plot": args.plot, "--export-noise": args.export_noise},
     )
     scenario = load_scenario(args.scenario)
     if args.gains:
@@ -43,6 +51,11 @@ def run(args: argparse.Namespace) -> int:
         scenario = scenario.replace(mode=args.mode)
     if scenario.simulation.mode == "sampled" and scenario.simulation.sample_time is None:
         raise ConfigError("mode 'sampled' needs [simulation].sample_time")
+    if args.export_noise and scenario.sensor is None:
+        raise ConfigError(
+            "--export-noise needs a [sensor] table in the scenario: without one the run draws "
+            "no noise"
+        )
 
     from .._sim.build import build_closed_loop
     from .._sim.simulate import simulate
@@ -85,6 +98,13 @@ def run(args: argparse.Namespace) -> int:
         solution,
         progress=None if line is None else lambda done, n: line.update(done, n, "write rows"),
     )
+    if args.export_noise:
+        from .._sim.build import sensor_noise
+        from .._spec.noise import write_noise
+
+        times, noise = sensor_noise(scenario)
+        measure = () if scenario.sensor is None else scenario.sensor.measure
+        write_noise(args.export_noise, measure, times.tolist(), noise.tolist())
     if args.plot:
         from ..plot import plot_response
 

@@ -204,6 +204,13 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     )
     sim = run.add_argument_group("simulated rig (--io sim only)")
     _add_rig_arguments(sim)
+    sim.add_argument(
+        "--replay-noise",
+        metavar="FILE",
+        help="apply the scenario's [sensor] to the measured level with this noise realisation "
+        "(`smcjax simulate --export-noise`), its quantisation and delay: the loop then reads "
+        "what the simulation read (a parity check; use with --noise 0)",
+    )
 
     serve = commands.add_parser(
         "serve",
@@ -331,6 +338,7 @@ RIG_OPTIONS = (
     ("--fault", "fault"),
     ("--seed", "seed"),
     ("--rig-param", "rig_param"),
+    ("--replay-noise", "replay_noise"),
 )
 
 #: The tank parameters ``--rig-param`` may change, and the range a value must lie in. H is
@@ -425,10 +433,48 @@ def _check_log_paths(args: argparse.Namespace) -> Path | None:
     summary = None if streamed else summary_path_for(args.log)
     check_output_file(summary, "the run summary")
     check_paths(
-        inputs={"--gains file": args.gains},
+        inputs={"--gains file": args.gains, "--replay-noise file": args.replay_noise},
         outputs={"--log": args.log, "the run summary": summary},
     )
     return summary
+
+
+def _feedback(args: argparse.Namespace, config: Any, loop_config: LoopConfig) -> Any:
+    """The output feedback of the gains file's scenario (None: the law reads the level), with
+    the replayed realisation of ``--replay-noise``; notes what the loop applies."""
+    from .._spec.noise import read_noise
+    from ..bridge import feedback_for
+
+    noise = None
+    if args.replay_noise is not None:
+        if config.sensor is None:
+            raise ConfigError(
+                f"--replay-noise needs a [sensor] table in {config.source}'s scenario; it has none"
+            )
+        if loop_config.duration is None:
+            raise ConfigError("--replay-noise needs a finite --duration (the file ends)")
+        steps = max(1, round(loop_config.duration / loop_config.period))
+        noise = read_noise(args.replay_noise).check(
+            config.sensor.measure, loop_config.period, steps
+        )
+    feedback = feedback_for(config, noise=noise, sensor_model=noise is not None)
+    if config.sensor is not None and noise is None:
+        _note(
+            "the scenario's [sensor] (noise, quantisation, delay) models the transmitter for "
+            "the simulation; the loop adds none of it: the rig's transmitter is the sensor"
+        )
+    if feedback is not None and feedback.estimator is not None:
+        estimator = feedback.estimator
+        settings = ", ".join(f"{k} {v:g}" for k, v in estimator.parameters.items())
+        _note(
+            f"estimator {estimator.kind} ({settings}"
+            f"{', compensate' if feedback.compensate else ''}) reads the level for the law"
+        )
+    return feedback
+
+
+def _note(text: str) -> None:
+    print(f"smcjax tank: note: {text}", file=sys.stderr, flush=True)
 
 
 # ------------------------------------------------------------------------------ tank run
@@ -471,6 +517,9 @@ def run_command(args: argparse.Namespace) -> int:
     else:
         _refuse_rig_options(args)
         rig = None
+    for note in config.sampling_notes(period):
+        _note(note)
+    feedback = _feedback(args, config, loop_config)
     io = open_io(
         address, clock=clock.now, rig=rig, timeout=args.timeout, stale_after=args.stale_after
     )
@@ -482,13 +531,19 @@ def run_command(args: argparse.Namespace) -> int:
         sample_time=period,
         model_level_floor=args.model_floor,
     )
-    for note in config.sampling_notes(period):
-        print(f"smcjax tank: note: {note}", file=sys.stderr, flush=True)
+    extra = () if feedback is None else feedback.log_columns
 
     # Written line by line: a crash or a kill keeps every step already run.
     with open_log(args.log) as stream:
         loop = RealTimeLoop(
-            io, law, reference, plant, loop_config, log=StepLog(stream), clock=clock
+            io,
+            law,
+            reference,
+            plant,
+            loop_config,
+            log=StepLog(stream, extra),
+            clock=clock,
+            feedback=feedback,
         )
         duration = loop_config.duration
         shown_duration = "until stopped" if duration is None else f"{duration:g} s"

@@ -6,7 +6,12 @@ metadata; this module imports the classes and assembles :class:`smcjax.ClosedLoo
 :class:`~smcjax.Scenario` itself is pure data.
 """
 
+import dataclasses
+
+import numpy as np
+
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .._spec.errors import ConfigError
 from .._spec.schema import Scenario, SignalSpec
 from ..estimators.base import Wiring
 from ..signals import (
@@ -21,7 +26,7 @@ from ..signals import (
 )
 from .actuator import Actuator
 from .closed_loop import ClosedLoop
-from .sensor import Sensor, noise_key
+from .sensor import Sensor, noise_key, noise_realisation
 from .simulate import SimulationConfig
 
 REFERENCES = {"constant": ConstantReference, "step": StepReference, "sine": SineReference}
@@ -80,6 +85,45 @@ def build_sensor(scenario: Scenario):
     )
     order = {} if est.order is None else {"order": est.order}
     return sensor, est.info.load()(wiring=wiring, **order, **est.parameters)
+
+
+def sensor_noise(scenario: Scenario, realisation: int = 0):
+    """``(t, noise)``: the ``[sensor]`` noise of one realisation of the scenario's seed, as a
+    rollout of the scenario draws it, for a replay without JAX (the NumPy bridge's
+    ``simulate_sampled(config, noise=...)``, ``smcjax tank run --replay-noise``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A validated scenario with a ``[sensor]`` table; its mode decides the draws: one per
+        sample in sampled mode (t_k = k T_s), one per step in continuous mode (t_n = n dt),
+        the last grid point's included (k = 0 .. N / m, or 0 .. N).
+    realisation : int, optional
+        Which realisation (``smcjax._sim.sensor.noise_key``): ``smcjax simulate`` runs 0
+        (the default), a tuning cost averages 0 .. ``noise_seeds`` - 1.
+
+    Returns
+    -------
+    t : ndarray, shape (K,)
+        The draws' times [s].
+    noise : ndarray, shape (K, m)
+        sigma_i xi_(k, i) per measured signal (``scenario.sensor.measure``), before
+        quantisation (``smcjax._sim.sensor.noise_realisation``).
+    """
+    if scenario.sensor is None:
+        raise ConfigError("the scenario has no [sensor] table: there is no noise to export")
+    if isinstance(realisation, bool) or not isinstance(realisation, int) or realisation < 0:
+        raise ConfigError(f"realisation must be a whole number >= 0, got {realisation!r}")
+    sensor, _ = build_sensor(scenario)
+    sensor = dataclasses.replace(sensor, key=noise_key(scenario.sensor.seed, realisation))
+    sim = scenario.simulation
+    steps = round(sim.t1 / sim.dt)
+    if sim.mode == "sampled" and sim.sample_time is not None:
+        draws, period = steps // round(sim.sample_time / sim.dt) + 1, sim.sample_time
+    else:
+        draws, period = steps + 1, sim.dt
+    # The times as the rollout computes them: k T_s (or n dt), an integer times the period.
+    return np.arange(draws) * period, np.asarray(noise_realisation(sensor, draws))
 
 
 def build_closed_loop(scenario: Scenario, scale: dict | None = None, *, nominal_model=False):

@@ -22,12 +22,21 @@ The pieces, from file to valve, one module each:
   line-by-line log, configured by :class:`LoopConfig`;
 * ``summary``: :class:`RunSummary`, what a run did (with its ISE and TV(u),
   :class:`TrackingMetrics`), printed and written next to the log;
+* ``feedback``: :class:`OutputFeedback` is what the law reads with the scenario's
+  ``[estimator]`` (:class:`LoopEstimator`, on the NumPy twins of ``estimators``) and, with a
+  replayed noise realisation, its ``[sensor]`` (:class:`SensorModel`);
 * ``simulate``: :func:`simulate_sampled` is the ideal sampled closed loop, which reproduces
-  the JAX core's ``smcjax simulate --mode sampled``.
+  the JAX core's ``smcjax simulate --mode sampled`` (with its sensor and estimator, under the
+  core's noise realisation exported by ``smcjax simulate --export-noise``).
 
 See docs/tank-bridge.md for the signal chain, the register map, the node map and the faults.
 """
 
+from .feedback import LoopEstimator as LoopEstimator
+from .feedback import OutputFeedback as OutputFeedback
+from .feedback import SensorModel as SensorModel
+from .feedback import feedback_for as feedback_for
+from .gains import BRIDGE_ESTIMATORS as BRIDGE_ESTIMATORS
 from .gains import CONTROLLER_NAME as CONTROLLER_NAME
 from .gains import PLANT_NAME as PLANT_NAME
 from .gains import SCHEMA as SCHEMA

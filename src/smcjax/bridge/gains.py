@@ -27,11 +27,13 @@ from typing import Any
 
 from .._spec.errors import ConfigError
 from .._spec.parameters import ConicalTankParams
-from .._spec.registry import CONTROLLERS
+from .._spec.registry import CONTROLLERS, ESTIMATORS
 from .._spec.schema import (
     GAINS_SCHEMA,
     REFERENCE_FIELDS,
     ControllerSpec,
+    EstimatorSpec,
+    SensorSpec,
     check_gains_envelope,
     document_gains,
     read_json,
@@ -39,12 +41,16 @@ from .._spec.schema import (
 from .._spec.schema import scenario_from_dict as _scenario_from_dict
 from .._spec.tank import check_setpoint as tank_check_setpoint
 from .._spec.tank import holdable_level, tank_model_params
-from .._spec.text import cut
+from .._spec.text import cut, quoted
 
 SCHEMA = GAINS_SCHEMA
 PLANT_NAME = "conical_tank"
 CONTROLLER_NAME = "pi_smc"
 REFERENCE_KINDS = ("constant", "step")
+#: The ``[estimator] kind`` values the bridge runs: the built-in estimators, which have NumPy
+#: twins (``smcjax.bridge.feedback``). A user's ``"module:attribute"`` estimator, a
+#: registered one or an entry point is JAX code.
+BRIDGE_ESTIMATORS = ("none", *ESTIMATORS)
 #: The ``[simulation]`` the bridge assumes for a file without one: chapter 5's sampled loop.
 DEFAULT_SIMULATION = {"t1": 200.0, "dt": 0.01, "x0": [10.0], "sample_time": 0.1}
 
@@ -67,6 +73,16 @@ TankParams.__doc__ = (
     "The conical tank's parameters, in cm and s: the fields, defaults and meaning of "
     ":class:`smcjax.plants.ConicalTankParams` (Table 5.1), as a frozen dataclass."
 )
+
+
+def check_bridge_estimator(kind: Any, source: str) -> None:
+    """Refuse, before the schema imports it, an estimator the bridge cannot run (one line)."""
+    if isinstance(kind, str) and kind not in BRIDGE_ESTIMATORS:
+        raise ConfigError(
+            f"{source}: estimator {cut(quoted(kind))} cannot run in the tank bridge, which "
+            "runs the built-in estimators only (a user estimator is JAX code); valid: "
+            f"{', '.join(BRIDGE_ESTIMATORS)}"
+        )
 
 
 def _tank(params) -> TankParams:
@@ -175,7 +191,9 @@ class GainsFile:
     """A validated gains file: the tuned gains and the scenario they were tuned on.
 
     ``plant`` is the true tank (``[plant] scale`` applied), ``model`` the law's model of it
-    (the nominal parameters, no leak).
+    (the nominal parameters, no leak). ``sensor`` and ``estimator`` are the scenario's
+    validated ``[sensor]`` and ``[estimator]`` (None where it has none), which
+    ``smcjax.bridge.feedback`` runs.
     """
 
     gains: PiSmcGains
@@ -186,6 +204,8 @@ class GainsFile:
     source: str = "GAINS.json"
     metadata: dict[str, Any] = field(default_factory=dict)
     model: TankParams | None = None
+    sensor: SensorSpec | None = None
+    estimator: EstimatorSpec | None = None
 
     def __post_init__(self):
         if self.model is None:
@@ -287,6 +307,8 @@ def _refuse_unsupported(document: dict, scenario: dict, source: str) -> None:
                 f"{source}: {where} is {shown}, not supported by the tank bridge; "
                 f"valid: {CONTROLLER_NAME}"
             )
+    estimator = _section(scenario, "estimator", source, "scenario.")
+    check_bridge_estimator(estimator.get("kind"), source)
     kind = _section(scenario, "reference", source, "scenario.").get("kind", "constant")
     if kind not in REFERENCE_KINDS:
         raise ConfigError(
@@ -357,6 +379,8 @@ def parse_gains(document: Any, *, source: str = "GAINS.json") -> GainsFile:
         source=source,
         metadata=metadata,
         model=_tank(tank_model_params(spec.plant.nominal())),
+        sensor=spec.sensor,
+        estimator=spec.estimator,
     )
 
 

@@ -80,7 +80,8 @@ class LawStep:
     s : float
         Sliding variable Kp e + Ki I, with I before this step's update.
     u_raw : float
-        The unsaturated inflow (5.9) [cm^3/s]; NaN or inf if the inputs were not finite.
+        The unsaturated inflow (5.9) [cm^3/s], less the compensation where there is one;
+        NaN or inf if the inputs were not finite.
     u : float
         The output: u_raw clipped to the limits, or :data:`SAFE_INFLOW` if u_raw is not finite.
     integral : float
@@ -196,6 +197,7 @@ class PiSmcLaw:
         setpoint_rate: float = 0.0,
         *,
         dt: float | None = None,
+        compensation: float | None = None,
     ) -> float:
         """Evaluate the law at one sample and advance the integral.
 
@@ -211,6 +213,11 @@ class PiSmcLaw:
             h_d'(t_k) [cm/s].
         dt : float, optional
             Time since the previous sample [s] for the integral; default ``sample_time``.
+        compensation : float, optional
+            Subtracted from the inflow (5.9) before the clip and the anti-windup: an
+            extended state observer's f^ / G, which cancels the disturbance it estimates
+            (``[estimator] compensate``, ``smcjax.bridge.feedback``), as the JAX closed loop
+            subtracts it. None (default): nothing.
 
         Returns
         -------
@@ -224,6 +231,8 @@ class PiSmcLaw:
         # a* = h_d' + (Ki e + k s + ksc |s|^alpha sw(s)) / Kp, the rate that imposes (3.16).
         target_rate = setpoint_rate + (g.Ki * e + self.reaching(s)) / g.Kp
         u_raw = self.inflow(level, target_rate) if math.isfinite(level) else math.nan
+        if compensation is not None:
+            u_raw = u_raw - compensation
         finite = math.isfinite(u_raw)
         if finite:
             u = min(max(u_raw, lo), hi)

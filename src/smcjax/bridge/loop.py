@@ -10,8 +10,9 @@ Scheduling
     (for tests against the simulated process), :class:`VirtualClock` never waits at all.
 
 One step
-    read the transmitter current -> NAMUR check -> level -> high-high interlock -> law (5.9)
-    -> inverse valve characteristic -> valve current -> write. Any fault closes the valve in
+    read the transmitter current -> NAMUR check -> level -> high-high interlock -> (the
+    scenario's estimator, ``smcjax.bridge.feedback``) -> law (5.9) -> inverse valve
+    characteristic -> valve current -> write. Any fault closes the valve in
     the same step, i.e. within one period of the fault's first sample:
 
     * ``sensor_fault``: a current <= 3.6 mA or >= 21 mA (NAMUR NE 43) or not a number. The
@@ -57,6 +58,7 @@ from typing import IO, Any
 
 from .._spec.errors import ConfigError
 from .._spec.text import quoted
+from .feedback import OutputFeedback
 from .gains import DEFAULT_SIMULATION, Reference, TankParams
 from .io.base import ProcessIO, ProcessIOError, ProcessTooSlowError
 from .law import PiSmcLaw
@@ -294,17 +296,21 @@ class StepLog:
     ----------
     stream : text stream
         Where to write; the caller owns it.
+    extra : tuple of str, optional
+        Columns after :data:`LOG_COLUMNS`: an estimator's
+        (:attr:`~smcjax.bridge.feedback.OutputFeedback.log_columns`).
     """
 
-    def __init__(self, stream: IO[str]) -> None:
+    def __init__(self, stream: IO[str], extra: tuple[str, ...] = ()) -> None:
         self.stream = stream
-        self.stream.write(",".join(LOG_COLUMNS) + "\n")
+        self.columns = (*LOG_COLUMNS, *extra)
+        self.stream.write(",".join(self.columns) + "\n")
         self.stream.flush()
 
     def write(self, row: dict[str, Any]) -> None:
         """Write one row (missing numbers as empty fields: NaN reads back as NaN in NumPy)."""
         fields = []
-        for name in LOG_COLUMNS:
+        for name in self.columns:
             value = row.get(name, math.nan)
             if isinstance(value, float):
                 fields.append("nan" if math.isnan(value) else f"{value:.10g}")
@@ -337,6 +343,12 @@ class RealTimeLoop:
         run's time is the clock's (and the simulated rig's, for :class:`SimIO`).
     notify : callable, optional
         Called with one-line messages on fault transitions; default prints to stderr.
+    feedback : OutputFeedback, optional
+        What the law reads in place of the measured level (``smcjax.bridge.feedback``): the
+        scenario's estimator, which restarts from the reading whenever the law does (the
+        first sample, after a fault) and updates over the time since the previous sample;
+        with a replayed realisation, the scenario's sensor model first. Its
+        ``log_columns`` go to the log (give the :class:`StepLog` them as ``extra``).
     """
 
     def __init__(
@@ -350,8 +362,10 @@ class RealTimeLoop:
         log: StepLog | None = None,
         clock: ScaledClock | VirtualClock | None = None,
         notify: Callable[[str], None] | None = None,
+        feedback: OutputFeedback | None = None,
     ) -> None:
         self.io = io
+        self.feedback = feedback
         self.law = law
         self.reference = reference
         self.plant = plant
@@ -490,6 +504,7 @@ class RealTimeLoop:
                                 tripped,
                                 restart_pending,
                                 dt=period * (k - k_last if k_last is not None else 1),
+                                k=k,
                             )
                         )
                         compute_time = time.perf_counter() - compute_start
@@ -605,8 +620,10 @@ class RealTimeLoop:
         restart_pending: bool,
         *,
         dt: float,
+        k: int = 0,
     ) -> tuple[str, float, float, bool, bool, bool]:
-        """One step of the signal chain and the interlocks.
+        """One step of the signal chain and the interlocks (``k``: the step's index on the
+        grid, ``dt``: the time since the previous step that ran).
 
         Returns ``(status, inflow, valve_ma, sensor_failed, tripped, restart_pending)``.
         """
@@ -639,19 +656,30 @@ class RealTimeLoop:
         if tripped:
             row.update({"u_law_cm3s": math.nan})
             return "high_high", 0.0, SAFE_VALVE_MA, False, True, True
+        # What the law reads: the level, or the estimator's estimate from it (which starts
+        # afresh from the reading whenever the law restarts).
+        seen, compensation, feedback = level, None, self.feedback
+        if feedback is not None:
+            seen = feedback.sense(level, k, elapsed=dt, restart=restart_pending)
+            compensation = feedback.compensation()
+            row.update(feedback.row())
         if restart_pending:
             valve_open = held_inflow > law.output_limits[0]
             if cfg.start == "bumpless" or (cfg.start == "auto" and valve_open):
-                law.bumpless(level, setpoint, held_inflow, setpoint_rate)
+                law.bumpless(seen, setpoint, held_inflow, setpoint_rate)
             restart_pending = False
             dt = law.sample_time
         integral = law.integral
-        inflow = law(level, setpoint, setpoint_rate, dt=dt)
+        inflow = law(seen, setpoint, setpoint_rate, dt=dt, compensation=compensation)
         step = law.last
         row.update({"u_law_cm3s": step.u_raw, "e_cm": step.e, "s": step.s, "integral": integral})
         if not step.finite:
             self.notify(f"law output {step.u_raw} is not finite; valve closed this step")
+            if feedback is not None:
+                feedback.reset()  # an estimate that gave it starts afresh at the next step
             return "nonfinite", 0.0, SAFE_VALVE_MA, False, False, False
+        if feedback is not None:
+            feedback.commit(inflow)
         valve_ma = position_to_current(self.valve.position(inflow))
         return "ok", inflow, valve_ma, False, False, False
 

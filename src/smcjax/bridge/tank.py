@@ -62,3 +62,20 @@ def rk4_step(t: float, volume: float, inflow: float, dt: float, plant: TankParam
     k3 = volume_rate(t + half, volume + half * k2, inflow, plant)
     k4 = volume_rate(t + dt, volume + dt * k3, inflow, plant)
     return volume + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def affine_terms(level: float, plant: TankParams) -> tuple[float, float]:
+    """``(F, G)`` of the level's model y' = F + G u at level h: F = -discharge sqrt(h) / A(h),
+    G = 1 / A(h) (5.7), on ``plant`` (the law's model: no leak), as the JAX core's
+    ``ConicalTank.affine_terms`` computes them (no model floor; a level at or below an empty
+    tank is 0, where F = -inf and G = inf).
+
+    The estimators' model input y'^ = F + G u and the ESO compensation u - f^ / G use them
+    (``smcjax.bridge.feedback``).
+    """
+    h = 0.0 if level <= 0.0 else level  # a NaN stays NaN
+    area = h**2 * (math.pi * plant.R**2 / plant.H**2)
+    if not area > 0.0:
+        return (math.nan, math.nan) if math.isnan(area) else (-math.inf, math.inf)
+    inverse = 1.0 / area
+    return -plant.discharge * sqrt0(h) * inverse, inverse
