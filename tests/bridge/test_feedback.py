@@ -360,3 +360,62 @@ def test_simulate_refuses_an_export_it_cannot_write(case, tmp_path):
     }[case]
     assert_one_error_line(done, fragment)
     assert not out.exists() and not (tmp_path / "noise.csv").exists()
+
+
+#: One estimator of each built-in kind on the tank: its [estimator] and the parameter drawn.
+LOOP_ESTIMATORS = {
+    "levant": ({"kind": "levant", "order": 3}, "L", (1.0, 1e4)),
+    "high_gain": ({"kind": "high_gain", "order": 2}, "omega", (1.0, 500.0)),
+    "eso": ({"kind": "eso"}, "omega_o", (1.0, 500.0)),
+}
+_LOOP_PAIRS: dict = {}
+
+
+def _loop_pair(kind: str):
+    """``(twin, jax estimator, its jitted sample_update)`` of a kind, built once."""
+    if kind not in _LOOP_PAIRS:
+        import jax
+
+        import smcjax as sj
+        from smcjax._spec.schema import scenario_from_dict
+
+        text = scenario_text(LOOP_ESTIMATORS[kind][0], {"noise": {"h": 0.01}})
+        scenario = scenario_from_dict(tomllib.loads(text))
+        estimator = sj.build_closed_loop(scenario)[0].estimator
+        feedback = feedback_for(parse_gains(document_of(scenario, scenario.controller.gains)))
+        assert feedback is not None and feedback.estimator is not None
+        _LOOP_PAIRS[kind] = (feedback.estimator, estimator, jax.jit(estimator.sample_update))
+    return _LOOP_PAIRS[kind]
+
+
+@pytest.mark.parametrize("kind", sorted(LOOP_ESTIMATORS))
+@settings(max_examples=15, deadline=None, database=None)
+@given(data=st.data())
+def test_the_loop_estimator_steps_as_the_jax_class_does(kind, data):
+    # One sample of the closed-loop classes (smcjax.estimators) against their NumPy twin, at
+    # random states, readings, commands, model inputs, parameters and sample times.
+    import dataclasses
+
+    twin_, estimator, update = _loop_pair(kind)
+    assert twin_.state_names == estimator.state_names
+    name, (lo, hi) = LOOP_ESTIMATORS[kind][1:]
+    parameters = {name: data.draw(st.floats(lo, hi))}
+    twin_ = dataclasses.replace(twin_, parameters=parameters, _forms={})
+    values = st.floats(-50.0, 50.0)
+    y = np.array([data.draw(values)])
+    u, known, tau = data.draw(values), data.draw(values), data.draw(st.floats(1e-4, 0.1))
+    shape = np.shape(twin_.init_state(y))
+    size = int(np.prod(shape))
+    state = np.array(data.draw(st.lists(values, min_size=size, max_size=size))).reshape(shape)
+    np.testing.assert_array_equal(twin_.init_state(y), estimator.init_state(y, y))
+    np.testing.assert_array_equal(
+        twin_.estimate(state, y), estimator.estimate(state, y, parameters)
+    )
+    got = twin_.sample_update(state, y, u, known, tau)
+    want = np.asarray(update(state, y, u, known, parameters, tau))
+    # The math is held to 1e-12 term by term in test_bridge_estimators.py; here a wrong
+    # mapping (signal, input row, model input) would differ at the scale of the values.
+    scale = max(float(np.abs(want).max()), float(np.abs(state).max()), abs(known), 1.0)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * scale)
+    if kind == "eso":
+        assert twin_.disturbance(state) == float(estimator.disturbance(state, parameters))
