@@ -54,6 +54,10 @@ CASES = {
         {"kind": "levant", "order": 2, "L": 50.0},
         {"noise": {"h": 0.01}, "quantisation": {"h": 1e-3}, "delay": 2, "seed": 7},
     ),
+    "dob-compensate": (
+        {"kind": "dob", "bandwidth": 5.0, "compensate": True},
+        {"noise": {"h": 0.01}, "seed": 11},
+    ),
 }
 
 
@@ -276,7 +280,7 @@ def test_an_estimator_the_bridge_cannot_run_is_refused_at_load(kind):
         parse_gains(document)
     message = str(caught.value)
     assert "\n" not in message and "cannot run in the tank bridge" in message
-    assert message.endswith("valid: none, levant, high_gain, eso")
+    assert message.endswith("valid: none, levant, high_gain, eso, dob")
 
 
 def test_tank_run_refuses_a_user_estimator_with_one_line(gains_file):
@@ -284,7 +288,9 @@ def test_tank_run_refuses_a_user_estimator_with_one_line(gains_file):
     document["scenario"]["sensor"] = {"measure": ["h"]}
     document["scenario"]["estimator"] = {"kind": "my_observers:Kalman"}
     done = cli("tank", "run", "--gains", gains_file(document=document), "--log", "-")
-    assert_one_error_line(done, "'my_observers:Kalman'", "valid: none, levant, high_gain, eso")
+    assert_one_error_line(
+        done, "'my_observers:Kalman'", "valid: none, levant, high_gain, eso, dob"
+    )
 
 
 @pytest.mark.parametrize(
@@ -367,6 +373,7 @@ LOOP_ESTIMATORS = {
     "levant": ({"kind": "levant", "order": 3}, "L", (1.0, 1e4)),
     "high_gain": ({"kind": "high_gain", "order": 2}, "omega", (1.0, 500.0)),
     "eso": ({"kind": "eso"}, "omega_o", (1.0, 500.0)),
+    "dob": ({"kind": "dob"}, "bandwidth", (1.0, 500.0)),
 }
 _LOOP_PAIRS: dict = {}
 
@@ -417,5 +424,6 @@ def test_the_loop_estimator_steps_as_the_jax_class_does(kind, data):
     # mapping (signal, input row, model input) would differ at the scale of the values.
     scale = max(float(np.abs(want).max()), float(np.abs(state).max()), abs(known), 1.0)
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * scale)
-    if kind == "eso":
-        assert twin_.disturbance(state) == float(estimator.disturbance(state, parameters))
+    if kind in ("eso", "dob"):
+        want = float(estimator.disturbance(state, y, parameters))
+        assert twin_.disturbance(state, y) == pytest.approx(want, rel=1e-12, abs=1e-12)

@@ -33,8 +33,8 @@ def test_the_disturbance_estimate_lags_the_disturbance_by_its_bandwidth():
         sensor={"measure": ["x1", "x2"]}, estimator={"kind": "dob", "bandwidth": lam}
     )
     ts = np.asarray(sol.ts)
-    w, x2 = np.asarray(sol.estimator_state)[:, 0], np.asarray(sol.states)[:, 1]
-    d_hat = w + lam * x2
+    p, x2 = np.asarray(sol.estimator_state)[:, 0], np.asarray(sol.states)[:, 1]
+    d_hat = lam * (p + x2)
     lagged = 10.0 * lam / np.hypot(lam, 1.0) * np.sin(ts - np.arctan(1.0 / lam))
     late = ts > 1.0  # the start's transient, exp(-lam t), gone
     # RK4 of the observer at dt = 0.01 beside a law that switches inside the boundary layer.

@@ -114,15 +114,16 @@ class DelayLine:
 @dataclass(frozen=True)
 class LoopEstimator:
     """A built-in estimator in the closed loop, in NumPy: the twin of ``smcjax.estimators``'
-    ``Levant``, ``HighGain`` and ``ESO`` classes (their ``init_state``, ``estimate``,
+    ``Levant``, ``HighGain``, ``ESO`` and ``DOB`` classes (their ``init_state``, ``estimate``,
     ``sample_update`` and ``disturbance``) on the math of ``smcjax.bridge.estimators``.
 
     Attributes
     ----------
     kind : str
-        ``levant``, ``high_gain`` or ``eso``.
+        ``levant``, ``high_gain``, ``eso`` or ``dob``.
     parameters : dict
-        Its parameters (``L``; ``omega``; ``omega_o``), the scenario's (tuned ones included).
+        Its parameters (``L``; ``omega``; ``omega_o``; ``bandwidth``), the scenario's (tuned
+        ones included).
     order : int or None
         Levant's and the high-gain observer's order.
     signals : tuple of str
@@ -169,6 +170,8 @@ class LoopEstimator:
         if self.kind == "eso":
             name = self.signals[self.output]
             return (*(f"{name}_d{k}" for k in range(self.relative_degree)), "disturbance")
+        if self.kind == "dob":
+            return ("dob_p",)
         assert self.order is not None
         return tuple(f"{name}_d{k}" for name in self.signals for k in range(self.order + 1))
 
@@ -179,6 +182,8 @@ class LoopEstimator:
             z = np.zeros(self.relative_degree + 1)
             z[0] = y0[self.output]
             return z
+        if self.kind == "dob":
+            return np.asarray(-self._chain_end(y0))
         assert self.order is not None
         z = np.zeros((len(self.signals), self.order + 1))
         z[:, 0] = y0
@@ -188,11 +193,26 @@ class LoopEstimator:
         """The display state as the law knows it."""
         if self.kind == "eso":
             return np.array([state[k] if j == self.output else y[j] for j, k in self.fill])
+        if self.kind == "dob":
+            return np.array([y[j] for j, _ in self.fill])
         return np.array([state[j, k] for j, k in self.fill])
 
-    def disturbance(self, state: np.ndarray) -> float | None:
-        """The ESO's estimate f^ of the lumped disturbance on y^(r); None for the others."""
-        return twin.eso_disturbance(state) if self.kind == "eso" else None
+    def _chain_end(self, y) -> float:
+        """The disturbance observer's v = y^(r-1): the tank's level itself (r = 1)."""
+        if self.relative_degree != 1:
+            raise ConfigError(
+                "the bridge's disturbance observer runs a plant of relative degree 1"
+            )
+        return float(y[self.output])
+
+    def disturbance(self, state: np.ndarray, y) -> float | None:
+        """The ESO's estimate f^ or the disturbance observer's d^ = w + lambda v of the lumped
+        disturbance on y^(r); None for the others."""
+        if self.kind == "eso":
+            return twin.eso_disturbance(state)
+        if self.kind == "dob":
+            return self.parameters["bandwidth"] * (float(state) + self._chain_end(y))
+        return None
 
     def _form(self, tau: float) -> twin.Zoh:
         # The exact hold's matrices depend on tau alone: computed once per tau.
@@ -212,6 +232,11 @@ class LoopEstimator:
         the model's y^(r) ``known``, held over ``tau``."""
         if self.kind == "eso":
             return twin.zoh_step(self._form(tau), state, y[self.output], known)
+        if self.kind == "dob":
+            # The exact hold of p' = -lambda (p + v) - known, as the JAX DOB.
+            lam = self.parameters["bandwidth"]
+            decay = math.exp(-lam * tau)
+            return np.asarray(decay * state - (1.0 - decay) * (self._chain_end(y) + known / lam))
         assert self.order is not None
         if self.kind == "levant":
             L = self.parameters["L"]
@@ -265,8 +290,10 @@ class OutputFeedback:
         noise: Any = None,
         compensate: bool = False,
     ) -> None:
-        if compensate and (estimator is None or estimator.kind != "eso"):
-            raise ConfigError("compensate needs an estimator with a disturbance estimate: eso")
+        if compensate and (estimator is None or estimator.kind not in ("eso", "dob")):
+            raise ConfigError(
+                "compensate needs an estimator with a disturbance estimate: eso or dob"
+            )
         self.model = model
         self.estimator = estimator
         self.sensor = sensor
@@ -348,7 +375,7 @@ class OutputFeedback:
         if not self.compensate:
             return None
         assert self.estimator is not None
-        d_hat = self.estimator.disturbance(self.state)
+        d_hat = self.estimator.disturbance(self.state, self.reading)
         assert d_hat is not None
         _, gain = affine_terms(self.level, self.model)
         return d_hat / gain

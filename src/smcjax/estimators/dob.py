@@ -4,14 +4,15 @@
 For a plant y^(r) = F + G u + d whose state the sensor measures, the observer of the lumped
 disturbance d (everything the model's F + G u lacks) is
 
-    d^ = w + lambda v,      w' = -lambda w - lambda (lambda v + F + G u),
+    d^ = lambda (p + v),      p' = -lambda (p + v) - (F + G u),
 
 with v = y^(r-1), the output chain's last state: then d^' = lambda (d - d^), a first-order
 lag of bandwidth lambda on d, whatever the model's F + G u (docs/derivations.md,
-"Disturbance observer"). It estimates no state: every state is measured
-(``fills = "measured"``), and with ``compensate = true`` the law cancels d^. Sampled, w is
-updated by the exact zero-order hold of its linear equation over the sample, v and F + G u
-held: stable for every lambda T_s.
+"Disturbance observer"; p = w / lambda of the paper's w, so that its start, p(0) = -v(0)
+for d^(0) = 0, does not depend on lambda, which the swarm may tune). It estimates no state:
+every state is measured (``fills = "measured"``), and with ``compensate = true`` the law
+cancels d^. Sampled, p is updated by the exact zero-order hold of its linear equation over
+the sample, v and F + G u held: stable for every lambda T_s.
 """
 
 from typing import ClassVar
@@ -24,7 +25,7 @@ from .base import AbstractEstimator, Wiring
 
 class DOB(AbstractEstimator):
     """The disturbance observer (``[estimator] kind = "dob"``, parameter ``bandwidth`` =
-    lambda [1/s]). Its state is w; it starts at w = -lambda v(0), so that d^(0) = 0."""
+    lambda [1/s]). Its state is p; it starts at p = -v(0), so that d^(0) = 0."""
 
     name: ClassVar[str] = "dob"
     parameter_names: ClassVar[tuple[str, ...]] = ("bandwidth",)
@@ -34,26 +35,25 @@ class DOB(AbstractEstimator):
 
     @property
     def state_names(self) -> tuple[str, ...]:
-        return ("dob_w",)
+        return ("dob_p",)
 
     def _v(self, y):
         """v = y^(r-1): the reading of the output chain's last state."""
         return y[self.wiring.chain[-1]]
 
     def init_state(self, y0, x0):
-        return -self.bandwidth * self._v(y0)
+        return -self._v(y0)
 
     def estimate(self, state, y, parameters):
         return jnp.stack([y[j] for j, _ in self.wiring.fill])
 
     def rate(self, state, y, u, known, parameters):
-        lam = parameters["bandwidth"]
-        return -lam * state - lam * (lam * self._v(y) + known)
+        return -parameters["bandwidth"] * (state + self._v(y)) - known
 
     def sample_update(self, state, y, u, known, parameters, sample_time):
         lam = parameters["bandwidth"]
         decay = jnp.exp(-lam * sample_time)
-        return decay * state - (1.0 - decay) * (lam * self._v(y) + known)
+        return decay * state - (1.0 - decay) * (self._v(y) + known / lam)
 
     def disturbance(self, state, y, parameters):
-        return state + parameters["bandwidth"] * self._v(y)
+        return parameters["bandwidth"] * (state + self._v(y))
