@@ -246,6 +246,18 @@ def _first_buffer(system, z0, params):
     return sensor.init_buffer(system.reading(z0, params, sensor.draw(0)))
 
 
+def _start(system, z0, params, solver_state):
+    """The scan's first carry: z0, no metrics yet, alive, the sensor's delay line."""
+    return _Carry(
+        z0,
+        init_metrics(),
+        jnp.asarray(True),
+        jnp.asarray(jnp.nan),
+        solver_state,
+        _first_buffer(system, z0, params),
+    )
+
+
 def _continuous_loop(system, gains, params, z0, config, ctx, save_trace):
     """``(body, carry, length)`` of the continuous rollout's scan over the N steps."""
     dt = config.dt
@@ -292,15 +304,7 @@ def _continuous_loop(system, gains, params, z0, config, ctx, save_trace):
             carry = carry._replace(buffer=buffer)
         return carry, out
 
-    carry = _Carry(
-        z0,
-        init_metrics(),
-        jnp.asarray(True),
-        jnp.asarray(jnp.nan),
-        solver_state,
-        _first_buffer(system, z0, params),
-    )
-    return body, carry, config.num_steps
+    return body, _start(system, z0, params, solver_state), config.num_steps
 
 
 def _sampled_loop(system, gains, params, z0, config, ctx, save_trace):
@@ -364,15 +368,7 @@ def _sampled_loop(system, gains, params, z0, config, ctx, save_trace):
             carry = carry._replace(buffer=buffer)
         return carry, out
 
-    carry = _Carry(
-        z0,
-        init_metrics(),
-        jnp.asarray(True),
-        jnp.asarray(jnp.nan),
-        None,
-        _first_buffer(system, z0, params),
-    )
-    return sample_body, carry, config.num_steps // m
+    return sample_body, _start(system, z0, params, None), config.num_steps // m
 
 
 def _trace_rows(trace, config):

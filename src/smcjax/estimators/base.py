@@ -18,6 +18,7 @@ from types import MappingProxyType
 from typing import NamedTuple
 
 import equinox as eqx
+import jax.numpy as jnp
 
 from .._spec.errors import ConfigError
 from .._spec.registry import FILLS, EstimatorInfo, Setting
@@ -152,3 +153,21 @@ def estimator_entry(obj, where: str, name: str | None = None):
         order=order,
         fills=fills,
     )
+
+
+def signal_state_names(wiring: Wiring, order: int) -> tuple[str, ...]:
+    """``<signal>_d<k>``, k = 0 .. order, per measured signal: the columns of an estimator
+    that keeps a signal and its derivatives per measured signal (Levant's, the high-gain
+    observer's)."""
+    return tuple(f"{name}_d{k}" for name in wiring.signals for k in range(order + 1))
+
+
+def signal_initial_state(wiring: Wiring, order: int, y0):
+    """(m, order + 1): each measured signal at its first reading, every derivative 0."""
+    z = jnp.zeros((len(wiring.measured), order + 1))
+    return z.at[:, 0].set(y0)
+
+
+def filled_estimate(state, wiring: Wiring):
+    """The display state from an (m, order + 1) per-signal state, by ``wiring.fill``."""
+    return jnp.stack([state[j, k] for j, k in wiring.fill])

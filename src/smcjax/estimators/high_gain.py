@@ -17,7 +17,13 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._spec.estimators import HighGainParams, check_relative_degree, high_gain_size
-from .base import AbstractEstimator, Wiring
+from .base import (
+    AbstractEstimator,
+    Wiring,
+    filled_estimate,
+    signal_initial_state,
+    signal_state_names,
+)
 from .linear import Zoh, observer_rate, zoh, zoh_step
 
 
@@ -65,7 +71,7 @@ class HighGain(AbstractEstimator):
 
     @property
     def state_names(self) -> tuple[str, ...]:
-        return tuple(f"{name}_d{k}" for name in self.wiring.signals for k in range(self.order + 1))
+        return signal_state_names(self.wiring, self.order)
 
     def _phi0(self, j, known):
         w = self.wiring
@@ -73,11 +79,10 @@ class HighGain(AbstractEstimator):
         return known if model else 0.0
 
     def init_state(self, y0, x0):
-        z = jnp.zeros((len(self.wiring.measured), self.order + 1))
-        return z.at[:, 0].set(y0)
+        return signal_initial_state(self.wiring, self.order, y0)
 
     def estimate(self, state, y, parameters):
-        return jnp.stack([state[j, k] for j, k in self.wiring.fill])
+        return filled_estimate(state, self.wiring)
 
     def rate(self, state, y, u, known, parameters):
         p = HighGainParams(eps=1.0, omega=parameters["omega"])

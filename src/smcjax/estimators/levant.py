@@ -24,7 +24,13 @@ import jax.numpy as jnp
 
 from .._spec.errors import ConfigError
 from .._spec.estimators import check_order, levant_exponents, levant_gains, taylor_coefficients
-from .base import AbstractEstimator, Wiring
+from .base import (
+    AbstractEstimator,
+    Wiring,
+    filled_estimate,
+    signal_initial_state,
+    signal_state_names,
+)
 
 
 def signed_power(e, p: float):
@@ -150,14 +156,13 @@ class Levant(AbstractEstimator):
 
     @property
     def state_names(self) -> tuple[str, ...]:
-        return tuple(f"{name}_d{k}" for name in self.wiring.signals for k in range(self.order + 1))
+        return signal_state_names(self.wiring, self.order)
 
     def init_state(self, y0, x0):
-        z = jnp.zeros((len(self.wiring.measured), self.order + 1))
-        return z.at[:, 0].set(y0)
+        return signal_initial_state(self.wiring, self.order, y0)
 
     def estimate(self, state, y, parameters):
-        return jnp.stack([state[j, k] for j, k in self.wiring.fill])
+        return filled_estimate(state, self.wiring)
 
     def rate(self, state, y, u, known, parameters):
         return jnp.stack(
