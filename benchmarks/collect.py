@@ -42,6 +42,11 @@ SECTIONS = (
     ("Every core: speed-up against devices", "`bench_sharding.py`", "sharding.md"),
     ("Time to result: compile once", "`bench_time_to_result.py`", "time_to_result.md"),
     ("The NumPy bridge and the real-time loop", "`bench_bridge.py`", "bridge.md"),
+    (
+        "Output feedback: tuning with noise in the loop",
+        "`bench_output_feedback.py`, issue 23",
+        "output_feedback.md",
+    ),
 )
 
 

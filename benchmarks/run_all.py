@@ -16,6 +16,7 @@ SCRIPTS = (
     "bench_sharding.py",
     "bench_time_to_result.py",
     "bench_bridge.py",
+    "bench_output_feedback.py",
 )
 
 if __name__ == "__main__":
