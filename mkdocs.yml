@@ -86,6 +86,7 @@ nav:
   - Getting started: getting-started.md
   - User guide:
       - The scenario schema: scenario.md
+      - Output feedback: output-feedback.md
       - Command-line reference: cli.md
       - Metrics: metrics.md
       - Optimisers: optimisers.md
@@ -108,6 +109,7 @@ nav:
       - The tank bridge: notebooks/04_tank_bridge.ipynb
       - Bring your own plant: notebooks/05_bring_your_own_plant.ipynb
       - Identification: notebooks/06_identify.ipynb
+      - Output feedback: notebooks/07_output_feedback.ipynb
   - API reference:
       - smcjax: api/smcjax.md
       - smcjax.plants: api/plants.md

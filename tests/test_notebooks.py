@@ -25,6 +25,7 @@ NAMES = (
     "04_tank_bridge",
     "05_bring_your_own_plant",
     "06_identify",
+    "07_output_feedback",
 )
 
 
