@@ -155,3 +155,22 @@ def test_the_eso_recovers_the_tank_after_the_leak_faster_than_the_integral_alone
         sensor={"measure": ["h"]}, estimator={"kind": "eso", "omega_o": 20.0, "compensate": True}
     )
     assert eso < 0.1 * integral
+
+
+def test_another_seed_is_noise_the_tuning_cost_did_not_see():
+    """``[sensor] seed = s`` simulates realisation 0 of s: the fresh noise on which
+    benchmarks/bench_output_feedback.py and notebook 07 judge tuned gains differs from every
+    realisation a tuning cost of seed 0 averages."""
+    noisy = {"measure": ["theta"], "noise": {"theta": 1e-3}, "noise_seeds": 8}
+    tuning_keys = make_cost(_scenario(t1=0.1, sensor=noisy, estimator={"kind": "levant"})).keys
+    sensor = Sensor(measured=(0,), noise=(1e-3,), quantisation=(0.0,))
+    seen = [
+        np.asarray(noise_realisation(dataclasses.replace(sensor, key=key), 50))
+        for key in tuning_keys
+    ]
+    for seed in (1000, 1019):
+        scenario = _scenario(t1=0.1, sensor={**noisy, "seed": seed}, estimator={"kind": "levant"})
+        system = sj.build_closed_loop(scenario)[0]
+        np.testing.assert_array_equal(np.asarray(system.sensor.key), noise_key(seed, 0))
+        fresh = np.asarray(noise_realisation(system.sensor, 50))
+        assert not any(np.allclose(fresh, other) for other in seen)
