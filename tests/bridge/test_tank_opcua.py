@@ -63,6 +63,7 @@ from smcjax.bridge.io.served import STATUS_SENSOR_FAULT
 
 RIG = TankParams(**RIG_PARAMS)
 SPEED = "5"
+FILL_SPEED = "2"
 FUNCTION_SCOPED = [HealthCheck.function_scoped_fixture]
 
 
@@ -216,8 +217,10 @@ def test_tank_run_fills_tank_serve_to_its_setpoint(gains_file, tmp_path):
     # without a bump and fills the tank to the gains file's 30 cm.
     steady_ma = steady_valve_ma(20.0)
     gains = gains_file()
+    # At speed 2 (a 50 ms wall period): an OPC UA read and write take 4-12 ms of wall time
+    # on a loaded 2-core machine, and this test is about filling the tank, not about speed.
     server = start_cli(
-        "tank", "serve", "--protocol", "opcua", "--port", "0", "--speed", SPEED,
+        "tank", "serve", "--protocol", "opcua", "--port", "0", "--speed", FILL_SPEED,
         "--gains", gains, "--level0", "20", "--valve0", f"{steady_ma:.4f}",
     )  # fmt: skip
     try:
@@ -226,7 +229,7 @@ def test_tank_run_fills_tank_serve_to_its_setpoint(gains_file, tmp_path):
         log = tmp_path / "run.csv"
         done = cli(
             "tank", "run", "--gains", gains, "--io", f"opc.tcp://127.0.0.1:{port}",
-            "--speed", SPEED, "--duration", "16", "--log", log,
+            "--speed", FILL_SPEED, "--duration", "16", "--log", log,
         )  # fmt: skip
         assert done.code == 0, done.err
         assert "completed" in done.out

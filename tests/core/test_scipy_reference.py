@@ -188,7 +188,10 @@ def test_cart_pole_smc(run_scenario):
     }
     _, got, _ = smcjax_trace(run_scenario, data)
     assert np.ptp(ref[:, 0]) > 0.05, "the cart must move"
-    assert_close(got, ref)
+    # The SMC law has no state of its own: smcjax's trace has no integral column, the
+    # reference's last component (int e, which the law never reads) is dropped.
+    assert got.shape[1] == 4
+    assert_close(got, ref[:, :4])
 
 
 # --- Van der Pol, PID-SMC, sine reference, d = 10 sin t -----------------------------------
@@ -343,5 +346,8 @@ def test_terminal_example_reaching_transient(run_scenario):
     assert np.max(np.abs(u_ref)) < u_limit, "the actuator limit must stay inactive"
     got_ts, got, u = smcjax_trace(run_scenario, {**data, "simulation": {**simulation, "t1": t1}})
     np.testing.assert_allclose(got_ts, ts, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-5)
+    # The terminal law has no state of its own: no integral column beside the plant's two
+    # (the reference's third component, int e, is never read by the law).
+    assert got.shape[1] == 2
+    np.testing.assert_allclose(got, ref[:, :2], rtol=0, atol=1e-5)
     np.testing.assert_allclose(u, u_ref, rtol=0, atol=5e-3)

@@ -375,7 +375,8 @@ def test_gains_with_a_plant_or_for_another_controller_are_one_line(tmp_path):
             {"schema": "smcjax.gains/1", "controller": "pi_smc", "gains": gains},
             "the gains file is for controller 'pi_smc'",
         ),
-        (tmp_path / "missing.json", "missing.json"),
+        # The path is quoted cut to 80 characters: a long temporary folder loses the name.
+        (tmp_path / "missing.json", "no such gains file"),
         (3.0, "gains must be a GAINS document"),
     ]
     for bad, message in cases:
