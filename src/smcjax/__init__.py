@@ -40,6 +40,8 @@ _LAZY = {
     "RefineResult": "._tuning.refine",
     "robust_cost": "._tuning.robust",
     "robust_report": "._tuning.robust",
+    "initialize_distributed": "._tuning.distributed",
+    "Cluster": "._tuning.distributed",
     "register_plant": "._spec.registry",
     "register_controller": "._spec.registry",
     "plants": ".plants",
@@ -73,6 +75,8 @@ if TYPE_CHECKING:
     from ._tuning.cost import make_cost as make_cost
     from ._tuning.cost import objective_value as objective_value
     from ._tuning.cost import swarm_cost as swarm_cost
+    from ._tuning.distributed import Cluster as Cluster
+    from ._tuning.distributed import initialize_distributed as initialize_distributed
     from ._tuning.refine import RefineResult as RefineResult
     from ._tuning.refine import refine as refine
     from ._tuning.robust import robust_cost as robust_cost

@@ -2,7 +2,8 @@
 
 Commands are registered from their own modules and import JAX only when they run, so
 ``smcjax --help`` and ``smcjax tank ...`` stay fast and JAX-free. Bad input raises
-:class:`smcjax.ConfigError`, printed as one line with exit status 2 and no traceback.
+:class:`smcjax.ConfigError`, printed as one line with exit status 2 and no traceback. A
+command run with ``--distributed`` runs under a supervisor (``smcjax._cli._distributed``).
 """
 
 import argparse
@@ -37,6 +38,15 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if getattr(args, "distributed", None) is not None:  # the command takes --distributed
+        from . import _distributed
+
+        return _distributed.dispatch(args, sys.argv[1:] if argv is None else list(argv), _run)
+    return _run(args)
+
+
+def _run(args) -> int:
+    """The command, its bad input one line and exit status 2."""
     try:
         return int(args.func(args) or 0)
     except ConfigError as err:

@@ -3,6 +3,8 @@
 import argparse
 import dataclasses
 
+from . import _distributed
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -35,7 +37,8 @@ def register(sub) -> None:
         "--devices",
         default="auto",
         help="shard the --robust grid's parameter variants over N JAX devices; auto "
-        "(default) and 1: one device (a sharded grid's costs differ in the last bits)",
+        "(default) and 1: one device (a sharded grid's costs differ in the last bits); with "
+        "--distributed, auto is every process's devices",
     )
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument(
@@ -43,6 +46,7 @@ def register(sub) -> None:
         action="store_true",
         help="print the result as one JSON object (stdout); progress and warnings on stderr",
     )
+    _distributed.add_options(p)
     p.set_defaults(func=run)
 
 
@@ -56,30 +60,44 @@ def run(args: argparse.Namespace) -> int:
     from ._output import check_output_file, check_paths, dump_json, print_json, report_stream
     from .tune import cost_is_ise, ise_beside, nominal_ise, objective_label, warn_at_bounds
 
-    check_output_file(args.out, "--out")
-    check_paths(inputs={"gains file": args.gains}, outputs={"--out": args.out})
-    document = read_gains_document(args.gains)
-    devices = parse_devices(args.devices)
-    if devices != "auto" and devices > 1 and not args.robust:
+    if args.distributed and not args.robust:
         raise ConfigError(
-            "--devices shards the --robust grid; a nominal refinement has one rollout per "
-            "step (use --devices 1)"
+            "--distributed shards the --robust grid; a nominal refinement has one rollout per "
+            "step (drop --distributed, or add --robust)"
         )
-    if devices != "auto":
-        device_mesh(devices)
-    cost_fn = surrogate_fn = None
-    if args.robust:
-        # As for tune: a robust grid sharded over several devices differs from the one-device
-        # costs in the last bits (docs/scaling.md), and "auto" promises the one-device result,
-        # so the grid is sharded only on an explicit --devices N.
-        grid_devices = 1 if devices == "auto" else devices
-        scenario, _ = scenario_from_gains_document(document, str(args.gains))
-        cost_fn = robust_cost(scenario, devices=grid_devices)
-        smooth = surrogate_scenario(scenario)
-        if smooth is not None:
-            surrogate_fn = robust_cost(smooth, devices=grid_devices)
+    # First, before JAX computes anything: join the other processes (--distributed).
+    processes = _distributed.start(args)
+    out = processes.output(args.out)
+
+    def check():
+        check_output_file(out, "--out")
+        check_paths(inputs={"gains file": args.gains}, outputs={"--out": out})
+        document = read_gains_document(args.gains)
+        devices = parse_devices(args.devices)
+        if devices != "auto" and devices > 1 and not args.robust:
+            raise ConfigError(
+                "--devices shards the --robust grid; a nominal refinement has one rollout "
+                "per step (use --devices 1)"
+            )
+        if devices != "auto":
+            device_mesh(devices)
+        cost_fn = surrogate_fn = smooth = None
+        if args.robust:
+            # As for tune: a robust grid sharded over several devices differs from the
+            # one-device costs in the last bits (docs/scaling.md), and "auto" promises the
+            # one-device result, so the grid is sharded only on an explicit --devices N, or
+            # over the processes of a distributed run ("auto" is then all their devices).
+            grid_devices = 1 if devices == "auto" and not processes.distributed else devices
+            scenario, _ = scenario_from_gains_document(document, str(args.gains))
+            cost_fn = robust_cost(scenario, devices=grid_devices)
+            smooth = surrogate_scenario(scenario)
+            if smooth is not None:
+                surrogate_fn = robust_cost(smooth, devices=grid_devices)
+        return document, cost_fn, surrogate_fn, smooth
+
+    document, cost_fn, surrogate_fn, smooth = processes.checked(check)
     progress = None
-    if not args.quiet:
+    if not args.quiet and processes.main:
         from ._progress import ProgressLine
 
         line = ProgressLine()
@@ -97,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         source=args.gains,
         progress=progress,
     )
-    if surrogate_fn is not None:  # the robust cost of the tanh stand-in, not a user's own
+    if smooth is not None:  # the robust cost of the tanh stand-in, not a user's own
         result = dataclasses.replace(
             result,
             surrogate={
@@ -105,9 +123,9 @@ def run(args: argparse.Namespace) -> int:
                 "boundary": smooth.controller.boundary,
             },
         )
-    out = result.to_json()
+    document_out = result.to_json()
     if args.robust:
-        out["robust"] = robust_report(result.scenario, result.gains)
+        document_out["robust"] = robust_report(result.scenario, result.gains)
 
     scenario = result.scenario
     objective = objective_label(scenario, args.robust)
@@ -119,15 +137,16 @@ def run(args: argparse.Namespace) -> int:
         final_ise = start_ise if not result.improved else nominal_ise(scenario, result.gains)
     change = 100.0 * (1.0 - result.final_cost / result.start_cost) if result.start_cost else 0.0
     at_bounds = gains_at_bounds(scenario, result.gains)
-    warn_at_bounds(at_bounds, "refined" if result.improved else "start")
+    if processes.main:
+        warn_at_bounds(at_bounds, "refined" if result.improved else "start")
     t = result.timing
-    devices = cost_fn.costs.devices if args.robust else 1
+    devices = cost_fn.costs.devices if cost_fn is not None else 1
     # The result first: a REFINED.json that cannot be written leaves the gains on screen.
-    report = report_stream(args.out)
+    report = processes.stream(report_stream(out))
     if args.json:
         print_json(
             {
-                "out": str(args.out),
+                "out": str(out),
                 "refined": list(result.names),
                 "gains": result.gains,
                 "start_gains": result.start_gains,
@@ -144,11 +163,12 @@ def run(args: argparse.Namespace) -> int:
                 "gradient": result.gradient,
                 "surrogate": result.surrogate,
                 "timing": {**t, "devices": devices},
-                **({"robust": out["robust"]} if args.robust else {}),
+                **({"robust": document_out["robust"]} if args.robust else {}),
             },
             file=report,
         )
-        dump_json(out, args.out)
+        if out is not None:
+            dump_json(document_out, out)
         return 0
     print(
         f"refined {', '.join(result.names)} with {result.optimizer} ({result.steps} steps, "
@@ -177,8 +197,9 @@ def run(args: argparse.Namespace) -> int:
         file=report,
     )
     if args.robust:
-        print(format_robust_report(out["robust"]), file=report)
+        print(format_robust_report(document_out["robust"]), file=report)
     report.flush()
-    dump_json(out, args.out)
-    print(f"wrote {args.out}", file=report)
+    if out is not None:
+        dump_json(document_out, out)
+        print(f"wrote {out}", file=report)
     return 0

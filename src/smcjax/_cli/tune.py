@@ -4,6 +4,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from . import _distributed
 from ._output import MAX_SEED, bounded_int
 
 # Upper limits of the swarm arguments: far above any useful run (the thesis uses 50 x 90),
@@ -72,8 +73,10 @@ def register(sub) -> None:
         default="auto",
         help="shard the swarm over N JAX devices; auto (default): as many as pay off for the "
         "batch (one per CPU core for a large swarm; one for a --robust grid, whose sharded "
-        "costs differ in the last bits), 1: one device",
+        "costs differ in the last bits), 1: one device; with --distributed, auto is every "
+        "process's devices",
     )
+    _distributed.add_options(p)
     p.set_defaults(func=run)
 
 
@@ -138,6 +141,7 @@ def run(args: argparse.Namespace) -> int:
     from .._spec.errors import ConfigError
     from .._spec.files import check_input, is_stdout
     from .._spec.schema import load_scenario
+    from .._tuning.robust import format_robust_report, robust_cost, robust_report
     from .._tuning.tune import compile_counts, gains_at_bounds, tune
     from ._output import (
         FIGURE_FORMATS,
@@ -148,25 +152,33 @@ def run(args: argparse.Namespace) -> int:
         report_stream,
     )
 
-    check_output_file(args.out, "--out")
-    check_output_file(args.plot, "--plot", formats=FIGURE_FORMATS)
-    check_output_file(args.checkpoint, "--checkpoint")
-    if is_stdout(args.checkpoint):
-        raise ConfigError("--checkpoint must be a file that --resume can read back, not -")
-    check_paths(
-        inputs={"scenario": args.scenario},
-        outputs={"--out": args.out, "--plot": args.plot, "--checkpoint": args.checkpoint},
-    )
-    if args.resume and not args.checkpoint:
-        raise ConfigError("--resume needs --checkpoint FILE")
-    if args.resume:
-        check_input(args.checkpoint, "checkpoint")
-    scenario = load_scenario(args.scenario)
-    cost_fn = None
-    if args.robust:
-        from .._tuning.robust import format_robust_report, robust_cost, robust_report
+    # First, before JAX computes anything: join the other processes (--distributed).
+    processes = _distributed.start(args)
+    out, plot = processes.output(args.out), processes.output(args.plot)
 
-        cost_fn = robust_cost(scenario)  # its grid runs whole on each of tune's devices
+    def check():
+        check_output_file(out, "--out")
+        check_output_file(plot, "--plot", formats=FIGURE_FORMATS)
+        check_output_file(processes.output(args.checkpoint), "--checkpoint")
+        if is_stdout(args.checkpoint):
+            raise ConfigError("--checkpoint must be a file that --resume can read back, not -")
+        check_paths(
+            inputs={"scenario": args.scenario},
+            outputs={
+                "--out": out,
+                "--plot": plot,
+                "--checkpoint": processes.output(args.checkpoint),
+            },
+        )
+        if args.resume and not args.checkpoint:
+            raise ConfigError("--resume needs --checkpoint FILE")
+        if args.resume:
+            check_input(processes.input(args.checkpoint), "checkpoint")
+        scenario = load_scenario(args.scenario)
+        # The robust grid runs whole on each of tune's devices.
+        return scenario, robust_cost(scenario) if args.robust else None
+
+    scenario, cost_fn = processes.checked(check)
     try:
         result = tune(
             scenario,
@@ -179,12 +191,14 @@ def run(args: argparse.Namespace) -> int:
             checkpoint=args.checkpoint,
             resume=args.resume,
             checkpoint_every=args.checkpoint_every,
-            progress=progress_printer(args.quiet, args.iterations),
+            progress=progress_printer(args.quiet or not processes.main, args.iterations),
             cost_fn=cost_fn,
             devices=args.devices,
         )
     except KeyboardInterrupt:
-        if args.checkpoint:
+        if args.checkpoint and not processes.main:
+            print("\nsmcjax: interrupted", file=sys.stderr)
+        elif args.checkpoint:
             print(
                 f"\nsmcjax: interrupted; the last completed iterations are in {args.checkpoint}."
                 f" Resume with: smcjax tune {args.scenario} --out {args.out} "
@@ -201,15 +215,16 @@ def run(args: argparse.Namespace) -> int:
     plain = cost_is_ise(scenario, args.robust)
     ise = result.cost if plain else nominal_ise(scenario, result.gains)
     at_bounds = gains_at_bounds(scenario, result.gains)
-    warn_at_bounds(at_bounds, "tuned")
+    if processes.main:
+        warn_at_bounds(at_bounds, "tuned")
     t = result.timing
     rate = t["rollouts"] / max(t["run_s"], 1e-12)
     # The result first: an output that cannot be written leaves the gains on screen.
-    report = report_stream(args.out, args.plot)
+    report = processes.stream(report_stream(out, plot))
     if args.json:
         print_json(
             {
-                "out": str(args.out),
+                "out": str(out),
                 "tuned": list(result.names),
                 "gains": result.gains,
                 "cost": result.cost,
@@ -244,17 +259,18 @@ def run(args: argparse.Namespace) -> int:
             file=report,
         )
     report.flush()
-    dump_json(document, args.out)
-    if args.plot:
+    if out is not None:
+        dump_json(document, out)
+    if plot:
         from ..plot import plot_convergence
 
         plot_convergence(
             [result.history],
-            args.plot,
+            plot,
             labels=[result.algorithm.upper()],
             title=f"{result.algorithm.upper()} on {Path(args.scenario).stem}",
             ylabel=f"best cost ({objective})",
         )
-    if not args.json:
-        print(f"wrote {args.out}", file=report)
+    if not args.json and out is not None:
+        print(f"wrote {out}", file=report)
     return 0

@@ -19,6 +19,14 @@ at least :data:`MIN_STEPS_PER_DEVICE` rollout steps per device and call, so that
 per-call cost of several devices (starting their threads, gathering the costs, about a
 millisecond per tuner iteration on CPU) stays small against the work; a small swarm stays on
 one device.
+
+Several processes
+    After :func:`smcjax.initialize_distributed`, ``jax.devices()`` lists every process's
+    devices, and a mesh must hold some of each: a process none of whose devices is in it
+    could not read the result. So with more than one process the mesh takes the same number
+    of devices from every process, process by process (each process owns a contiguous block
+    of the batch), and ``"auto"`` means every device that divides the batch evenly
+    (:func:`spanning_devices`), whatever the work: the processes were started to share it.
 """
 
 from collections.abc import Callable, Sequence
@@ -65,8 +73,39 @@ def auto_devices(size: int, steps_per_element: int) -> int:
     return 1
 
 
+def spanning_devices(size: int, what: str = "batch") -> int:
+    """``"auto"`` over several processes: k devices of every process, k the largest count up
+    to the fewest local devices of a process for which the batch divides over k x processes.
+
+    Raises
+    ------
+    ConfigError
+        If the batch does not even divide over the processes.
+    """
+    processes = jax.process_count()
+    local = min(len(group) for group in _devices_by_process())
+    for per_process in range(local, 0, -1):
+        if size % (per_process * processes) == 0:
+            return per_process * processes
+    raise ConfigError(
+        f"{size} {what} do not divide over the {processes} processes; use a multiple of "
+        f"{processes}"
+    )
+
+
+def _devices_by_process() -> list[list]:
+    """Every process's devices, in process order, each process's in JAX's order."""
+    groups: dict[int, list] = {}
+    for device in jax.devices():
+        groups.setdefault(device.process_index, []).append(device)
+    return [groups[index] for index in sorted(groups)]
+
+
 def resolve_devices(devices, size: int, steps_per_element: int, what: str = "batch") -> int:
     """The device count for ``devices`` (``"auto"`` or a number), checked against the batch.
+
+    With several processes, ``"auto"`` is :func:`spanning_devices` and a number must be a
+    multiple of the process count (or 1: every process evaluates the whole batch itself).
 
     Raises
     ------
@@ -74,6 +113,8 @@ def resolve_devices(devices, size: int, steps_per_element: int, what: str = "bat
         A bad value, more devices than JAX sees, or a batch that does not divide over them.
     """
     devices = parse_devices(devices)
+    if devices == "auto" and jax.process_count() > 1:
+        return spanning_devices(size, what)
     if devices == "auto":
         return auto_devices(size, steps_per_element)
     device_mesh(devices)
@@ -85,16 +126,21 @@ def resolve_devices(devices, size: int, steps_per_element: int, what: str = "bat
 
 
 def device_mesh(devices: int) -> Mesh:
-    """A one-dimensional mesh named ``"batch"`` over the first ``devices`` JAX devices.
+    """A one-dimensional mesh named ``"batch"`` over the first ``devices`` JAX devices; with
+    several processes, over the first ``devices / processes`` devices of each.
 
     Raises
     ------
     ConfigError
-        If ``devices`` is below 1 or above ``jax.device_count()``.
+        If ``devices`` is below 1 or above ``jax.device_count()``, or with several processes
+        neither 1 nor a multiple of their count.
     """
     available = jax.devices()
     if isinstance(devices, bool) or not isinstance(devices, int) or devices < 1:
         raise ConfigError(f"devices must be 'auto' or a positive whole number, got {devices!r}")
+    processes = jax.process_count()
+    if processes > 1:
+        return _spanning_mesh(devices, processes)
     if devices > len(available):
         hint = (
             "; on CPU set SMCJAX_HOST_DEVICES=N (or "
@@ -107,6 +153,21 @@ def device_mesh(devices: int) -> Mesh:
             f"{available[0].platform} device{'s' if len(available) > 1 else ''} JAX sees{hint}"
         )
     return Mesh(available[:devices], (BATCH_AXIS,))
+
+
+def _spanning_mesh(devices: int, processes: int) -> Mesh:
+    if devices == 1:  # no sharding: every process evaluates the whole batch on its own device
+        return Mesh(jax.local_devices()[:1], (BATCH_AXIS,))
+    groups = _devices_by_process()
+    local = min(len(group) for group in groups)
+    if devices % processes or devices // processes > local:
+        raise ConfigError(
+            f"--devices {devices} over {processes} processes must be a multiple of "
+            f"{processes} and at most {local * processes} (the same number of devices from "
+            f"every process, at most the {local} of each)"
+        )
+    per_process = devices // processes
+    return Mesh([device for group in groups for device in group[:per_process]], (BATCH_AXIS,))
 
 
 def shard_batch(

@@ -50,6 +50,7 @@ from .._spec.schema import gains_document
 from .._version import __version__
 from ..optim import MPSO, PSO, Bounds, state_from_dict, state_to_dict
 from .cost import evaluate_cost, make_cost
+from .distributed import agree, gather, input_path, output_path
 from .resources import check_compiled
 from .sharding import resolve_devices, shard_batch
 
@@ -186,6 +187,18 @@ def _fingerprint(scenario, algorithm, particles, subswarms, iterations, seed, ra
         default=str,
     )
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _cost_digest(cost_fn) -> str:
+    """SHA-256 of a cost's array leaves (dtype, shape, bytes): what the processes of a
+    distributed tune compare beside the fingerprint (a robust grid or the nominal cost)."""
+    digest = hashlib.sha256()
+    for leaf in jax.tree.leaves(cost_fn):
+        if isinstance(leaf, jax.Array | np.ndarray | float | int):
+            value = np.ascontiguousarray(np.asarray(leaf))
+            digest.update(f"{value.dtype.str}|{value.shape}|".encode())
+            digest.update(value.tobytes())
+    return digest.hexdigest()
 
 
 CHECKPOINT_SCHEMA = "smcjax.tune-checkpoint/1"
@@ -488,7 +501,13 @@ def tune(
         ``"auto"`` (default) uses as many as pay off for the batch
         (:func:`smcjax._tuning.sharding.auto_devices`): one for a small swarm, and one for a
         cost of several rollouts per particle (a robust grid), whose sharded costs differ from the
-        one-device ones in the last bits (docs/scaling.md).
+        one-device ones in the last bits (docs/scaling.md). After
+        :func:`smcjax.initialize_distributed` with several processes, ``"auto"`` is every
+        process's devices (:func:`smcjax._tuning.sharding.spanning_devices`), robust or not.
+
+    In a distributed run every process calls ``tune`` with the same arguments (checked:
+    one line otherwise) and gets the same result; the checkpoint is written by process 0
+    (or by every process where its path holds ``{process}``) and read by every process.
 
     Raises
     ------
@@ -502,31 +521,53 @@ def tune(
         cost_fn = jax.tree_util.Partial(cost_fn)
     steps = build_closed_loop(scenario)[3].num_steps
     rollouts = _rollouts_per_evaluation(cost_fn)
+    distributed = jax.process_count() > 1
     # A grid of several rollouts per particle (a robust cost) stays on one device by default:
     # its sharded program computes the grid's costs to other last bits than the one-device
     # program, and a tune amplified that to gains 3.5e-3 (relative) apart
     # (benchmarks/results/sharding.md), while "auto" promises the one-device result. An
-    # explicit device count still shards it (1.81x on 2 devices there).
-    if devices == "auto" and rollouts > 1:
+    # explicit device count still shards it (1.81x on 2 devices there); so does a run over
+    # several processes, which were started to share the work (docs/scaling.md).
+    if devices == "auto" and rollouts > 1 and not distributed:
         devices = 1
     devices = resolve_devices(devices, particles, rollouts * steps, "particles")
     stepper = CompiledChunks(optimizer, cost_fn, seed, devices, checkpoint_every)
     fingerprint = _fingerprint(
         scenario, algorithm, particles, subswarms, iterations, seed, random_factors
     )
-    checkpoint = Path(checkpoint) if checkpoint else None
+    if resume and not checkpoint:
+        raise ConfigError("--resume needs --checkpoint FILE")
+    if distributed:  # the same run everywhere, or every process stops here with one line
+        agree(
+            [
+                fingerprint,
+                _cost_digest(cost_fn),
+                devices,
+                bool(checkpoint),
+                checkpoint_every,
+                resume,
+            ],
+            "the tuning run (scenario, swarm, seed, cost, devices or checkpointing)",
+        )
+    # In a distributed run each process reads its checkpoint (``{process}`` replaced), and
+    # process 0 alone writes one without ``{process}`` (smcjax._tuning.distributed).
+    write_to = output_path(checkpoint) if checkpoint else None
+    write_to = Path(write_to) if write_to else None
     if resume:
-        if checkpoint is None:
-            raise ConfigError("--resume needs --checkpoint FILE")
-        if not checkpoint.exists():
-            raise ConfigError(f"no checkpoint to resume at {str(checkpoint)!r}")
-        state, history = _load_checkpoint(checkpoint, fingerprint, stepper.start())
+        read_from = Path(input_path(checkpoint))
+        if not read_from.exists():
+            raise ConfigError(f"no checkpoint to resume at {str(read_from)!r}")
+        state, history = _load_checkpoint(read_from, fingerprint, stepper.start())
     else:
         state, history = stepper.start(), []
 
     def after_chunk(state, history, length, elapsed):
-        if checkpoint is not None:
-            _save_checkpoint(checkpoint, state, history, fingerprint)
+        if checkpoint:
+            # Over several processes the swarm is sharded over their devices: every process
+            # gathers it (a collective, so all take part), and the writer saves it.
+            whole = gather(state) if distributed else state
+            if write_to is not None:
+                _save_checkpoint(write_to, whole, history, fingerprint)
         if progress is not None:
             progress(len(history), history[-1], length * particles / max(elapsed, 1e-12))
 
