@@ -61,8 +61,10 @@ T = TypeVar("T")
 FORWARDED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
-def add_options(parser) -> None:
-    """The ``--distributed`` option group of a command."""
+def add_options(parser, check: Callable | None = None) -> None:
+    """The ``--distributed`` option group of a command; ``check(args)``, optional, refuses
+    (ConfigError) what the command cannot run distributed, before any process starts."""
+    parser.set_defaults(distributed_check=check)
     group = parser.add_argument_group(
         "several processes",
         "run as one of several processes that share the batch (docs/scaling.md); settings "
@@ -453,6 +455,8 @@ def dispatch(args, argv: list, run) -> int:
     ``--distributed``; under :func:`supervise` with it; as the worker in the child."""
     try:
         chosen = settings(args)
+        if chosen is not None and args.distributed_check is not None:
+            args.distributed_check(args)
     except ConfigError as err:
         print(f"smcjax: error: {err}", file=sys.stderr)
         return 2

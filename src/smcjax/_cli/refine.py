@@ -46,8 +46,18 @@ def register(sub) -> None:
         action="store_true",
         help="print the result as one JSON object (stdout); progress and warnings on stderr",
     )
-    _distributed.add_options(p)
+    _distributed.add_options(p, check=_check_distributed)
     p.set_defaults(func=run)
+
+
+def _check_distributed(args) -> None:
+    from .._spec.errors import ConfigError
+
+    if not args.robust:
+        raise ConfigError(
+            "--distributed shards the --robust grid; a nominal refinement has one rollout per "
+            "step (drop --distributed, or add --robust)"
+        )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -60,11 +70,6 @@ def run(args: argparse.Namespace) -> int:
     from ._output import check_output_file, check_paths, dump_json, print_json, report_stream
     from .tune import cost_is_ise, ise_beside, nominal_ise, objective_label, warn_at_bounds
 
-    if args.distributed and not args.robust:
-        raise ConfigError(
-            "--distributed shards the --robust grid; a nominal refinement has one rollout per "
-            "step (drop --distributed, or add --robust)"
-        )
     # First, before JAX computes anything: join the other processes (--distributed).
     processes = _distributed.start(args)
     out = processes.output(args.out)

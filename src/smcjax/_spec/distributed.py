@@ -44,8 +44,8 @@ class DistributedSettings(NamedTuple):
 
 
 def _whole(value, name: str, low: int, high: int, what: str) -> int:
-    """``value`` as an int in [low, high]: an int or a string of decimal digits."""
-    if isinstance(value, str) and value.strip().isdigit():
+    """``value`` as an int in [low, high]: an int or a string of ASCII decimal digits."""
+    if isinstance(value, str) and value.strip().isascii() and value.strip().isdigit():
         value = int(value)
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
         raise ConfigError(f"{name} must be {what}, got {quoted(value)}")

@@ -53,7 +53,7 @@ def parse_devices(value) -> int | str:
     """
     if value == "auto":
         return value
-    if isinstance(value, str) and value.strip().isdigit():
+    if isinstance(value, str) and value.strip().isdecimal():
         value = int(value)
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ConfigError(f"devices must be 'auto' or a positive whole number, got {value!r}")
