@@ -40,6 +40,7 @@ SECTIONS = (
     ("Gradient refinement", "`bench_refine.py`", "refine.md"),
     ("Reverse-mode memory over long horizons", "`bench_memory.py`", "memory.md"),
     ("Every core: speed-up against devices", "`bench_sharding.py`", "sharding.md"),
+    ("Several processes: a robust tune over two", "`bench_distributed.py`", "distributed.md"),
     ("Time to result: compile once", "`bench_time_to_result.py`", "time_to_result.md"),
     ("The NumPy bridge and the real-time loop", "`bench_bridge.py`", "bridge.md"),
 )

@@ -14,6 +14,7 @@ SCRIPTS = (
     "bench_refine.py",
     "bench_memory.py",
     "bench_sharding.py",
+    "bench_distributed.py",
     "bench_time_to_result.py",
     "bench_bridge.py",
 )

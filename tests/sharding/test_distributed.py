@@ -264,3 +264,62 @@ def test_without_a_cluster_to_detect_the_settings_are_asked_for(vdp_short, tmp_p
     assert stderr.startswith("smcjax: error: found no cluster (Slurm, Open MPI, ...) to take ")
     assert "give --coordinator HOST:PORT, --num-processes N and --process-id I" in stderr
     assert not (tmp_path / "G.json").exists()
+
+
+def test_a_coordinator_that_never_comes_is_one_line_after_the_init_timeout(vdp_short, tmp_path):
+    """Process 1 of 2 alone: JAX's runtime gives up after ``--init-timeout`` (and aborts the
+    worker); the supervisor's one line names the coordinator, exit status 3, no hang."""
+    port = free_port()
+    run = launch(
+        ["tune", vdp_short, "--out", "G.json", *distributed(port, 1), "--init-timeout", 2],
+        tmp_path,
+    )
+    stdout, stderr = run.communicate(timeout=120)
+    assert run.returncode == 3, stderr
+    assert stdout == ""
+    assert stderr == (
+        "smcjax: error: could not join the other processes within the --init-timeout (2 s): "
+        f"is process 0 running and reachable at 127.0.0.1:{port}?\n"
+    )
+
+
+@pytest.mark.slow
+def test_a_robust_refinement_over_two_processes(vdp_short, tmp_path, cli):
+    """``refine --robust --distributed``: the grid's 4 variants over the two processes'
+    devices, the one-process refinement's gains and history (to the last bits a sharded
+    grid may change, docs/scaling.md), process 0 alone writing."""
+    document = sj.load_scenario(vdp_short).to_dict()
+    document["robust"] = {"vary": {"mu": 0.1, "b": 0.1}}
+    scenario = tmp_path / "vdp_robust.toml"
+    scenario.write_text(tomli_w.dumps(document))
+    tuned = cli(
+        "tune", scenario, "--particles", 4, "--subswarms", 2, "--iterations", 2, "--quiet",
+        "--out", tmp_path / "G.json",
+    )  # fmt: skip
+    assert tuned.returncode == 0, tuned.stderr
+    port = free_port()
+    folders = [tmp_path / f"p{i}" for i in range(2)]
+    runs = []
+    for i, folder in enumerate(folders):
+        folder.mkdir()
+        (folder / "G.json").write_bytes((tmp_path / "G.json").read_bytes())
+        refine = ["refine", "G.json", "--robust", "--steps", 5, "--quiet", "--json"]
+        runs.append(launch([*refine, "--out", "R.json", *distributed(port, i)], folder))
+    done = [run.communicate(timeout=300) for run in runs]
+    assert [run.returncode for run in runs] == [0, 0], [err for _, err in done]
+    one = cli(
+        "refine", tmp_path / "G.json", "--robust", "--steps", 5, "--out", tmp_path / "R.json"
+    )
+    assert one.returncode == 0, one.stderr
+    assert json.loads(done[0][0])["timing"]["devices"] == 2 and done[1] == ("", "")
+    assert not (folders[1] / "R.json").exists()
+    distributed_run = json.loads((folders[0] / "R.json").read_text())
+    single = json.loads((tmp_path / "R.json").read_text())
+    for name, value in single["gains"].items():
+        assert distributed_run["gains"][name] == pytest.approx(value, rel=1e-12, abs=0.0)
+    np.testing.assert_allclose(
+        distributed_run["refinement"]["history"],
+        single["refinement"]["history"],
+        rtol=1e-12,
+        atol=0,
+    )

@@ -27,6 +27,8 @@ Several processes
     of devices from every process, process by process (each process owns a contiguous block
     of the batch), and ``"auto"`` means every device that divides the batch evenly
     (:func:`spanning_devices`), whatever the work: the processes were started to share it.
+    ``devices=1`` is no sharding at all: every process evaluates the whole batch itself (what
+    a robust report's single evaluation does).
 """
 
 from collections.abc import Callable, Sequence
