@@ -172,17 +172,24 @@ def _stop(line: str, status: int):
 def worker(args, run) -> int:
     """``run(args)`` as a worker: the exit status told to the supervisor, a lost process
     ended with one line and exit 3, an interrupt at once (the others see it end)."""
-    from .._tuning.distributed import lost_peer
+    from .._tuning.distributed import lost_peer, runtime_error
 
     _connect()
     try:
         status = run(args)
     except Exception as err:
-        if not lost_peer(err):
+        if not runtime_error(err):
             raise
         index, count = _joined or (None, None)
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        _stop(lost_message(index, count, first), LOST_STATUS)
+        if lost_peer(err):
+            _stop(lost_message(index, count, first), LOST_STATUS)
+        who = "this process" if index is None else f"process {index} of {count}"
+        _stop(
+            f"smcjax: error: {who}: JAX's runtime failed ({cut_lines(first, 160)}); the "
+            "distributed run stopped",
+            LOST_STATUS,
+        )
         raise  # not reached
     _tell(f"exit {status}")
     if status == 130:  # main printed the line; the others see this process end

@@ -151,7 +151,9 @@ def initialize_distributed(
 
     Call it in every process, first thing after ``import smcjax`` (before JAX computes
     anything); :func:`smcjax.tune`, :func:`smcjax.refine` and :func:`smcjax.robust_cost`
-    then shard their batch over every process's devices.
+    then shard their batch over every process's devices. Settings left out are taken from
+    the cluster JAX detects (Slurm, Open MPI, ...). A second call returns the processes
+    already joined.
 
     Parameters
     ----------
@@ -167,9 +169,6 @@ def initialize_distributed(
         how long the processes wait for each other at the end.
     init_timeout : int, optional
         Seconds every process waits for the others to join (default 300).
-
-    Settings left out are taken from the cluster JAX detects (Slurm, Open MPI, ...). A
-    second call returns the processes already joined.
 
     Returns
     -------
@@ -251,11 +250,17 @@ def gather(tree):
 
 # How XLA's runtime errors begin: an absl status code (``UNKNOWN: Gloo all-reduce failed``).
 _RUNTIME_STATUS = re.compile(r"[A-Z][A-Z_]+: ")
+# What the runtime's errors say when a collective or the coordination service lost a peer.
+_PEER_SIGNS = re.compile(
+    r"gloo|mpi|coordination|heartbeat|barrier|connection|socket|peer|unavailable|"
+    r"deadline_exceeded",
+    re.IGNORECASE,
+)
 
 
-def lost_peer(err: BaseException) -> bool:
-    """Whether ``err`` is JAX's runtime failing on a lost process (a collective whose peer
-    is gone) in a distributed run: what ``smcjax`` reports as exit status 3.
+def runtime_error(err: BaseException) -> bool:
+    """Whether ``err`` is JAX's runtime failing in a distributed run (any runtime error
+    there ends the run: the other processes cannot go on without this one).
 
     The runtime's error reaches Python as a ``JaxRuntimeError``, or, when it surfaces while
     an array is converted to a Python number, as a ``ValueError`` with the same status text.
@@ -265,3 +270,9 @@ def lost_peer(err: BaseException) -> bool:
     if isinstance(err, jax.errors.JaxRuntimeError):
         return True
     return isinstance(err, ValueError) and bool(_RUNTIME_STATUS.match(str(err)))
+
+
+def lost_peer(err: BaseException) -> bool:
+    """Whether ``err`` is JAX's runtime failing on a lost process (a collective whose peer
+    is gone, the coordination service unreachable) in a distributed run."""
+    return runtime_error(err) and bool(_PEER_SIGNS.search(str(err)))

@@ -474,6 +474,11 @@ def tune(
 ) -> TuneResult:
     """Tune the scenario's ``[tuning]`` gains with MPSO (2.33)-(2.35) or PSO (2.31)-(2.32).
 
+    In a distributed run (:func:`smcjax.initialize_distributed`) every process calls
+    ``tune`` with the same arguments (checked: one line otherwise) and gets the same result;
+    the checkpoint is written by process 0 (or by every process where its path holds
+    ``{process}``) and read by every process.
+
     Parameters
     ----------
     scenario : Scenario
@@ -504,10 +509,6 @@ def tune(
         one-device ones in the last bits (docs/scaling.md). After
         :func:`smcjax.initialize_distributed` with several processes, ``"auto"`` is every
         process's devices (:func:`smcjax._tuning.sharding.spanning_devices`), robust or not.
-
-    In a distributed run every process calls ``tune`` with the same arguments (checked:
-    one line otherwise) and gets the same result; the checkpoint is written by process 0
-    (or by every process where its path holds ``{process}``) and read by every process.
 
     Raises
     ------
