@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import jax
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import smcjax as sj
@@ -21,7 +21,7 @@ import smcjax._tuning.sharding as smcjax_sharding
 from smcjax._cli._distributed import RuntimeLogFilter
 from smcjax._cli.main import main
 from smcjax._spec.distributed import MAX_PROCESSES, MAX_TIMEOUT_S, check_settings, process_path
-from smcjax._tuning.distributed import input_path, output_path
+from smcjax._tuning.distributed import input_path, lost_peer, output_path, runtime_error
 
 VALID = {
     "--coordinator": "127.0.0.1:1234",
@@ -51,6 +51,11 @@ def assert_refused(flags, starts: str) -> None:
     assert stderr.startswith(f"smcjax: error: {starts}"), stderr
 
 
+# No deadline: the command line's first call imports its commands, seconds on a loaded
+# machine.
+NO_DEADLINE = settings(deadline=None)
+
+
 def _not_a_count(text: str) -> bool:
     return not (text.strip().isascii() and text.strip().isdigit())
 
@@ -65,6 +70,7 @@ _bad_hosts = st.one_of(
 )
 
 
+@NO_DEADLINE
 @given(_ports_out_of_range)
 def test_a_port_out_of_range_is_refused(port):
     assert_refused(
@@ -73,6 +79,7 @@ def test_a_port_out_of_range_is_refused(port):
     )
 
 
+@NO_DEADLINE
 @given(
     st.one_of(
         _bad_hosts.map(lambda host: f"{host}:1234"), st.text().filter(lambda t: ":" not in t)
@@ -85,11 +92,13 @@ def test_a_coordinator_that_is_not_host_port_is_refused(value):
     )
 
 
+@NO_DEADLINE
 @given(st.text(max_size=8).filter(_not_a_count))
 def test_a_port_that_is_not_a_number_is_refused(port):
     assert_refused(["--distributed", f"--coordinator=host:{port}"], "--coordinator must be")
 
 
+@NO_DEADLINE
 @given(
     st.one_of(
         st.integers(max_value=0).map(str),
@@ -104,6 +113,7 @@ def test_a_bad_process_count_is_refused(value):
     )
 
 
+@NO_DEADLINE
 @given(st.integers(min_value=1, max_value=64), st.integers(min_value=0, max_value=10**6))
 def test_a_process_index_outside_the_count_is_refused(count, beyond):
     index = count + beyond
@@ -113,11 +123,13 @@ def test_a_process_index_outside_the_count_is_refused(count, beyond):
     )
 
 
+@NO_DEADLINE
 @given(st.one_of(st.integers(max_value=-1).map(str), st.text(max_size=8).filter(_not_a_count)))
 def test_a_bad_process_index_is_refused(value):
     assert_refused(["--distributed", f"--process-id={value}"], "--process-id must be")
 
 
+@NO_DEADLINE
 @given(
     st.sampled_from(["--heartbeat-timeout", "--init-timeout"]),
     st.one_of(
@@ -133,6 +145,7 @@ def test_a_bad_timeout_is_refused(flag, value):
     )
 
 
+@NO_DEADLINE
 @given(st.sets(st.sampled_from(sorted(VALID)), min_size=1), st.sampled_from(["tune", "refine"]))
 def test_the_settings_need_distributed(flags, command):
     """Any of the settings without ``--distributed`` (a mistake: the run would silently stay
@@ -178,6 +191,7 @@ def test_settings_left_out_are_left_to_the_cluster():
 # --- the Python function ------------------------------------------------------------------
 
 
+@NO_DEADLINE
 @given(
     st.one_of(
         st.fixed_dictionaries(
@@ -210,6 +224,26 @@ def test_paths_in_one_process_are_the_paths_given():
     assert input_path("ck.npz") == "ck.npz"
     assert output_path(None) is None
     assert process_path("out/{process}/G.{process}.json", 3) == "out/3/G.3.json"
+
+
+@pytest.mark.parametrize(
+    ("error", "runtime", "lost"),
+    [
+        (jax.errors.JaxRuntimeError("UNKNOWN: Gloo AllGather failed: Connection reset"), 1, 1),
+        (ValueError("UNKNOWN: Gloo all-reduce failed: Connection closed by peer"), 1, 1),
+        (jax.errors.JaxRuntimeError("UNAVAILABLE: failed to connect to all addresses"), 1, 1),
+        (jax.errors.JaxRuntimeError("RESOURCE_EXHAUSTED: Out of memory"), 1, 0),
+        (sj.ConfigError("UNKNOWN: a bad argument"), 0, 0),
+        (ValueError("could not convert string to float"), 0, 0),
+        (RuntimeError("Gloo"), 0, 0),
+    ],
+)
+def test_which_errors_end_a_distributed_run(monkeypatch, error, runtime, lost):
+    """In a distributed run, the runtime's errors end the run (exit 3), those of a lost
+    peer with the lost-contact line; bad input and other errors are not the runtime's."""
+    assert not runtime_error(error) and not lost_peer(error)  # in one process: never
+    monkeypatch.setattr(jax.distributed, "is_initialized", lambda: True)
+    assert (runtime_error(error), lost_peer(error)) == (bool(runtime), bool(lost))
 
 
 # --- the batch over several processes' devices ---------------------------------------------
@@ -280,6 +314,7 @@ FATAL = (
 )
 
 
+@NO_DEADLINE
 @given(
     st.lists(st.sampled_from([*range(len(NORMAL)), "gloo", "error"]), max_size=12),
     st.booleans(),
