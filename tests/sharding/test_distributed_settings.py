@@ -341,6 +341,17 @@ def test_the_filter_drops_the_runtime_log_wherever_the_reads_split_it(parts, fat
     assert relay.reported == ("error" in parts)
 
 
+def test_the_filter_read_one_byte_at_a_time():
+    """Every split at once: the stream fed byte by byte (a fatal line cut after its first
+    40 bytes, before its source file's name, once passed as an ordinary line)."""
+    error = b"smcjax: error: process 1 of 2 lost contact\n"
+    stream = b"".join(NORMAL) + GLOO + error + FATAL + b"after the abort\n"
+    relay = RuntimeLogFilter()
+    out = b"".join(relay.feed(stream[i : i + 1]) for i in range(len(stream))) + relay.close()
+    assert out == b"".join(NORMAL) + error
+    assert relay.held.startswith(b"F1221") and relay.reported
+
+
 def test_the_filter_keeps_everything_when_asked():
     relay = RuntimeLogFilter(keep_all=True)
     assert relay.feed(GLOO + FATAL) == GLOO + FATAL

@@ -274,6 +274,9 @@ def start(args) -> Processes:
 
 # A line of XLA's C++ log (absl): severity, date, time, thread, file:line].
 _RUNTIME_LINE = re.compile(rb"[IWEF]\d{4} \d\d:\d\d:\d\d\.\d+ +\d+ [^\s\]]+:\d+\] ")
+# Its beginning (before the source file, whose name may be long), to decide on a line not
+# yet finished.
+_RUNTIME_HEAD = re.compile(rb"[IWEF]\d{4} \d\d:\d\d:\d\d\.\d+ +\d+ ")
 _GLOO_NOTICE = b"[Gloo] "
 # Enough of a line to tell whether it is one of the runtime's.
 _DECIDE_BYTES = 40
@@ -287,7 +290,7 @@ class RuntimeLogFilter:
 
     def __init__(self, keep_all: bool = False):
         self.keep_all = keep_all
-        self.runtime = _RUNTIME_LINE
+        self.runtime, self.head = _RUNTIME_LINE, _RUNTIME_HEAD
         self.pending = b""  # the start of a line not yet decided
         self.passing = False  # the current line is being passed on as it comes
         self.held = b""
@@ -300,11 +303,13 @@ class RuntimeLogFilter:
         """For the worker's stdout, where Gloo prints its connection notice: that alone is
         dropped (the runtime logs on stderr)."""
         relay = cls(keep_all)
-        relay.runtime, relay.starts = re.compile(rb"(?!)"), b"["
+        relay.runtime = relay.head = re.compile(rb"(?!)")
+        relay.starts = b"["
         return relay
 
-    def _runtime(self, line: bytes) -> bool:
-        return bool(self.runtime.match(line)) or line.startswith(_GLOO_NOTICE)
+    def _runtime(self, start: bytes) -> bool:
+        """Whether an unfinished line that begins with ``start`` is the runtime's."""
+        return bool(self.head.match(start)) or start.startswith(_GLOO_NOTICE)
 
     def _line(self, line: bytes) -> bytes:
         if self.held or (line[:1] == b"F" and self.runtime.match(line)):
