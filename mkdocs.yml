@@ -94,6 +94,7 @@ nav:
       - Precision: precision.md
       - Extending smcjax: extending.md
       - Identification: identify.md
+      - python-control: python-control.md
   - Derivations: derivations.md
   - Reproducing the thesis:
       - The cases: reproduction.md
@@ -113,5 +114,6 @@ nav:
       - smcjax.control: api/control.md
       - smcjax.sliding: api/sliding.md
       - smcjax.signals: api/signals.md
+      - smcjax.estimators: api/estimators.md
       - smcjax.optim: api/optim.md
       - smcjax.bridge: api/bridge.md

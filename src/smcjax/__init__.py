@@ -18,6 +18,7 @@ from ._version import __version__ as __version__
 _xla_flags.set_xla_flags()
 
 _LAZY = {
+    "Actuator": "._sim.actuator",
     "ClosedLoop": "._sim.closed_loop",
     "SimulationConfig": "._sim.simulate",
     "Solution": "._sim.simulate",
@@ -44,15 +45,21 @@ _LAZY = {
     "Cluster": "._tuning.distributed",
     "register_plant": "._spec.registry",
     "register_controller": "._spec.registry",
+    "register_estimator": "._spec.registry",
+    "to_control": ".interop.python_control",
+    "linearise": ".interop.python_control",
+    "differentiate": ".estimators.differentiation",
     "plants": ".plants",
     "control": ".control",
     "sliding": ".sliding",
     "signals": ".signals",
     "optim": ".optim",
+    "estimators": ".estimators",
 }
 
 if TYPE_CHECKING:
     from . import control as control
+    from . import estimators as estimators
     from . import optim as optim
     from . import plants as plants
     from . import signals as signals
@@ -60,6 +67,7 @@ if TYPE_CHECKING:
     from ._identify import IdentifyResult as IdentifyResult
     from ._identify import identify as identify
     from ._identify import read_log as read_log
+    from ._sim.actuator import Actuator as Actuator
     from ._sim.build import build_closed_loop as build_closed_loop
     from ._sim.closed_loop import ClosedLoop as ClosedLoop
     from ._sim.metrics import METRIC_NAMES as METRIC_NAMES
@@ -68,6 +76,7 @@ if TYPE_CHECKING:
     from ._sim.simulate import rollout as rollout
     from ._sim.simulate import simulate as simulate
     from ._spec.registry import register_controller as register_controller
+    from ._spec.registry import register_estimator as register_estimator
     from ._spec.registry import register_plant as register_plant
     from ._spec.schema import Scenario as Scenario
     from ._spec.schema import load_scenario as load_scenario
@@ -83,6 +92,9 @@ if TYPE_CHECKING:
     from ._tuning.robust import robust_report as robust_report
     from ._tuning.tune import TuneResult as TuneResult
     from ._tuning.tune import tune as tune
+    from .estimators.differentiation import differentiate as differentiate
+    from .interop.python_control import linearise as linearise
+    from .interop.python_control import to_control as to_control
 
 
 def __getattr__(name):
