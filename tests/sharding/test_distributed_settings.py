@@ -331,24 +331,27 @@ def test_the_filter_drops_the_runtime_log_wherever_the_reads_split_it(parts, fat
         else:
             shown += NORMAL[part]
             expected += NORMAL[part]
-    stream = shown + (FATAL + b"after the abort\n" if fatal else b"")
+    # The worker's own line may come while the runtime aborts: it is shown.
+    late = b"smcjax: error: process 0 of 2 lost contact\n"
+    stream = shown + (FATAL + b"after the abort\n" + late if fatal else b"")
+    expected += late if fatal else b""
     bounds = sorted({0, len(stream), *(c for c in cuts if c < len(stream))})
     relay = RuntimeLogFilter()
     out = b"".join(relay.feed(stream[a:b]) for a, b in zip(bounds, bounds[1:], strict=False))
     out += relay.close()
     assert out == expected
     assert relay.held.startswith(b"F1221") == fatal
-    assert relay.reported == ("error" in parts)
+    assert relay.reported == ("error" in parts or fatal)
 
 
 def test_the_filter_read_one_byte_at_a_time():
     """Every split at once: the stream fed byte by byte (a fatal line cut after its first
     40 bytes, before its source file's name, once passed as an ordinary line)."""
     error = b"smcjax: error: process 1 of 2 lost contact\n"
-    stream = b"".join(NORMAL) + GLOO + error + FATAL + b"after the abort\n"
+    stream = b"".join(NORMAL) + GLOO + error + FATAL + b"after the abort\n" + error
     relay = RuntimeLogFilter()
     out = b"".join(relay.feed(stream[i : i + 1]) for i in range(len(stream))) + relay.close()
-    assert out == b"".join(NORMAL) + error
+    assert out == b"".join(NORMAL) + error + error
     assert relay.held.startswith(b"F1221") and relay.reported
 
 

@@ -285,7 +285,8 @@ _DECIDE_BYTES = 40
 class RuntimeLogFilter:
     """The worker's stderr without JAX's runtime log: Gloo's connection notices are
     dropped, and a fatal runtime message (``F...``), which is followed by the runtime's
-    abort, is held back with everything after it (:attr:`held`). Other text passes at
+    abort, is held back with everything after it (:attr:`held`) but the worker's own lines
+    (``smcjax: ...``: its error may come while the runtime aborts). Other text passes at
     once, a progress line redrawn with ``\\r`` included; ``keep_all`` passes everything."""
 
     def __init__(self, keep_all: bool = False):
@@ -312,6 +313,8 @@ class RuntimeLogFilter:
         return bool(self.head.match(start)) or start.startswith(_GLOO_NOTICE)
 
     def _line(self, line: bytes) -> bytes:
+        if line.startswith(_OWN):  # the worker's own line, even one printed during an abort
+            return line
         if self.held or (line[:1] == b"F" and self.runtime.match(line)):
             self.held += line
             return b""
@@ -351,6 +354,7 @@ class RuntimeLogFilter:
 
 
 _REPORTS = (b"smcjax: error:", b"smcjax: interrupted")
+_OWN = b"smcjax: "
 
 
 def _write(data: bytes, stream) -> None:
@@ -432,6 +436,9 @@ def supervise(argv: list, chosen: DistributedSettings) -> int:
             signal.signal(signum, handler)
         selector.close()
         ours.close()
+    joined = [int(value) for value in told.get("joined", ())] or [None, None]
+    if status == LOST_STATUS and not errors.reported:  # (the worker says why, but in case)
+        print(lost_message(*joined), file=sys.stderr)
     if status >= 0:
         return status
     signum = -status
@@ -442,7 +449,7 @@ def supervise(argv: list, chosen: DistributedSettings) -> int:
     if errors.reported:
         return LOST_STATUS
     if signum != signal.SIGABRT or not errors.held:  # killed, not ended by JAX's runtime
-        who = "" if "joined" not in told else " of process {} of {}".format(*told["joined"])
+        who = "" if "joined" not in told else " of process {} of {}".format(*joined)
         print(
             f"smcjax: error: the worker{who} was killed ({signal.Signals(signum).name})",
             file=sys.stderr,
@@ -457,8 +464,7 @@ def supervise(argv: list, chosen: DistributedSettings) -> int:
             file=sys.stderr,
         )
         return LOST_STATUS
-    index, count = map(int, told["joined"])
-    print(lost_message(index, count), file=sys.stderr)
+    print(lost_message(*joined), file=sys.stderr)
     return LOST_STATUS
 
 
