@@ -323,3 +323,47 @@ def test_a_robust_refinement_over_two_processes(vdp_short, tmp_path, cli):
         rtol=1e-12,
         atol=0,
     )
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [
+        (
+            # Process 1 cannot write its own output: it says why, process 0 that it refused.
+            [[], ["--out", "/proc/version/G.{process}.json"]],
+            [
+                "smcjax: error: process 1 of 2 refused its arguments (its own error says why); "
+                "every process stops",
+                "smcjax: error: --out '/proc/version/G.1.json': ",
+            ],
+        ),
+        (
+            # Another seed on process 1: both stop before tuning, naming it.
+            [[], ["--seed", "1"]],
+            2
+            * [
+                "smcjax: error: the processes disagree on the tuning run (scenario, swarm, "
+                "seed, cost, devices or checkpointing): process 1 differs from process 0; start "
+                "every process with the same command and files"
+            ],
+        ),
+    ],
+    ids=["refused", "disagree"],
+)
+def test_processes_stop_together_on_bad_input(vdp_short, tmp_path, extra, expected):
+    """Bad input on one process ends every process with exit status 2 and one line each,
+    instead of the others waiting for it."""
+    port = free_port()
+    runs = [
+        launch(
+            ["tune", vdp_short, "--quiet", "--out", "G.json", *extra[i], *distributed(port, i)],
+            tmp_path,
+        )
+        for i in range(2)
+    ]
+    done = [run.communicate(timeout=300) for run in runs]
+    assert [run.returncode for run in runs] == [2, 2], done
+    for (stdout, stderr), start in zip(done, expected, strict=True):
+        assert stdout == "" and stderr.count("\n") == 1, stderr
+        assert stderr.startswith(start), stderr
+    assert not (tmp_path / "G.json").exists()

@@ -300,12 +300,18 @@ NORMAL = [
     b"\r[######----] iter 3/6  best 834.6\r[##########] iter 6/6  best 834.5\n",  # redrawn
     b"Fine tuning of the law\n",  # begins like a runtime line, is not one
     b"[#####-----] iter 3/6 (a log's progress line)\n",
-    b"E1221 15:48:55.771926   23648 coordination_service.cc:1520] shown if asked for\n",
     b"smcjax: warning: gain Kp sits on its upper bound\n",
 ]
+OWN = b"smcjax: error: process 1 of 2 lost contact\n"
 GLOO = (
     b"[Gloo] Rank 0 is connected to 1 peer ranks. Expected number of connected peer ranks is : 1\n"
 )
+# The runtime's log: XLA's (absl) and gRPC's (its clock not set: seconds since 1970).
+RUNTIME = [
+    b"E1221 15:48:55.771926   23648 coordination_service.cc:1520] Shutdown barrier failed\n",
+    b"E0000 00:00:1734800000.123456   12345 init.cc:229] grpc_wait_for_shutdown timed out\n"
+    b"Additional GRPC error information from remote target coordination_service:\n",
+]
 FATAL = (
     b"F1221 15:53:50.465520   27206 client.h:80] Terminating process because the JAX "
     b"distributed service detected fatal errors.\n"
@@ -316,43 +322,42 @@ FATAL = (
 
 @NO_DEADLINE
 @given(
-    st.lists(st.sampled_from([*range(len(NORMAL)), "gloo", "error"]), max_size=12),
-    st.booleans(),
-    st.lists(st.integers(min_value=0, max_value=2000), max_size=8),
+    st.lists(
+        st.sampled_from([*range(len(NORMAL)), "gloo", "own", "runtime0", "runtime1", "fatal"]),
+        max_size=12,
+    ),
+    st.lists(st.integers(min_value=0, max_value=3000), max_size=8),
 )
-def test_the_filter_drops_the_runtime_log_wherever_the_reads_split_it(parts, fatal, cuts):
-    shown, expected = b"", b""
+def test_the_filter_drops_the_runtime_log_wherever_the_reads_split_it(parts, cuts):
+    """Gloo's notices go; from the runtime's first line on, only the worker's own lines
+    (``smcjax: ...``)."""
+    stream, expected, runtime = b"", b"", False
     for part in parts:
-        if part == "gloo":
-            shown += GLOO
-        elif part == "error":
-            shown += b"smcjax: error: process 1 of 2 lost contact\n"
-            expected += b"smcjax: error: process 1 of 2 lost contact\n"
-        else:
-            shown += NORMAL[part]
-            expected += NORMAL[part]
-    # The worker's own line may come while the runtime aborts: it is shown.
-    late = b"smcjax: error: process 0 of 2 lost contact\n"
-    stream = shown + (FATAL + b"after the abort\n" + late if fatal else b"")
-    expected += late if fatal else b""
+        text = {"gloo": GLOO, "own": OWN, "fatal": FATAL}.get(part)
+        if text is None:
+            text = RUNTIME[int(part[-1])] if str(part).startswith("runtime") else NORMAL[part]
+        stream += text
+        runtime |= part == "fatal" or str(part).startswith("runtime")
+        if text.startswith(b"smcjax: ") or (part != "gloo" and not runtime):
+            expected += text
     bounds = sorted({0, len(stream), *(c for c in cuts if c < len(stream))})
     relay = RuntimeLogFilter()
     out = b"".join(relay.feed(stream[a:b]) for a, b in zip(bounds, bounds[1:], strict=False))
     out += relay.close()
     assert out == expected
-    assert relay.held.startswith(b"F1221") == fatal
-    assert relay.reported == ("error" in parts or fatal)
+    assert relay.fatal == ("fatal" in parts)
+    assert bool(relay.held) == runtime
+    assert relay.reported == ("own" in parts)
 
 
 def test_the_filter_read_one_byte_at_a_time():
     """Every split at once: the stream fed byte by byte (a fatal line cut after its first
     40 bytes, before its source file's name, once passed as an ordinary line)."""
-    error = b"smcjax: error: process 1 of 2 lost contact\n"
-    stream = b"".join(NORMAL) + GLOO + error + FATAL + b"after the abort\n" + error
+    stream = b"".join(NORMAL) + GLOO + OWN + FATAL + b"after the abort\n" + OWN
     relay = RuntimeLogFilter()
     out = b"".join(relay.feed(stream[i : i + 1]) for i in range(len(stream))) + relay.close()
-    assert out == b"".join(NORMAL) + error + error
-    assert relay.held.startswith(b"F1221") and relay.reported
+    assert out == b"".join(NORMAL) + OWN + OWN
+    assert relay.fatal and relay.held.startswith(b"F1221") and relay.reported
 
 
 def test_the_filter_keeps_everything_when_asked():

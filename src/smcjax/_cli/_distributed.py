@@ -13,9 +13,10 @@ The supervisor
     second as a child killed by a signal and prints the one line and exits 3 instead, so
     either way a peer's death ends every other process within the heartbeat timeout with
     one line and exit status 3. It also keeps the runtime's routine log off the terminal
-    (``TF_CPP_MIN_LOG_LEVEL=3`` and Gloo's connection notices; ``SMCJAX_RUNTIME_LOG=1``
-    shows everything). The worker exits at once if the supervisor dies (killed with
-    ``SIGKILL``, say): it reads a socket the supervisor holds, which closes with it.
+    (``TF_CPP_MIN_LOG_LEVEL=3``, Gloo's connection notices, gRPC's complaints as a failed
+    run tears down: :class:`RuntimeLogFilter`; ``SMCJAX_RUNTIME_LOG=1`` shows everything).
+    The worker exits at once if the supervisor dies (killed with ``SIGKILL``, say): it reads
+    a socket the supervisor holds, which closes with it.
 Exit statuses
     0 done, 2 bad input (every process: the processes compare their verdicts on their
     arguments, :meth:`Processes.checked`), 3 a process died or could not be reached, 130
@@ -273,10 +274,12 @@ def start(args) -> Processes:
 # --- the supervisor -------------------------------------------------------------------------
 
 # A line of XLA's C++ log (absl): severity, date, time, thread, file:line].
-_RUNTIME_LINE = re.compile(rb"[IWEF]\d{4} \d\d:\d\d:\d\d\.\d+ +\d+ [^\s\]]+:\d+\] ")
+# (gRPC writes ``E0000 00:00:1734800000.123456 ...`` before its clock is set: the seconds
+# since 1970 in place of the time of day.)
+_RUNTIME_LINE = re.compile(rb"[IWEF]\d{4} \d\d:\d\d:[\d.]+ +\d+ [^\s\]]+:\d+\] ")
 # Its beginning (before the source file, whose name may be long), to decide on a line not
 # yet finished.
-_RUNTIME_HEAD = re.compile(rb"[IWEF]\d{4} \d\d:\d\d:\d\d\.\d+ +\d+ ")
+_RUNTIME_HEAD = re.compile(rb"[IWEF]\d{4} \d\d:\d\d:[\d.]+ +\d+ ")
 _GLOO_NOTICE = b"[Gloo] "
 # Enough of a line to tell whether it is one of the runtime's.
 _DECIDE_BYTES = 40
@@ -284,8 +287,10 @@ _DECIDE_BYTES = 40
 
 class RuntimeLogFilter:
     """The worker's stderr without JAX's runtime log: Gloo's connection notices are
-    dropped, and a fatal runtime message (``F...``), which is followed by the runtime's
-    abort, is held back with everything after it (:attr:`held`) but the worker's own lines
+    dropped, and from the runtime's first log line on (XLA's and gRPC's ``F``, ``E``, ``W``
+    or ``I`` lines: with ``TF_CPP_MIN_LOG_LEVEL=3``, a fatal error before the runtime's
+    abort, or gRPC's complaints as a failing run tears down) everything is held back
+    (:attr:`held`, shown after a run that ends well) but the worker's own lines
     (``smcjax: ...``: its error may come while the runtime aborts). Other text passes at
     once, a progress line redrawn with ``\\r`` included; ``keep_all`` passes everything."""
 
@@ -295,6 +300,7 @@ class RuntimeLogFilter:
         self.pending = b""  # the start of a line not yet decided
         self.passing = False  # the current line is being passed on as it comes
         self.held = b""
+        self.fatal = False  # a fatal line was seen: the runtime is aborting the worker
         self.reported = False  # the worker printed its own error line
         self.tail = b""  # the last bytes seen, for a marker split between two reads
         self.starts = b"FIWE["  # how the lines it may drop or hold begin
@@ -315,7 +321,9 @@ class RuntimeLogFilter:
     def _line(self, line: bytes) -> bytes:
         if line.startswith(_OWN):  # the worker's own line, even one printed during an abort
             return line
-        if self.held or (line[:1] == b"F" and self.runtime.match(line)):
+        runtime = self.runtime.match(line)
+        if self.held or runtime:
+            self.fatal |= bool(runtime) and line[:1] == b"F"
             self.held += line
             return b""
         return b"" if line.startswith(_GLOO_NOTICE) else line
@@ -436,6 +444,8 @@ def supervise(argv: list, chosen: DistributedSettings) -> int:
             signal.signal(signum, handler)
         selector.close()
         ours.close()
+    if status == 0 and errors.held:  # a run that ended well: its log was not noise
+        _write(errors.held, sys.stderr)
     joined = [int(value) for value in told.get("joined", ())] or [None, None]
     if status == LOST_STATUS and not errors.reported:  # (the worker says why, but in case)
         print(lost_message(*joined), file=sys.stderr)
@@ -448,7 +458,7 @@ def supervise(argv: list, chosen: DistributedSettings) -> int:
         return int(told["exit"][0])
     if errors.reported:
         return LOST_STATUS
-    if signum != signal.SIGABRT or not errors.held:  # killed, not ended by JAX's runtime
+    if signum != signal.SIGABRT or not errors.fatal:  # killed, not ended by JAX's runtime
         who = "" if "joined" not in told else " of process {} of {}".format(*joined)
         print(
             f"smcjax: error: the worker{who} was killed ({signal.Signals(signum).name})",
