@@ -283,6 +283,10 @@ def test_a_coordinator_that_never_comes_is_one_line_after_the_init_timeout(vdp_s
     )
 
 
+# Forward mode compiles in about half the time of reverse mode here (the same derivative).
+REFINE = ("--steps", 5, "--gradient", "forward")
+
+
 @pytest.mark.slow
 def test_a_robust_refinement_over_two_processes(vdp_short, tmp_path, cli):
     """``refine --robust --distributed``: the grid's 4 variants over the two processes'
@@ -303,13 +307,11 @@ def test_a_robust_refinement_over_two_processes(vdp_short, tmp_path, cli):
     for i, folder in enumerate(folders):
         folder.mkdir()
         (folder / "G.json").write_bytes((tmp_path / "G.json").read_bytes())
-        refine = ["refine", "G.json", "--robust", "--steps", 5, "--quiet", "--json"]
+        refine = ["refine", "G.json", "--robust", *REFINE, "--quiet", "--json"]
         runs.append(launch([*refine, "--out", "R.json", *distributed(port, i)], folder))
     done = [run.communicate(timeout=300) for run in runs]
     assert [run.returncode for run in runs] == [0, 0], [err for _, err in done]
-    one = cli(
-        "refine", tmp_path / "G.json", "--robust", "--steps", 5, "--out", tmp_path / "R.json"
-    )
+    one = cli("refine", tmp_path / "G.json", "--robust", *REFINE, "--out", tmp_path / "R.json")
     assert one.returncode == 0, one.stderr
     assert json.loads(done[0][0])["timing"]["devices"] == 2 and done[1] == ("", "")
     assert not (folders[1] / "R.json").exists()
