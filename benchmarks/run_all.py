@@ -17,6 +17,7 @@ SCRIPTS = (
     "bench_distributed.py",
     "bench_time_to_result.py",
     "bench_bridge.py",
+    "bench_output_feedback.py",
 )
 
 if __name__ == "__main__":
