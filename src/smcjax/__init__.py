@@ -24,6 +24,10 @@ _LAZY = {
     "Solution": "._sim.simulate",
     "rollout": "._sim.simulate",
     "simulate": "._sim.simulate",
+    "chattering": "._chattering.predict",
+    "Chattering": "._chattering.predict",
+    "chattering_sweep": "._chattering.sweep",
+    "ChatteringSweep": "._chattering.sweep",
     "METRIC_NAMES": "._sim.metrics",
     "objective_value": "._tuning.cost",
     "make_cost": "._tuning.cost",
@@ -62,6 +66,10 @@ if TYPE_CHECKING:
     from . import plants as plants
     from . import signals as signals
     from . import sliding as sliding
+    from ._chattering.predict import Chattering as Chattering
+    from ._chattering.predict import chattering as chattering
+    from ._chattering.sweep import ChatteringSweep as ChatteringSweep
+    from ._chattering.sweep import chattering_sweep as chattering_sweep
     from ._identify import IdentifyResult as IdentifyResult
     from ._identify import identify as identify
     from ._identify import read_log as read_log

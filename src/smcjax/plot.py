@@ -1,13 +1,15 @@
 """Matplotlib figures for responses, errors, control, sliding phase portraits, convergence
-curves and metric tables. Used by the CLI, ``smcjax reproduce`` and the notebooks.
+curves, chattering (predicted beside simulated) and metric tables. Used by the CLI,
+``smcjax reproduce`` and the notebooks.
 
 :func:`phase_portrait` is the one that simulates: it runs a scenario's closed loop from a
 grid of initial states (JAX is imported when it is called).
 
-Every function takes rollouts by duck typing: anything with ``ts``, ``states``, ``u``, ``e``,
+The functions of rollouts take them by duck typing: anything with ``ts``, ``states``, ``u``, ``e``,
 ``s`` and ``reference`` arrays (a :class:`smcjax.Solution`, or the NumPy runs of
-``smcjax reproduce``). Each returns the figure and, given ``path``, writes it as a PNG and
-closes it.
+``smcjax reproduce``); the chattering figures take :func:`smcjax.chattering`'s and
+:func:`smcjax.chattering_sweep`'s results. Each returns the figure and, given ``path``,
+writes it as a PNG and closes it.
 
 The non-interactive Agg backend is selected unless ``MPLBACKEND`` names one (Jupyter's
 kernel does, so figures show inline in notebooks).
@@ -414,6 +416,110 @@ def plot_convergence(histories, path=None, *, labels=None, title=None, ylabel="b
     ax.grid(True, which="both", alpha=0.3)
     if any(labels):
         ax.legend()
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _cycle_text(label, cycle):
+    if cycle.frequency is None:
+        return f"{label}: none"
+    return (
+        f"{label}: {cycle.frequency:.4g} rad/s, |s|1 = {cycle.amplitude_s:.3g}, "
+        f"|u|1 = {cycle.amplitude_u:.3g}"
+    )
+
+
+def _fast_part(t, x, omega):
+    """``(t, x - its moving mean over one period 2 pi / omega)``, the half period at each end
+    cut: the cycle without the slow motion it rides on."""
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    n = max(1, min(t.size // 2, int(round(2 * np.pi / (omega * dt)))))
+    mean = np.convolve(x, np.ones(n) / n, mode="same")
+    keep = slice(n // 2 + 1, t.size - n // 2 - 1)
+    return t[keep], (x - mean)[keep]
+
+
+def plot_chattering(result, path=None, *, title=None, periods=8):
+    """The cycle of s and u in the steady window of :func:`smcjax.chattering`'s result (each
+    less its moving mean over one period: the slow motion it rides on), zoomed on the last
+    ``periods`` cycles, with the predicted (dashed) and measured (dotted) first-harmonic
+    amplitudes."""
+    t, s, u = (np.asarray(v, dtype=float) for v in result.window)
+    omega = result.simulated.frequency or result.predicted.frequency
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    for ax, values, name, label in (
+        (axes[0], s, "amplitude_s", "s less its slow motion"),
+        (axes[1], u, "amplitude_u", "u less its slow motion"),
+    ):
+        times, fast = _fast_part(t, values, omega) if omega else (t, values - np.mean(values))
+        ax.plot(times, fast, lw=1.0, color="C0")
+        for cycle, style, color, text in (
+            (result.predicted, "--", "C3", "predicted"),
+            (result.simulated, ":", "C2", "simulated"),
+        ):
+            amplitude = getattr(cycle, name)
+            if amplitude is not None:
+                for sign in (1.0, -1.0):
+                    ax.axhline(
+                        sign * amplitude,
+                        ls=style,
+                        color=color,
+                        lw=1.2,
+                        label=f"{text} first harmonic" if sign > 0 else None,
+                    )
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        if omega:
+            _zoom(ax, (max(times[0], times[-1] - periods * 2 * np.pi / omega), times[-1]))
+        # The amplitude lines span the axes, not the data: keep them in view.
+        amplitudes = [getattr(c, name) or 0.0 for c in (result.predicted, result.simulated)]
+        low, high = ax.get_ylim()
+        reach = 1.05 * max(amplitudes)
+        ax.set_ylim(min(low, -reach), max(high, reach))
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("time t [s]")
+    axes[0].set_title(
+        "\n".join(
+            (
+                _cycle_text("predicted", result.predicted),
+                _cycle_text("simulated", result.simulated),
+            )
+        ),
+        fontsize=9,
+    )
+    fig.suptitle(title or f"chattering of {result.law} ({result.switching})")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_chattering_sweep(sweep, path=None, *, title=None):
+    """First-harmonic amplitude of s and chattering frequency against the actuator lag, one
+    colour per sample time, from :func:`smcjax.chattering_sweep`: the prediction as lines, the
+    simulation as markers (log-log; a point without a cycle is left out)."""
+    lags = np.asarray(sweep.lags, dtype=float)
+    fig, axes = plt.subplots(2, 1, figsize=(7, 7), sharex=True)
+    for ax, name, label in (
+        (axes[0], "amplitude_s", "amplitude of s (first harmonic)"),
+        (axes[1], "frequency", "frequency [rad/s]"),
+    ):
+        predicted = np.asarray(sweep.predicted[name], dtype=float)
+        simulated = np.asarray(sweep.simulated[name], dtype=float)
+        for j, T in enumerate(np.asarray(sweep.sample_times, dtype=float)):
+            where = "continuous" if T == 0 else f"T_s = {T:g} s"
+            (line,) = ax.plot(lags, predicted[:, j], "--", lw=1.2, label=f"predicted, {where}")
+            ax.plot(
+                lags, simulated[:, j], "o", color=line.get_color(), label=f"simulated, {where}"
+            )
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7, ncol=2)
+    axes[-1].set_xlabel("actuator lag [s]")
+    fig.suptitle(
+        title
+        or f"chattering of {sweep.law} ({sweep.switching}): describing function vs simulation"
+    )
     fig.tight_layout()
     return _save(fig, path)
 

@@ -21,7 +21,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import check, demo, identify, refine, reproduce, simulate, tank, tune
+    from . import chattering, check, demo, identify, refine, reproduce, simulate, tank, tune
 
     parser = _Parser(
         prog="smcjax",
@@ -29,7 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"smcjax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for module in (check, simulate, tune, refine, identify, demo, tank, reproduce):
+    for module in (check, simulate, chattering, tune, refine, identify, demo, tank, reproduce):
         module.register(sub)
     return parser
 

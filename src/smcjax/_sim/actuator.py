@@ -15,6 +15,7 @@ samples, as a real actuator is driven.
 """
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 
@@ -23,8 +24,10 @@ class Actuator(eqx.Module):
 
     Parameters
     ----------
-    lag : float or None
-        Time constant tau [s] of the first-order lag.
+    lag : float, array or None
+        Time constant tau [s] of the first-order lag. Data, not a static setting, so that a
+        sweep can vmap over it (``smcjax.chattering_sweep``); a float is a compile-time
+        constant of a jitted rollout all the same.
     rate_limit : float or None
         Largest |a'| R [input units / s].
     deadband : float
@@ -33,7 +36,7 @@ class Actuator(eqx.Module):
         The rollout's step dt: the time constant of a rate limit without a lag.
     """
 
-    lag: float | None = eqx.field(static=True, default=None)
+    lag: float | jax.Array | None = None
     rate_limit: float | None = eqx.field(static=True, default=None)
     deadband: float = eqx.field(static=True, default=0.0)
     step: float = eqx.field(static=True, default=1.0)
