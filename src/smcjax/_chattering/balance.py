@@ -9,12 +9,13 @@ A cycle s = A sin(omega t) closes the loop of :mod:`smcjax._chattering.loops` wh
 (python-control's ``describing_function_response`` solves the same equation for an N of A
 alone, as the intersections of the Nyquist curve of W with -1/N(A)). Two real equations in A
 and omega: F is evaluated on a grid in (log A, log omega), a cell around which the argument
-of F winds once holds a root, and halving that cell (keeping the half whose boundary still
-winds) refines it. Loeb's criterion tells a stable cycle from an unstable one: with
-F = X + j Y, a cycle is stable when X_A Y_omega - X_omega Y_A > 0 (an amplitude that grows
-moves the balance to where the loop damps). Of the stable roots the one of largest amplitude
-is the cycle the loop shows (a relay behind a delay also balances at every odd harmonic of
-its first cycle's frequency, with smaller amplitudes).
+of F winds holds a root, halving that cell (keeping the quarter whose boundary still winds)
+brings it close, and Newton's method on (Re F, Im F) polishes it. Loeb's criterion tells a
+stable cycle from an unstable one: with F = X + j Y, a cycle is stable when
+X_A Y_omega - X_omega Y_A > 0 (an amplitude that grows moves the balance to where the loop
+damps). Of the stable roots the one of largest amplitude is the cycle the loop shows (a
+relay behind a delay also balances at every odd harmonic of its first cycle's frequency,
+with smaller amplitudes).
 """
 
 from typing import NamedTuple
@@ -23,12 +24,15 @@ import numpy as np
 
 # The grid: this many points per decade of omega, over decades about the loop's own time
 # scales (1/lag, 1/delay), and of A over [A_MIN, A_MAX]; a root's cell is halved HALVINGS
-# times in each direction (to about 1e-13 relative).
+# times at most in each direction, then polished by Newton's method to |F| below
+# NEWTON_TOLERANCE.
 OMEGA_PER_DECADE = 20
 DECADES_BELOW = 6
 DECADES_ABOVE = 4
 A_MIN, A_MAX, A_PER_DECADE = 1e-20, 1e20, 10
-HALVINGS = 40
+HALVINGS = 12
+NEWTON_STEPS = 30
+NEWTON_TOLERANCE = 1e-11
 # The step of the central differences of Loeb's criterion, in log A and log omega.
 STEP = 1e-6
 
@@ -92,28 +96,40 @@ def frequency_grid(lag: float | None, delay: float, omega_max=None):
 
 
 def _refine(loop, lag, delay, a0, a1, w0, w1):
-    """Halve the cell [a0, a1] x [w0, w1] (log A, log omega) around a root HALVINGS times;
-    the centre of the last cell."""
+    """The root in the cell [a0, a1] x [w0, w1] (log A, log omega): halvings while a half's
+    boundary still winds, then Newton's method on (Re F, Im F); None unless |F| ends below
+    NEWTON_TOLERANCE within a cell's width of the start (a grid artefact)."""
+    width = (a1 - a0, w1 - w0)
+    start = (0.5 * (a0 + a1), 0.5 * (w0 + w1))
     for _ in range(HALVINGS):
         a = np.array([a0, 0.5 * (a0 + a1), a1])
         w = np.array([w0, 0.5 * (w0 + w1), w1])
-        F = balance_residual(loop, lag, delay, a[:, None], w[None, :])
-        winding = _winding(F)
-        hits = np.argwhere(winding != 0)
-        if hits.size:
-            i, j = hits[0]
-        else:  # the root is on an inner edge: keep the quarter whose centre is nearest
-            centres = balance_residual(
-                loop, lag, delay, 0.5 * (a[:-1] + a[1:])[:, None], 0.5 * (w[:-1] + w[1:])[None]
-            )
-            i, j = np.unravel_index(np.nanargmin(np.abs(centres)), centres.shape)
+        hits = np.argwhere(_winding(balance_residual(loop, lag, delay, a[:, None], w[None, :])))
+        if not hits.size:  # the root is on an inner edge: Newton takes it from here
+            break
+        i, j = hits[0]
         a0, a1, w0, w1 = a[i], a[i + 1], w[j], w[j + 1]
-    return 0.5 * (a0 + a1), 0.5 * (w0 + w1)
+    x = np.array([0.5 * (a0 + a1), 0.5 * (w0 + w1)])
+    for _ in range(NEWTON_STEPS):
+        F = balance_residual(loop, lag, delay, x[0], x[1])
+        if not np.isfinite(F):
+            return None
+        if abs(F) < NEWTON_TOLERANCE:
+            break
+        F_a, F_w = _derivatives(loop, lag, delay, x[0], x[1])
+        jacobian = np.array([[F_a.real, F_w.real], [F_a.imag, F_w.imag]])
+        try:
+            step = np.linalg.solve(jacobian, -np.array([F.real, F.imag]))
+        except np.linalg.LinAlgError:
+            return None
+        x = x + step
+    F = balance_residual(loop, lag, delay, x[0], x[1])
+    near = abs(x[0] - start[0]) <= width[0] and abs(x[1] - start[1]) <= width[1]
+    return (float(x[0]), float(x[1])) if abs(F) < NEWTON_TOLERANCE and near else None
 
 
-def loeb(loop, lag, delay, log_a, log_w) -> float:
-    """X_A Y_omega - X_omega Y_A at a root (in log A, log omega): positive for a stable
-    cycle."""
+def _derivatives(loop, lag, delay, log_a, log_w):
+    """dF/d log A and dF/d log omega by central differences."""
     F_a = (
         balance_residual(loop, lag, delay, log_a + STEP, log_w)
         - balance_residual(loop, lag, delay, log_a - STEP, log_w)
@@ -122,6 +138,13 @@ def loeb(loop, lag, delay, log_a, log_w) -> float:
         balance_residual(loop, lag, delay, log_a, log_w + STEP)
         - balance_residual(loop, lag, delay, log_a, log_w - STEP)
     ) / (2 * STEP)
+    return F_a, F_w
+
+
+def loeb(loop, lag, delay, log_a, log_w) -> float:
+    """X_A Y_omega - X_omega Y_A at a root (in log A, log omega): positive for a stable
+    cycle."""
+    F_a, F_w = _derivatives(loop, lag, delay, log_a, log_w)
     return float(F_a.real * F_w.imag - F_w.real * F_a.imag)
 
 
@@ -134,7 +157,10 @@ def balance_roots(loop, lag: float | None, delay: float, omega_max=None) -> list
     winding = _winding(balance_residual(loop, lag, delay, log_a[:, None], log_w[None, :]))
     roots = []
     for i, j in np.argwhere(winding != 0):
-        a, w = _refine(loop, lag, delay, log_a[i], log_a[i + 1], log_w[j], log_w[j + 1])
+        root = _refine(loop, lag, delay, log_a[i], log_a[i + 1], log_w[j], log_w[j + 1])
+        if root is None:
+            continue
+        a, w = root
         if any(abs(a - b) < 1e-6 and abs(w - v) < 1e-6 for b, v, _ in roots):
             continue  # one root seen from two neighbouring cells
         roots.append((a, w, loeb(loop, lag, delay, a, w) > 0))

@@ -20,24 +20,31 @@ import numpy as np
 
 from .._spec.errors import ConfigError
 
-# Points of the numerical first harmonic over one period: a multiple of 4, so that the zero
-# crossings of s and s' (th = 0, pi/2, pi, 3 pi/2), where a sign switches, fall on cell edges
-# and the midpoint rule integrates each piece of a discontinuous f without a split cell.
-POINTS = 1024
+# Gauss-Legendre nodes per quarter period of the numerical first harmonic. The quarters end
+# at the zero crossings of s and s' (th = 0, pi/2, pi, 3 pi/2), where a relay switches, so
+# the integrand is smooth on each (a relay's first harmonic is exact to rounding) but for a
+# boundary layer's kinks.
+NODES = 256
 
 
-def first_harmonic(f, A, omega=1.0, points: int = POINTS):
-    """N(A, omega) of ``f(s, ds)`` by the midpoint rule over one period (see the module).
+@functools.cache
+def _quadrature(nodes: int):
+    """(th, w): Gauss-Legendre nodes and weights on each quarter of [0, 2 pi]."""
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    quarter = np.pi / 4  # half the width of a quarter
+    th = np.concatenate([quarter * (x + 1) + k * np.pi / 2 for k in range(4)])
+    return th, np.tile(w * quarter, 4)
 
-    The midpoint rule is spectrally accurate for a smooth periodic integrand (tanh) and
-    exact on each constant piece of a relay; a kink (sat) costs O(1/points^2).
-    """
+
+def first_harmonic(f, A, omega=1.0, nodes: int = NODES):
+    """N(A, omega) of ``f(s, ds)`` by Gauss-Legendre quadrature over each quarter period
+    (see the module): exact to rounding for a relay, spectrally accurate for a smooth f
+    (tanh); a kink inside a quarter (sat) or |s|^alpha at s = 0 converges algebraically."""
     A = np.asarray(A, dtype=float)[..., None]
     omega = np.asarray(omega, dtype=float)[..., None]
-    th = (np.arange(points) + 0.5) * (2.0 * np.pi / points)
+    th, weights = _quadrature(nodes)
     values = f(A * np.sin(th), A * omega * np.cos(th))
-    weight = np.sin(th) + 1j * np.cos(th)
-    return np.sum(values * weight, axis=-1) * (2.0 / points) / A[..., 0]
+    return np.sum(values * weights * (np.sin(th) + 1j * np.cos(th)), axis=-1) / (np.pi * A[..., 0])
 
 
 def sign(A, phi=None):
@@ -128,26 +135,56 @@ def power_of_rate(A, omega, alpha: float, name: str, phi):
 
 
 # The tables: TABLE_PER_DECADE points per decade of the dimensionless amplitude x (A / phi)
-# over [TABLE_LO, TABLE_HI], interpolated linearly in log-log (relative error about 1e-5);
-# outside it the asymptotes, the linear regime below and the relay above, are exact.
-TABLE_LO, TABLE_HI, TABLE_PER_DECADE = 1e-6, 1e8, 200
+# over [TABLE_LO, TABLE_HI], and KINK_PER_DECADE over KINK, where the boundary layer's edge
+# (x = 1) makes the describing function's curvature unbounded; interpolated linearly in
+# log-log (relative error below 1e-6). Outside the table its asymptotes, the linear regime
+# below and the relay above, are exact. Each entry is a quarter-period integral (the
+# integrands are odd and half-wave symmetric) split where the layer's edge is crossed, with
+# TABLE_NODES Gauss-Legendre nodes per piece: smooth pieces, integrated to about 1e-10.
+TABLE_LO, TABLE_HI, TABLE_PER_DECADE = 1e-6, 1e8, 1000
+KINK, KINK_PER_DECADE = (0.5, 2.0), 10_000
+TABLE_NODES = 64
+
+
+def _grid(lo, hi, per_decade):
+    return np.logspace(np.log10(lo), np.log10(hi), int(np.log10(hi / lo) * per_decade) + 1)
+
+
+# The power of the change of variable th = (pi/2) v^GRADING of the quarter-period integrals:
+# it turns |sin th|^alpha at th = 0 into v^(GRADING (alpha + 1) - 1), smooth enough for
+# Gauss-Legendre whatever alpha.
+GRADING = 4
+
+
+def _quarter_pieces(edge):
+    """Nodes and weights (rows: one per ``edge``) for int_0^(pi/2) g(th) dth in two pieces,
+    [0, edge] and [edge, pi/2], each by Gauss-Legendre in v with th = (pi/2) v^GRADING."""
+    t, w = np.polynomial.legendre.leggauss(TABLE_NODES)
+    cut = (np.asarray(edge)[:, None] / (np.pi / 2)) ** (1.0 / GRADING)
+    v = np.concatenate([0.5 * cut * (t + 1), cut + 0.5 * (1 - cut) * (t + 1)], axis=1)
+    dv = np.concatenate([0.5 * cut * w + 0 * t, 0.5 * (1 - cut) * w], axis=1)
+    th = (np.pi / 2) * v**GRADING
+    return th, dv * (np.pi / 2) * GRADING * v ** (GRADING - 1)
 
 
 @functools.cache
 def _table(kind: str, alpha: float):
-    """(log x, log F(x)) of one dimensionless describing function (see :func:`_tabulated`)."""
-    x = np.logspace(
-        np.log10(TABLE_LO),
-        np.log10(TABLE_HI),
-        int(np.log10(TABLE_HI / TABLE_LO) * TABLE_PER_DECADE) + 1,
-    )
-    if kind.startswith("rate-"):
-        sw = _SWITCH[kind[len("rate-") :]]
-        # Q(y) with A = 1 and A omega / phi = y, phi = 1.
-        values = first_harmonic(lambda s, ds: np.abs(s) ** alpha * sw(ds, 1.0), 1.0, x).imag
-    else:
-        sw = _SWITCH[kind]
-        values = first_harmonic(lambda s, ds: np.abs(s) ** alpha * sw(s, 1.0), x).real
+    """(log x, log F(x)) of one dimensionless describing function (see :func:`_tabulated`):
+    F(x) = (4 / (pi x)) int_0^(pi/2) |x sin th|^alpha sw(x sin th) sin th dth (phi = 1), or
+    for ``rate-`` Q(y) = (4 / pi) int_0^(pi/2) sin^alpha th sw(y cos th) cos th dth."""
+    x = np.union1d(_grid(TABLE_LO, TABLE_HI, TABLE_PER_DECADE), _grid(*KINK, KINK_PER_DECADE))
+    with np.errstate(invalid="ignore"):
+        if kind.startswith("rate-"):
+            sw = _SWITCH[kind[len("rate-") :]]
+            th, w = _quarter_pieces(np.arccos(np.minimum(1.0, 1.0 / x)))
+            integrand = np.sin(th) ** alpha * sw(x[:, None] * np.cos(th), 1.0) * np.cos(th)
+            values = (4.0 / np.pi) * np.sum(w * integrand, axis=1)
+        else:
+            sw = _SWITCH[kind]
+            th, w = _quarter_pieces(np.arcsin(np.minimum(1.0, 1.0 / x)))
+            s = x[:, None] * np.sin(th)
+            integrand = np.abs(s) ** alpha * sw(s, 1.0) * np.sin(th)
+            values = 4.0 / (np.pi * x) * np.sum(w * integrand, axis=1)
     return np.log(x), np.log(values)
 
 
