@@ -23,7 +23,7 @@ from .._spec.schema.actuator import LAG_STEPS_MIN
 from .._spec.schema.scenario import FUSED_SOLVERS
 from .loops import switching_loop
 from .measure import measure
-from .predict import Cause, predict, steady_start
+from .predict import Cause, input_gain, predict, steady_start
 
 # The largest grid x steps one sweep holds (its traces of s and u: 160 MB at this size).
 MAX_GRID_STEPS = 10_000_000
@@ -196,6 +196,45 @@ def _jitted():
     return eqx.filter_jit(_rollouts)
 
 
+def sweep_traces(scenario: Scenario, lags, substeps, first: int):
+    """``(t, s, u, mean, (system, params))``: the traces of s and u (G, N) over the grid
+    points (``lags`` [s] and ``substeps``, each a sample time in steps, 0 for continuous,
+    flat arrays of G), without the closing row at t1, the mean display state from step
+    ``first`` on (G, n), and the closed loop they ran (the lag of ``lags[0]``) with its
+    parameters: one compiled call."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    from .._sim.actuator import Actuator
+    from .._sim.build import build_closed_loop
+
+    system, params, x0, config = build_closed_loop(scenario)
+    spec = scenario.actuator
+    actuator = Actuator(
+        lag=float(lags[0]),
+        rate_limit=None if spec is None else spec.rate_limit,
+        deadband=0.0 if spec is None else spec.deadband,
+        step=config.dt,
+    )
+    system = eqx.tree_at(lambda s: s.actuator, system, actuator, is_leaf=lambda x: x is None)
+    modes = frozenset(("sampled" if m else "continuous") for m in substeps)
+    s, u, mean = _jitted()(
+        system,
+        {k: jnp.asarray(v, dtype=float) for k, v in scenario.controller.gains.items()},
+        params,
+        jnp.asarray(x0, dtype=float),
+        jnp.asarray(lags, dtype=float),
+        jnp.asarray(substeps),
+        dt=config.dt,
+        steps=config.num_steps,
+        solver=config.solver,
+        modes=modes,
+        first=first,
+    )
+    t = np.arange(config.num_steps) * config.dt
+    return t, np.asarray(s), np.asarray(u), np.asarray(mean), (system, params)
+
+
 def chattering_sweep(
     scenario: Scenario, lags, sample_times, *, gains=None, start=None
 ) -> ChatteringSweep:
@@ -227,52 +266,20 @@ def chattering_sweep(
     check_sweep_scenario(scenario)
     lags, substeps = check_grid(scenario, lags, sample_times)
     start = steady_start(scenario, start)
-
-    import jax.numpy as jnp
-
-    from .._sim.actuator import Actuator
-    from .._sim.build import build_closed_loop
-    from .predict import input_gain
-
-    system, params, x0, config = build_closed_loop(scenario)
-    spec = scenario.actuator
-    actuator = Actuator(
-        lag=lags[0],
-        rate_limit=None if spec is None else spec.rate_limit,
-        deadband=0.0 if spec is None else spec.deadband,
-        step=config.dt,
-    )
-    import equinox as eqx
-
-    system = eqx.tree_at(lambda s: s.actuator, system, actuator, is_leaf=lambda x: x is None)
+    dt = scenario.simulation.dt
+    first = int(math.ceil(start / dt - 1e-9))
     grid_lags = np.repeat(np.asarray(lags), len(substeps))
     grid_m = np.tile(np.asarray(substeps), len(lags))
-    modes = frozenset(("sampled" if m else "continuous") for m in substeps)
-    dt, steps = config.dt, config.num_steps
-    first = int(math.ceil(start / dt - 1e-9))
-    s, u, mean = _jitted()(
-        system,
-        {k: jnp.asarray(v, dtype=float) for k, v in scenario.controller.gains.items()},
-        params,
-        jnp.asarray(x0, dtype=float),
-        jnp.asarray(grid_lags),
-        jnp.asarray(grid_m),
-        dt=dt,
-        steps=steps,
-        solver=config.solver,
-        modes=modes,
-        first=first,
-    )
-    s, u, mean = np.asarray(s), np.asarray(u), np.asarray(mean)
-    t = np.arange(steps) * dt
-    window = slice(first, steps)
+    t, s, u, mean, (system, params) = sweep_traces(scenario, grid_lags, grid_m, first)
+    window = slice(first, t.size)
     names = ("frequency", "amplitude_s", "amplitude_u")
     predicted = {name: np.full(len(grid_lags), np.nan) for name in names}
     simulated = {name: np.full(len(grid_lags), np.nan) for name in names}
     for i, (lag, m) in enumerate(zip(grid_lags, grid_m, strict=True)):
         cycle = measure(t[window], s[i, window], u[i, window])
         T = m * dt if m else None
-        gain = input_gain(system, params, mean[i][None]) if np.all(np.isfinite(mean[i])) else 1.0
+        finite = np.all(np.isfinite(mean[i]))
+        gain = input_gain(system, params, mean[i][None]) if finite else math.nan
         guess = predict(loop, Cause(float(lag), 0.0 if T is None else 0.5 * T, T), gain)
         for name in names:
             for table, value in ((simulated, cycle), (predicted, guess)):
