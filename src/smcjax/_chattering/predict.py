@@ -207,7 +207,9 @@ def notes_for(scenario: Scenario, cause: Cause, predicted: Prediction, window) -
             "does not"
         )
     dt = scenario.simulation.dt
-    if predicted.frequency is not None:
+    # In sampled mode the command is held over whole samples, which the steps resolve; in
+    # continuous mode the law acts at every stage and the step must resolve the cycle.
+    if predicted.frequency is not None and cause.sample_time is None:
         steps = 2 * math.pi / (predicted.frequency * dt)
         if steps < STEPS_PER_PERIOD:
             notes.append(
