@@ -200,9 +200,10 @@ def sweep_traces(scenario: Scenario, lags, substeps, first: int):
     """``(t, s, u, mean, (system, params))``: the traces of s and u (G, N) over the grid
     points (``lags`` [s] and ``substeps``, each a sample time in steps, 0 for continuous,
     flat arrays of G), without the closing row at t1, the mean display state from step
-    ``first`` on (G, n), and the closed loop they ran (the lag of ``lags[0]``) with its
+    ``first`` on (G, n), and the closed loop they ran (its lag a placeholder) with its
     parameters: one compiled call."""
     import equinox as eqx
+    import jax
     import jax.numpy as jnp
 
     from .._sim.actuator import Actuator
@@ -210,8 +211,10 @@ def sweep_traces(scenario: Scenario, lags, substeps, first: int):
 
     system, params, x0, config = build_closed_loop(scenario)
     spec = scenario.actuator
+    # The lag here is a placeholder each grid point replaces (a fixed one: a float is a
+    # static part of the jitted call's key).
     actuator = Actuator(
-        lag=float(lags[0]),
+        lag=1.0,
         rate_limit=None if spec is None else spec.rate_limit,
         deadband=0.0 if spec is None else spec.deadband,
         step=config.dt,
@@ -221,7 +224,7 @@ def sweep_traces(scenario: Scenario, lags, substeps, first: int):
     s, u, mean = _jitted()(
         system,
         {k: jnp.asarray(v, dtype=float) for k, v in scenario.controller.gains.items()},
-        params,
+        jax.tree.map(lambda v: jnp.asarray(v, dtype=float), params),
         jnp.asarray(x0, dtype=float),
         jnp.asarray(lags, dtype=float),
         jnp.asarray(substeps),
