@@ -9,8 +9,9 @@ harmonic over the input, as a complex gain:
 (the sin th part in phase with s, the cos th part in phase with s' = j omega s), the
 definition python-control's ``describing_function`` evaluates for a static f. Every function
 here takes arrays of A (and omega) and broadcasts. Where the integral has a closed form it is
-used (sign, sat, |s|^alpha sign(s), the twisting pair); otherwise :func:`first_harmonic`
-integrates numerically.
+used (sign, sat, |s|^alpha sign(s), the twisting pair); the boundary-layer forms without one
+are tabulated once per exponent in A / phi (:func:`_table`). :func:`first_harmonic`
+integrates the definition for any f (the tests' reference).
 """
 
 import functools
@@ -61,8 +62,7 @@ def sat(A, phi):
 
 
 def tanh(A, phi):
-    """tanh(s / phi): N = T(A / phi) / phi, T tabulated by :func:`first_harmonic`
-    (:func:`_table`), real."""
+    """tanh(s / phi): N = T(A / phi) / phi, T tabulated (:func:`_table`), real."""
     A = np.asarray(A, dtype=float)
     return _tabulated("tanh", 0.0, A / phi, 1.0, 4.0 * phi / (np.pi * A)) / phi
 
