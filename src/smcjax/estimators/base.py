@@ -18,9 +18,10 @@ from types import MappingProxyType
 from typing import NamedTuple
 
 import equinox as eqx
+import jax.numpy as jnp
 
 from .._spec.errors import ConfigError
-from .._spec.registry import EstimatorInfo, Setting
+from .._spec.registry import FILLS, EstimatorInfo, Setting
 from .._spec.text import quoted
 
 
@@ -41,6 +42,9 @@ class Wiring(NamedTuple):
         The controlled output's index among the measured signals (-1: not measured).
     relative_degree : int
         The controlled output's relative degree r.
+    chain : tuple of int
+        The measured signals' indices of y, y', ..., y^(r-1) along the plant's derivative
+        chain (-1 where one is not measured).
     """
 
     measured: tuple
@@ -48,6 +52,7 @@ class Wiring(NamedTuple):
     fill: tuple
     output: int
     relative_degree: int
+    chain: tuple = ()
 
 
 class AbstractEstimator(eqx.Module):
@@ -102,17 +107,22 @@ class AbstractEstimator(eqx.Module):
         """Sampled mode: the state at the next sample from this sample's y, u and
         ``known`` (as for :meth:`rate`), held over the sample."""
 
-    def disturbance(self, state, parameters):
+    def disturbance(self, state, y, parameters):
         """The estimate of the lumped disturbance on y^(r) that a law may cancel
-        (``compensate``), or None (default) for an estimator without one."""
+        (``compensate``), from the state and the reading; None (default) for an estimator
+        without one."""
         return None
 
 
 def estimator_entry(obj, where: str, name: str | None = None):
     """The registry entry of a user's estimator class ``obj`` (an
     :class:`AbstractEstimator` subclass); ``name`` is its scenario name (default: its own).
-    Its parameters are its ``parameter_names`` with their class defaults, any positive
-    value allowed."""
+
+    Its parameters are its ``parameter_names`` with their class defaults, any value >= 0
+    allowed. Optional class attributes: ``order_setting``, a ``Setting(default, lo, hi)`` of
+    the derivative orders it takes (``[estimator] order``; it then receives ``order``), and
+    ``fills`` (``"derivatives"``, the default, or ``"output"``: how its state fills the law's,
+    ``smcjax._spec.schema.estimator_fill``)."""
     if not (isinstance(obj, type) and issubclass(obj, AbstractEstimator)):
         raise ConfigError(
             f"{quoted(where)} is {quoted(getattr(obj, '__name__', type(obj).__name__))}, not an "
@@ -127,9 +137,37 @@ def estimator_entry(obj, where: str, name: str | None = None):
                 f"(``{parameter}: float = 1.0``)"
             )
         parameters[parameter] = Setting(float(default), 0.0, math.inf)
+    order = getattr(obj, "order_setting", None)
+    if order is not None and not isinstance(order, Setting):
+        raise ConfigError(
+            f"{where}: order_setting must be an smcjax Setting(default, lo, hi) of the orders "
+            f"it takes, got {quoted(order)}"
+        )
+    fills = getattr(obj, "fills", "derivatives")
+    if fills not in FILLS:
+        raise ConfigError(f"{where}: fills must be one of {', '.join(FILLS)}, got {quoted(fills)}")
     return EstimatorInfo(
         name=obj.name if name is None else name,
         target=obj,
         parameters=MappingProxyType(parameters),
-        order=getattr(obj, "order_setting", None),
+        order=order,
+        fills=fills,
     )
+
+
+def signal_state_names(wiring: Wiring, order: int) -> tuple[str, ...]:
+    """``<signal>_d<k>``, k = 0 .. order, per measured signal: the columns of an estimator
+    that keeps a signal and its derivatives per measured signal (Levant's, the high-gain
+    observer's)."""
+    return tuple(f"{name}_d{k}" for name in wiring.signals for k in range(order + 1))
+
+
+def signal_initial_state(wiring: Wiring, order: int, y0):
+    """(m, order + 1): each measured signal at its first reading, every derivative 0."""
+    z = jnp.zeros((len(wiring.measured), order + 1))
+    return z.at[:, 0].set(y0)
+
+
+def filled_estimate(state, wiring: Wiring):
+    """The display state from an (m, order + 1) per-signal state, by ``wiring.fill``."""
+    return jnp.stack([state[j, k] for j, k in wiring.fill])
