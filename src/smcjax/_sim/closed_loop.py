@@ -209,16 +209,33 @@ class ClosedLoop(eqx.Module):
             return jax.eval_shape(self.estimator.init_state, jnp.zeros((m,)), jnp.zeros((n,)))
         return self.estimator.init_state(y0, x0_display)
 
-    def initial_state(self, x0, params=None, xi=None):
+    def initial_state(self, x0, params=None, xi=None, gains=None):
         """``z`` at t = 0 from the plant's initial state (integrated coordinates); with an
         estimator, ``params`` (the true plant's) and the sensor's first draw ``xi`` give
-        the first reading it starts from."""
+        the first reading it starts from. A law that starts from what it sees at t = 0
+        (``AbstractController.start_state``: integral SMC, the adaptive gains) needs
+        ``params`` and its ``gains``."""
         actuator = () if self.actuator is None else self.actuator.init_state()
         estimator = ()
-        if self.estimator is not None:
+        starts = type(self.controller).start_state is not AbstractController.start_state
+        reading = None
+        if self.sensor is not None and (starts or self.estimator is not None):
             display = self.plant.to_display(x0, params)
-            estimator = self._estimator_init(self.sensor.read(display, xi), display)
-        return self.layout.join(x0, self.controller.init_state(), actuator, estimator)
+            reading = self.sensor.read(display, xi)
+            if self.estimator is not None:
+                estimator = self._estimator_init(reading, display)
+        controller = self.controller.init_state()
+        if starts:
+            if params is None or gains is None:
+                raise ValueError(
+                    f"{type(self.controller).__name__} starts from the error it sees at t = 0 "
+                    "and its gains: give initial_state params and gains"
+                )
+            parts = LoopState(x0, controller, actuator, estimator)
+            x, model = self.seen_state(parts, params, reading, gains)
+            sig = error_signals(0.0, x, self.plant, model, self.reference)
+            controller = self.controller.start_state(sig, gains)
+        return self.layout.join(x0, controller, actuator, estimator)
 
     def reading(self, z, params, xi):
         """The sensor's reading of the true state in ``z`` under the draw ``xi``."""

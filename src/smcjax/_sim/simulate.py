@@ -444,7 +444,7 @@ def rollout(
     save_trace : bool
         Keep the per-step trace (False while tuning: O(state) memory).
     """
-    system, params, z0, ctx = _prepare(system, params, x0, config)
+    system, params, z0, ctx = _prepare(system, params, x0, config, gains)
     if config.solver == "adaptive":
         if system.sensor is not None:
             raise ValueError("solver 'adaptive' runs without a sensor: its draws are per step")
@@ -457,7 +457,7 @@ def rollout(
     return _finish(system, gains, params, config, ctx, carry, trace, save_trace)
 
 
-def _prepare(system, params, x0, config):
+def _prepare(system, params, x0, config, gains):
     """``(system, params, z0, ctx)``: what every step reads, computed once before the loop."""
     # Coefficients derived from the parameters, once, outside the loop (AbstractPlant.prepare).
     params = system.plant.prepare(params)
@@ -465,7 +465,7 @@ def _prepare(system, params, x0, config):
         system = eqx.tree_at(lambda s: s.model, system, system.plant.prepare(system.model))
     x0 = system.plant.to_state(jnp.asarray(x0, dtype=float), params)
     xi = None if system.sensor is None else system.sensor.draw(0)
-    z0 = system.initial_state(x0, params, xi)
+    z0 = system.initial_state(x0, params, xi, gains)
     return system, params, z0, _metric_context(system, params, z0, config)
 
 
@@ -524,7 +524,7 @@ PROGRESS_PIECES = 100
 @eqx.filter_jit
 def _first_carry(system, gains, params, x0, config):
     """The scan's first carry, for a rollout run in pieces."""
-    system, params, z0, ctx = _prepare(system, params, x0, config)
+    system, params, z0, ctx = _prepare(system, params, x0, config, gains)
     return _loop(system, gains, params, z0, config, ctx, True)[1]
 
 
@@ -539,7 +539,7 @@ def _run_piece(system, gains, params, x0, config, carry, first, length):
     the whole scan's values bit for bit; a scan whose trace leaves the program unclosed
     compiled differently and did not. A one-step piece (a scan XLA removes) may differ too.
     """
-    system, params, z0, ctx = _prepare(system, params, x0, config)
+    system, params, z0, ctx = _prepare(system, params, x0, config, gains)
     body, _, _ = _loop(system, gains, params, z0, config, ctx, True)
     carry, trace = jax.lax.scan(body, carry, first + jnp.arange(length))
     solution = _finish(system, gains, params, config, ctx, carry, _trace_rows(trace, config), True)

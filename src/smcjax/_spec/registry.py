@@ -153,11 +153,14 @@ class PlantInfo:
 @dataclasses.dataclass(frozen=True)
 class Setting:
     """A ``[controller]`` setting of one law: its default and the closed interval it must lie
-    in (pi_2smc_pd's ``blend``)."""
+    in (pi_2smc_pd's ``blend``), or, for a setting that names a choice, its ``choices`` (the
+    sign-type laws' ``discretisation``). A choice at its default is left out of the resolved
+    document, so that documents written before the setting existed read the same."""
 
-    default: float
+    default: float | str
     lo: float = -math.inf
     hi: float = math.inf
+    choices: tuple = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -191,6 +194,10 @@ class ControllerInfo:
     check_gains : callable, optional
         ``(gains, relative_degree) -> None``: the law's own rule on its gains for a plant of
         that relative degree (the PID's Kd = 0 on a first-order plant).
+    sampled_gain_intervals : callable, optional
+        For a discrete-time law, which runs in mode ``sampled`` only: ``sample_time ->
+        {gain: (lo, hi)}``, the open intervals its gains must lie in at that sample time
+        (Gao's 0 < q T < 1), checked like ``gain_intervals``.
     """
 
     name: str
@@ -203,6 +210,7 @@ class ControllerInfo:
     settings: Mapping = dataclasses.field(default_factory=dict)
     switching: str = "sat"
     check_gains: Callable | None = None
+    sampled_gain_intervals: Callable | None = None
 
     def class_attributes(self) -> tuple:
         """``(name, gain_names, positive_gains, relative_degrees, default_gains,
@@ -300,6 +308,17 @@ def _pid_derivative_gain(gains: dict, relative_degree: int) -> None:
         raise ConfigError("pid on a plant of relative degree 1 needs Kd = 0")
 
 
+def _gao_intervals(sample_time: float) -> dict:
+    """Gao's reaching law s_(k+1) = (1 - q T) s_k - eps T sign(s_k) needs 0 < q T < 1
+    (docs/derivations.md, "Discrete-time SMC")."""
+    return {"q": (0.0, 1.0 / sample_time)}
+
+
+# The switching term of a sign-type law (a term k sw(s) acting on u itself) discretised at
+# the samples by explicit Euler (the law as written) or by implicit Euler of the set-valued
+# sign (docs/derivations.md, "Implicit discretisation").
+DISCRETISATIONS = ("explicit", "implicit")
+_SIGN_TYPE = MappingProxyType({"discretisation": Setting("explicit", choices=DISCRETISATIONS)})
 _PID_GAINS = {"Kp": 105.0, "Ki": 4.0, "Kd": 0.8}
 # Chapter 4's "Kp = 2, Ki = 125, K1 = 125, K2 = 95, eta = 5" (docs/derivations.md, "The laws").
 _CHAPTER4_GAINS = {"Kp": 2.0, "Ki": 125.0, "k1": 125.0, "k2": 95.0, "eps1": 5.0, "eps2": 5.0}
@@ -321,6 +340,7 @@ CONTROLLERS: dict[str, ControllerInfo] = _table(
         ("lam", "k", "eps"),
         ("lam",),
         default_gains={"lam": 10.0, "k": 35.0, "eps": 1.5},
+        settings=_SIGN_TYPE,
     ),
     ControllerInfo(
         "pid_smc_eq",
@@ -328,6 +348,7 @@ CONTROLLERS: dict[str, ControllerInfo] = _table(
         ("Kp", "Ki", "Kd", "eps"),
         ("Kd",),
         default_gains={**_PID_GAINS, "eps": 1.0},
+        settings=_SIGN_TYPE,
     ),
     ControllerInfo(
         "pid_smc",
@@ -335,6 +356,7 @@ CONTROLLERS: dict[str, ControllerInfo] = _table(
         ("Kp", "Ki", "Kd", "k", "ksc"),
         ("Kd",),
         default_gains={**_PID_GAINS, "k": 35.0, "ksc": 1.5},
+        settings=_SIGN_TYPE,
     ),
     ControllerInfo(
         "pi_smc",
@@ -343,6 +365,7 @@ CONTROLLERS: dict[str, ControllerInfo] = _table(
         ("Kp",),
         (1,),
         {"Kp": 105.0, "Ki": 4.2, "k": 35.0, "ksc": 1.5},
+        settings=_SIGN_TYPE,
     ),
     ControllerInfo(
         "pi_2smc",
@@ -373,6 +396,66 @@ CONTROLLERS: dict[str, ControllerInfo] = _table(
         ("beta", "gamma", "k", "eps"),
         ("beta",),
         gain_intervals=MappingProxyType({"gamma": (1.0, 2.0)}),
+        settings=_SIGN_TYPE,
+    ),
+    # Adaptive gains that rise and fall, convergence-time laws, integral and discrete-time
+    # SMC (docs/derivations.md, "Adaptive, convergence-time, integral and discrete SMC").
+    ControllerInfo(
+        "adaptive_smc",
+        "smcjax.control.adaptive_smc:AdaptiveSMC",
+        ("lam", "kbar", "eps", "mu"),
+        ("lam", "kbar", "eps", "mu"),
+        switching="sign",
+        settings=_SIGN_TYPE,
+    ),
+    ControllerInfo(
+        "adaptive_super_twisting",
+        "smcjax.control.adaptive_super_twisting:AdaptiveSuperTwisting",
+        ("lam", "omega", "eps", "mu", "alpha_m"),
+        ("lam", "omega", "eps", "mu", "alpha_m"),
+        switching="sign",
+    ),
+    ControllerInfo(
+        "fixed_time",
+        "smcjax.control.fixed_time:FixedTime",
+        ("lam", "k1", "k2", "p", "q"),
+        ("lam", "k1", "k2"),
+        gain_intervals=MappingProxyType({"p": (0.0, 1.0), "q": (1.0, math.inf)}),
+        switching="sign",
+        settings=_SIGN_TYPE,
+    ),
+    ControllerInfo(
+        "predefined_time",
+        "smcjax.control.predefined_time:PredefinedTime",
+        ("lam", "Tc", "p"),
+        ("lam", "Tc"),
+        gain_intervals=MappingProxyType({"p": (0.0, 1.0)}),
+        switching="sign",
+        settings=_SIGN_TYPE,
+    ),
+    ControllerInfo(
+        "fast_terminal",
+        "smcjax.control.fast_terminal:FastTerminal",
+        ("beta", "gamma", "c", "rho", "k", "eps"),
+        ("beta",),
+        gain_intervals=MappingProxyType({"gamma": (1.0, 2.0), "rho": (1.0, math.inf)}),
+        settings=_SIGN_TYPE,
+    ),
+    ControllerInfo(
+        "integral_smc",
+        "smcjax.control.integral_smc:IntegralSMC",
+        ("Kp", "Kd", "k"),
+        ("Kp", "Kd"),
+        settings=_SIGN_TYPE,
+    ),
+    ControllerInfo(
+        "discrete_smc",
+        "smcjax.control.discrete_smc:DiscreteSMC",
+        ("lam", "q", "eps"),
+        ("lam", "q", "eps"),
+        switching="sign",
+        settings=_SIGN_TYPE,
+        sampled_gain_intervals=_gao_intervals,
     ),
 )
 """The built-in controllers (one entry each)."""

@@ -343,6 +343,11 @@ def parse_gains(document: Any, *, source: str = "GAINS.json") -> GainsFile:
         else Reference(kind="step", **ref.fields)
     )
     law = spec.controller
+    if law.settings.get("discretisation", "explicit") != "explicit":
+        raise ConfigError(
+            f"{source}: scenario.controller.discretisation {law.settings['discretisation']!r} "
+            "is not supported by the tank bridge; valid: explicit"
+        )
     metadata = {
         key: document[key]
         for key in ("smcjax_version", "cost", "objective", "algorithm", "seed")

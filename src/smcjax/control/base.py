@@ -126,8 +126,15 @@ class AbstractController(eqx.Module):
         state ``x`` as the law knows it and the law's own ``state``."""
 
     def init_state(self):
-        """The law's state at t = 0: a pytree of arrays (``()``: none)."""
+        """The law's state at t = 0: a pytree of arrays (``()``: none). Its structure is the
+        state's, whatever :meth:`start_state` makes of its value."""
         return ()
+
+    def start_state(self, sig: ErrorSignals, gains):
+        """The law's state at t = 0 from the error signals it sees then and its gains:
+        :meth:`init_state` unless a law overrides it (integral SMC's w(0) = e'(0), which puts
+        its surface at zero from the start; an adaptive gain starting at its floor)."""
+        return self.init_state()
 
     def state_rate(self, sig: ErrorSignals, s, state, gains):
         """The law's state's rate, a pytree like :meth:`init_state`'s: integrated with the

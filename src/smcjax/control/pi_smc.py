@@ -2,11 +2,12 @@
 
 import equinox as eqx
 
-from ..sliding import pi_surface, power_rate_exponential
+from ..sliding import pi_surface, power_rate, power_rate_exponential
 from .base import AbstractIntegralController, error_signals
+from .discretisation import AbstractSignLaw
 
 
-class PISMC(AbstractIntegralController, entry="pi_smc"):
+class PISMC(AbstractIntegralController, AbstractSignLaw, entry="pi_smc"):
     """s = Kp e + Ki int e on a plant of relative degree 1 (the conical tank).
 
     s' = Kp (y_d' - F - G u) + Ki e; imposing (3.16) gives
@@ -28,6 +29,10 @@ class PISMC(AbstractIntegralController, entry="pi_smc"):
     def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
         s = self.surface(sig, state, gains)
-        law = power_rate_exponential(s, self.sw(s), gains["k"], gains["ksc"], self.alpha)
+        # (height, drift) = (ksc |s|^alpha, -k s), for the implicit step only.
+        sw = self.switch(
+            s, lambda: (-power_rate(s, 1.0, gains["ksc"], self.alpha), -gains["k"] * s)
+        )
+        law = power_rate_exponential(s, sw, gains["k"], gains["ksc"], self.alpha)
         target = sig.ref[1] + (gains["Ki"] * sig.e - law) / gains["Kp"]
         return plant.invert(x, target, params), s

@@ -2,11 +2,12 @@
 
 import equinox as eqx
 
-from ..sliding import pid_surface, power_rate_exponential
+from ..sliding import pid_surface, power_rate, power_rate_exponential
 from .base import AbstractIntegralController, error_signals
+from .discretisation import AbstractSignLaw
 
 
-class PIDSMC(AbstractIntegralController, entry="pid_smc"):
+class PIDSMC(AbstractIntegralController, AbstractSignLaw, entry="pid_smc"):
     """s = Kp e + Kd e' + Ki int e (3.6) with s' = -k s - ksc |s|^alpha sw(s) (3.16).
 
     From (3.18), Ki e + Kp e' + Kd (y_d'' - F - G u) = -k s - ksc |s|^alpha sw(s), so
@@ -26,6 +27,10 @@ class PIDSMC(AbstractIntegralController, entry="pid_smc"):
     def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
         s = self.surface(sig, state, gains)
-        law = power_rate_exponential(s, self.sw(s), gains["k"], gains["ksc"], self.alpha)
+        # (height, drift) = (ksc |s|^alpha, -k s), for the implicit step only.
+        sw = self.switch(
+            s, lambda: (-power_rate(s, 1.0, gains["ksc"], self.alpha), -gains["k"] * s)
+        )
+        law = power_rate_exponential(s, sw, gains["k"], gains["ksc"], self.alpha)
         target = sig.ref[2] + (gains["Ki"] * sig.e + gains["Kp"] * sig.de - law) / gains["Kd"]
         return plant.invert(x, target, params), s

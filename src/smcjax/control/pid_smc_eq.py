@@ -4,9 +4,10 @@ import equinox as eqx
 
 from ..sliding import constant_rate, pid_surface
 from .base import AbstractIntegralController, error_signals
+from .discretisation import AbstractSignLaw
 
 
-class PIDSMCEquivalent(AbstractIntegralController, entry="pid_smc_eq"):
+class PIDSMCEquivalent(AbstractIntegralController, AbstractSignLaw, entry="pid_smc_eq"):
     """u = u_eq + u_sw on s = Kp e + Kd e' + Ki int e (3.6).
 
     s' = Ki e + Kp e' + Kd (y_d'' - F - G u - d) (3.13). u_eq makes s' = 0 (3.14) and the
@@ -25,6 +26,6 @@ class PIDSMCEquivalent(AbstractIntegralController, entry="pid_smc_eq"):
     def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
         s = self.surface(sig, state, gains)
-        law = constant_rate(self.sw(s), gains["eps"])
+        law = constant_rate(self.switch(s, lambda: (gains["eps"], 0.0)), gains["eps"])
         target = sig.ref[2] + (gains["Ki"] * sig.e + gains["Kp"] * sig.de - law) / gains["Kd"]
         return plant.invert(x, target, params), s

@@ -3,14 +3,16 @@
 import equinox as eqx
 
 from ..sliding import exponential, linear_surface
-from .base import AbstractController, error_signals
+from .base import error_signals
+from .discretisation import AbstractSignLaw
 
 
-class SMC(AbstractController, entry="smc"):
+class SMC(AbstractSignLaw, entry="smc"):
     """s = e' + lam e (2.7), s' = -eps sw(s) - k s (2.23).
 
     From s' = e'' + lam e' = y_d'' - y'' + lam e' the law demands
-    y''* = y_d'' + lam e' + k s + eps sw(s).
+    y''* = y_d'' + lam e' + k s + eps sw(s). Sampled, the switching term may be discretised
+    implicitly (``discretisation``; docs/derivations.md, "Implicit discretisation").
     """
 
     alpha: float = 0.5
@@ -23,6 +25,7 @@ class SMC(AbstractController, entry="smc"):
     def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
         s = self.surface(sig, state, gains)
-        law = exponential(s, self.sw(s), gains["eps"], gains["k"])
+        sw = self.switch(s, lambda: (gains["eps"], -gains["k"] * s))
+        law = exponential(s, sw, gains["eps"], gains["k"])
         target = sig.ref[2] + gains["lam"] * sig.de - law
         return plant.invert(x, target, params), s

@@ -3,11 +3,12 @@ docs/derivations.md, "Nonsingular terminal SMC")."""
 
 import equinox as eqx
 
-from ..sliding import nonsingular_terminal_surface, terminal_equivalent
-from .base import AbstractController, error_signals
+from ..sliding import nonsingular_terminal_surface, terminal_equivalent, terminal_slope
+from .base import error_signals
+from .discretisation import AbstractSignLaw
 
 
-class Terminal(AbstractController, entry="terminal"):
+class Terminal(AbstractSignLaw, entry="terminal"):
     """s = e + Phi(e') / beta with Phi(e') = e' (e'^2 + eps^2)^((gamma - 1)/2), 1 < gamma < 2.
 
     s' = e' + Phi'(e') e'' / beta. The law demands e''* = -beta e' / Phi'(e') - k sw(s),
@@ -38,5 +39,10 @@ class Terminal(AbstractController, entry="terminal"):
         sig = error_signals(t, x, plant, params, reference)
         s = self.surface(sig, state, gains)
         equivalent = gains["beta"] * terminal_equivalent(sig.de, gains["gamma"], gains["eps"])
-        target = sig.ref[2] + equivalent + gains["k"] * self.sw(s)
+        # s' = -(k / beta) Phi'(e') sw(s): the implicit step's height.
+        g = gains
+        sw = self.switch(
+            s, lambda: (g["k"] / g["beta"] * terminal_slope(sig.de, g["gamma"], g["eps"]), 0.0)
+        )
+        target = sig.ref[2] + equivalent + gains["k"] * sw
         return plant.invert(x, target, params), s

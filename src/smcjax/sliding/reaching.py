@@ -73,3 +73,21 @@ def super_twisting(s, sw, v, k1):
     """s' = -k1 |s|^(1/2) sw(s) + v with v' = -k2 sw(s), the super-twisting algorithm
     (docs/derivations.md, "Beyond the thesis"); ``v`` is the law's integral state."""
     return -k1 * _abs_pow(s, 0.5) * sw + v
+
+
+def bi_power(s, sw, k1, k2, p, q):
+    """s' = -(k1 |s|^p + k2 |s|^q) sw(s), 0 < p < 1 < q: the fixed-time bi-power law, whose
+    reaching time is below 1/(k1 (1 - p)) + 1/(k2 (q - 1)) from any s(0) (docs/derivations.md,
+    "Fixed-time SMC")."""
+    return -(k1 * _abs_pow(s, p) + k2 * _abs_pow(s, q)) * sw
+
+
+def predefined_time(s, sw, Tc, p):
+    """s' = -(1 / (p Tc)) exp(|s|^p) |s|^(1 - p) sw(s), 0 < p < 1: the reaching time is
+    Tc (1 - exp(-|s(0)|^p)) < Tc from any s(0) (docs/derivations.md, "Predefined-time SMC")."""
+    return -predefined_time_height(s, Tc, p) * sw
+
+
+def predefined_time_height(s, Tc, p):
+    """(1 / (p Tc)) exp(|s|^p) |s|^(1 - p), the height of :func:`predefined_time`'s term."""
+    return jnp.exp(_abs_pow(s, p)) * _abs_pow(s, 1.0 - p) / (p * Tc)

@@ -52,3 +52,30 @@ def terminal_equivalent(de, gamma, eps):
     positive = denominator > 0.0
     numerator = de * _smooth_power(de * de + eps * eps, 0.5 * (3.0 - gamma))
     return jnp.where(positive, numerator / jnp.where(positive, denominator, 1.0), 0.0)
+
+
+def terminal_slope(de, gamma, eps):
+    """Phi'(e') = (e'^2 + eps^2)^((gamma - 3)/2) (gamma e'^2 + eps^2), the slope of
+    :func:`terminal_power` (for eps = 0: gamma |e'|^(gamma - 1), 0 at e' = 0)."""
+    r2 = de * de + eps * eps
+    return _smooth_power(r2, 0.5 * (gamma - 3.0)) * (gamma * de * de + eps * eps)
+
+
+def fast_terminal_surface(e, de, beta, gamma, c, rho, eps):
+    """s = e + c |e|^rho sign(e) + Phi(e')/beta, the nonsingular fast terminal surface
+    (rho > 1, 1 < gamma < 2; docs/derivations.md, "Nonsingular fast terminal SMC")."""
+    return e + c * _signed_power(e, rho) + terminal_power(de, gamma, eps) / beta
+
+
+def _signed_power(x, exponent):
+    """|x|^exponent sign(x), 0 at x = 0 with a finite gradient there (exponent > 0)."""
+    a = jnp.abs(x)
+    positive = a > 0.0
+    return jnp.where(positive, jnp.where(positive, a, 1.0) ** exponent, 0.0) * jnp.sign(x)
+
+
+def fast_terminal_gain(e, c, rho):
+    """1 + c rho |e|^(rho - 1): d/de of e + c |e|^rho sign(e), finite at e = 0 for rho > 1."""
+    a = jnp.abs(e)
+    positive = a > 0.0
+    return 1.0 + c * rho * jnp.where(positive, jnp.where(positive, a, 1.0) ** (rho - 1.0), 0.0)

@@ -105,9 +105,19 @@ class ControllerSpec:
     def info(self) -> registry.ControllerInfo:
         return registry.controller_info(self.name, base=self.base)
 
-    def controller(self):
-        """The controller object (imports JAX)."""
+    @property
+    def needs_sample_time(self) -> bool:
+        """Whether the law reads the sample time: an implicit switching term or a
+        discrete-time law (:func:`check_sampling`)."""
+        implicit = self.settings.get("discretisation") == "implicit"
+        return implicit or self.info.sampled_gain_intervals is not None
+
+    def controller(self, sample_time: float | None = None):
+        """The controller object (imports JAX); ``sample_time``, the loop's, is passed to a
+        law that reads it (:attr:`needs_sample_time`)."""
         settings = dict(alpha=self.alpha, switching=self.switching, boundary=self.boundary)
+        if self.needs_sample_time:
+            settings["sample_time"] = sample_time
         return self.info.build(**settings, **self.settings)
 
 
@@ -170,7 +180,16 @@ class Scenario:
         sim["x0"] = list(sim["x0"])
         controller = dataclasses.asdict(self.controller)
         del controller["base"]
-        controller.update(controller.pop("settings"))
+        # A choice at its default is not written (registry.Setting): the documents of today's
+        # laws read as before the choice existed.
+        own = self.controller.info.settings
+        controller.update(
+            {
+                key: value
+                for key, value in controller.pop("settings").items()
+                if not (key in own and own[key].choices and value == own[key].default)
+            }
+        )
         out = {
             "plant": {
                 "name": self.plant.name,
@@ -346,13 +365,58 @@ def parse_controller(table: dict, plant: PlantSpec, base: str | None = None) -> 
             raise ConfigError(f"controller.u_limit must be positive, got {u_limit}")
     settings = {}
     for key, setting in info.settings.items():
+        if setting.choices:
+            settings[key] = choice(table.get(key, setting.default), setting.choices, key)
+            continue
         value = number(table.get(key, setting.default), f"controller.{key}")
         if not setting.lo <= value <= setting.hi:
             raise ConfigError(
                 f"controller.{key} must be in [{setting.lo:g}, {setting.hi:g}], got {value}"
             )
         settings[key] = value
+    if settings.get("discretisation") == "implicit" and switching != "sign":
+        raise ConfigError(
+            f"controller.discretisation 'implicit' is the implicit Euler step of the sign "
+            f"function; it needs switching 'sign', got {quoted(switching)}"
+        )
     return ControllerSpec(name, gains, alpha, switching, boundary, u_limit, settings, base)
+
+
+def check_sampling(
+    controller: ControllerSpec, simulation: "SimulationSpec", tuning: "TuningSpec"
+) -> None:
+    """The rules that tie a law to the sample time: an implicit switching term and a
+    discrete-time law (its entry's ``sampled_gain_intervals``) need mode ``sampled``, and the
+    discrete-time law's gains, and its tuning box, lie in its intervals at that sample time
+    (docs/derivations.md, "Discrete-time SMC" and "Implicit discretisation")."""
+    info = controller.info
+    implicit = controller.settings.get("discretisation") == "implicit"
+    discrete = info.sampled_gain_intervals is not None
+    if (implicit or discrete) and simulation.mode != "sampled":
+        what = (
+            "controller.discretisation 'implicit' discretises the switching term at the "
+            "sample time"
+            if implicit
+            else f"controller {quoted(controller.name)} is a discrete-time law"
+        )
+        raise ConfigError(f"{what}; it needs simulation.mode 'sampled' with a sample_time")
+    if not discrete:
+        return
+    intervals = info.sampled_gain_intervals(simulation.sample_time)
+    where = f" at sample_time {simulation.sample_time:g} s"
+    for name, (lo, hi) in intervals.items():
+        value = controller.gains[name]
+        if not lo < value < hi:
+            raise ConfigError(
+                f"gain {name} of {info.name} must be in ({lo:g}, {hi:g}){where}, got {value:g}"
+            )
+        if name in tuning.bounds:
+            box_lo, box_hi = tuning.bounds[name]
+            if not lo < box_lo < box_hi < hi:
+                raise ConfigError(
+                    f"tuning.bounds.{name}: gain {name} of {info.name} must be in "
+                    f"({lo:g}, {hi:g}){where}; the bounds [{box_lo:g}, {box_hi:g}] leave it"
+                )
 
 
 def _owners(table: dict, attribute: str) -> dict:
@@ -564,6 +628,7 @@ def scenario_from_dict(data: dict, source: str | None = None) -> Scenario:
     sensor = parse_sensor(table_of(data, "sensor"), plant.info.states, steps, simulation.solver)
     estimator = parse_estimator(table_of(data, "estimator"), plant.info, sensor, base)
     tuning = parse_tuning(table_of(data, "tuning"), controller, estimator)
+    check_sampling(controller, simulation, tuning)
     robust = parse_robust(table_of(data, "robust"), plant, simulation)
     return Scenario(
         plant,
