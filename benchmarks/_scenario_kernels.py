@@ -231,11 +231,121 @@ def _terminal_law(sw):
     return law
 
 
+@njit(**_INLINE)
+def _sign(x):
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else x)
+
+
+@njit(**_INLINE)
+def _pow0(a, exponent):
+    """a^exponent for a >= 0, 0 at a = 0 (exponent > 0), as smcjax's guarded powers."""
+    return a**exponent if a > 0.0 else 0.0
+
+
+def _adaptive_smc_law(sw):
+    @njit(**_INLINE)
+    def law(g, p, e, de, gain, rdd, phi):
+        lam, kbar, eps, mu = g[0, p], g[1, p], g[2, p], g[3, p]
+        s = de + lam * e
+        a = abs(s)
+        # K' = kbar |s| sign(|s| - eps) above the floor mu, mu at or below it; no anti-windup.
+        rate = kbar * a * _sign(a - eps) if gain > mu else mu
+        return rdd + lam * de + gain * sw(s, phi), rate, 0.0
+
+    return law
+
+
+def _fixed_time_law(sw):
+    @njit(**_INLINE)
+    def law(g, p, e, de, integ, rdd, phi):
+        lam, k1, k2, pp, qq = g[0, p], g[1, p], g[2, p], g[3, p], g[4, p]
+        s = de + lam * e
+        a = abs(s)
+        height = k1 * _pow0(a, pp) + k2 * _pow0(a, qq)
+        return rdd + lam * de + height * sw(s, phi), e, 1.0
+
+    return law
+
+
+def _predefined_time_law(sw):
+    @njit(**_INLINE)
+    def law(g, p, e, de, integ, rdd, phi):
+        lam, tc, pp = g[0, p], g[1, p], g[2, p]
+        s = de + lam * e
+        a = abs(s)
+        # |s|^(1 - p) = |s| / |s|^p: one pow per stage, as smcjax's.
+        w = _pow0(a, pp)
+        height = math.exp(w) * (a / w if w > 0.0 else 0.0) / (pp * tc)
+        return rdd + lam * de + height * sw(s, phi), e, 1.0
+
+    return law
+
+
+def _fast_terminal_law(sw):
+    @njit(**_INLINE)
+    def law(g, p, e, de, integ, rdd, phi):
+        beta, gamma, c, rho, kk, eps = g[0, p], g[1, p], g[2, p], g[3, p], g[4, p], g[5, p]
+        q = de * de + eps * eps
+        power = q ** (0.5 * (gamma - 1.0)) if q > 0.0 else 0.0
+        a = abs(e)
+        # |e|^(rho - 1) = |e|^rho / |e|: one pow for the surface and the equivalent term.
+        w = _pow0(a, rho)
+        s = e + c * w * _sign(e) + de * power / beta
+        den = gamma * de * de + eps * eps
+        equivalent = de * (q / power) / den if den > 0.0 else 0.0
+        slope = 1.0 + c * rho * (w / a if a > 0.0 else 0.0)
+        return rdd + beta * slope * equivalent + kk * sw(s, phi), e, 1.0
+
+    return law
+
+
+def _integral_smc_law(sw):
+    @njit(**_INLINE)
+    def law(g, p, e, de, w, rdd, phi):
+        kp, kd, kk = g[0, p], g[1, p], g[2, p]
+        s = de - w
+        # w' = e''_nom = -Kp e - Kd e'; no anti-windup.
+        return rdd + kp * e + kd * de + kk * sw(s, phi), -kp * e - kd * de, 0.0
+
+    return law
+
+
 _CONTINUOUS_LAWS = {
     "smc": _smc_law,
     "super_twisting": _super_twisting_law,
     "terminal": _terminal_law,
+    "adaptive_smc": _adaptive_smc_law,
+    "fixed_time": _fixed_time_law,
+    "predefined_time": _predefined_time_law,
+    "fast_terminal": _fast_terminal_law,
+    "integral_smc": _integral_smc_law,
 }
+
+
+def _continuous_start(controller: str, gains, x0, sig0):
+    """The law's state at t = 0 per particle ((D, P) gain rows): 0, the adaptive gain's floor
+    mu, or integral SMC's w(0) = e'(0)."""
+    if controller == "adaptive_smc":
+        return np.ascontiguousarray(gains[3])
+    if controller == "integral_smc":
+        return np.full(gains.shape[1], sig0[1] - x0[1])
+    return np.zeros(gains.shape[1])
+
+
+def _adaptive_super_twisting_law(sw):
+    """``(y''*, v', du/dv sign over sign(G), alpha', its sign)``: the two-state law."""
+
+    @njit(**_INLINE)
+    def law(g, p, e, de, v, gain, rdd, phi):
+        lam, omega, eps, mu, alpha_m = g[0, p], g[1, p], g[2, p], g[3, p], g[4, p]
+        s = de + lam * e
+        a = abs(s)
+        switch = sw(s, phi)
+        reach = -gain * (math.sqrt(a) if a > 0.0 else 0.0) * switch + v
+        rise = omega * _sign(a - mu) if gain > alpha_m else omega
+        return rdd + lam * de - reach, -2.0 * eps * gain * switch, -1.0, rise, 0.0
+
+    return law
 
 
 @njit(**_INLINE)
@@ -536,11 +646,11 @@ def _continuous_kernel(law, terms):
         return x2, f + gain * u + d, rate, e
 
     @njit(**_JIT)
-    def kernel(g, x0, sig, stage_sig, dist, pm, dt, phi, u_lim, blowup):
+    def kernel(g, x0, start, sig, stage_sig, dist, pm, dt, phi, u_lim, blowup):
         n = g.shape[1]
         x1 = np.full(n, x0[0])
         x2 = np.full(n, x0[1])
-        integ = np.zeros(n)
+        integ = start.copy()
         ise = np.zeros(n)
         alive = np.ones(n, dtype=np.bool_)
         half = 0.5 * dt
@@ -604,13 +714,20 @@ def _continuous_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
         terms = _dc_motor_terms
     else:
         raise ValueError(f"no continuous kernel for plant {plant!r}")
-    if ctl["name"] not in _CONTINUOUS_LAWS:
+    two_states = ctl["name"] == "adaptive_super_twisting"
+    if ctl["name"] not in _CONTINUOUS_LAWS and not two_states:
         raise ValueError(f"no continuous kernel for controller {ctl['name']!r}")
     switching = ctl["switching"]  # resolved by the schema (to_dict), each law's default
-    kernel = _kernel(
-        ("continuous", plant, ctl["name"], switching),
-        lambda: _continuous_kernel(_CONTINUOUS_LAWS[ctl["name"]](_switch(switching)), terms),
-    )
+    if two_states:
+        kernel = _kernel(
+            ("continuous2", plant, ctl["name"], switching),
+            lambda: _continuous_kernel2(_adaptive_super_twisting_law(_switch(switching)), terms),
+        )
+    else:
+        kernel = _kernel(
+            ("continuous", plant, ctl["name"], switching),
+            lambda: _continuous_kernel(_CONTINUOUS_LAWS[ctl["name"]](_switch(switching)), terms),
+        )
     grid = np.arange(n_steps + 1) * dt
     stages = _stage_times(n_steps, dt)
     sig = np.ascontiguousarray(_reference(doc.get("reference", {}), grid))
@@ -623,7 +740,251 @@ def _continuous_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
     def cost(vectors):
         # Gains as (D, P) rows: each gain's particles contiguous, for vector loads.
         gains = np.ascontiguousarray(gains_matrix(vectors).T)
-        return kernel(gains, x0, sig, stage_sig, dist, pm, dt, phi, u_lim, BLOWUP)
+        if two_states:
+            # v(0) = 0, alpha(0) = alpha_m.
+            v0, a0 = np.zeros(gains.shape[1]), np.ascontiguousarray(gains[4])
+            return kernel(gains, x0, v0, a0, sig, stage_sig, dist, pm, dt, phi, u_lim, BLOWUP)
+        start = _continuous_start(ctl["name"], gains, x0, sig[0])
+        return kernel(gains, x0, start, sig, stage_sig, dist, pm, dt, phi, u_lim, BLOWUP)
+
+    return cost
+
+
+def _continuous_kernel2(law, terms):
+    """:func:`_continuous_kernel` for a law with two states (adaptive super-twisting's v and
+    gain), each with its own conditional integration."""
+
+    @njit(**_INLINE)
+    def field(g, p, x1, x2, v, gain, r, rd, rdd, d, pm, phi, u_lim):
+        e = r - x1
+        de = rd - x2
+        target, rate_v, flip_v, rate_a, flip_a = law(g, p, e, de, v, gain, rdd, phi)
+        f, b = terms(x1, x2, pm)
+        g_min = pm[pm.shape[0] - 1]
+        reg = (g_min if b >= 0.0 else -g_min) if abs(b) < g_min else b
+        u_raw = (target - f) / reg
+        u = -u_lim if u_raw < -u_lim else (u_lim if u_raw > u_lim else u_raw)
+        dir_v = flip_v if b >= 0.0 else -flip_v
+        dir_a = flip_a if b >= 0.0 else -flip_a
+        rate_v = 0.0 if dir_v * rate_v * (u_raw - u) > 0.0 else rate_v
+        rate_a = 0.0 if dir_a * rate_a * (u_raw - u) > 0.0 else rate_a
+        return x2, f + b * u + d, rate_v, rate_a, e
+
+    @njit(**_JIT)
+    def kernel(g, x0, v0, a0, sig, stage_sig, dist, pm, dt, phi, u_lim, blowup):
+        n = g.shape[1]
+        x1 = np.full(n, x0[0])
+        x2 = np.full(n, x0[1])
+        vs = v0.copy()
+        gs = a0.copy()
+        ise = np.zeros(n)
+        alive = np.ones(n, dtype=np.bool_)
+        half = 0.5 * dt
+        dt6 = dt / 6.0
+        n_steps = dist.shape[0]
+        for step in range(n_steps):
+            ra, rda, rdda = sig[step, 0], sig[step, 1], sig[step, 2]
+            rb, rdb, rddb = stage_sig[step, 0], stage_sig[step, 1], stage_sig[step, 2]
+            rc, rdc, rddc = sig[step + 1, 0], sig[step + 1, 1], sig[step + 1, 2]
+            da, db, dc = dist[step, 0], dist[step, 1], dist[step, 2]
+            weight = 0.5 * dt if step == 0 else dt
+            for p in range(n):
+                y1, y2, yv, ya = x1[p], x2[p], vs[p], gs[p]
+                k1a, k1b, k1v, k1g, e = field(
+                    g, p, y1, y2, yv, ya, ra, rda, rdda, da, pm, phi, u_lim
+                )
+                k2a, k2b, k2v, k2g, _ = field(
+                    g, p, y1 + half * k1a, y2 + half * k1b, yv + half * k1v, ya + half * k1g,
+                    rb, rdb, rddb, db, pm, phi, u_lim,
+                )  # fmt: skip
+                k3a, k3b, k3v, k3g, _ = field(
+                    g, p, y1 + half * k2a, y2 + half * k2b, yv + half * k2v, ya + half * k2g,
+                    rb, rdb, rddb, db, pm, phi, u_lim,
+                )  # fmt: skip
+                k4a, k4b, k4v, k4g, _ = field(
+                    g, p, y1 + dt * k3a, y2 + dt * k3b, yv + dt * k3v, ya + dt * k3g,
+                    rc, rdc, rddc, dc, pm, phi, u_lim,
+                )  # fmt: skip
+                n1 = y1 + dt6 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
+                n2 = y2 + dt6 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
+                nv = yv + dt6 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+                ng = ya + dt6 * (k1g + 2.0 * k2g + 2.0 * k3g + k4g)
+                ok_before = alive[p]
+                ise[p] += weight * e * e if ok_before else 0.0
+                ok = (
+                    ok_before
+                    & (abs(n1) <= blowup)
+                    & (abs(n2) <= blowup)
+                    & (abs(nv) <= blowup)
+                    & (abs(ng) <= blowup)
+                )
+                alive[p] = ok
+                x1[p] = n1 if ok else y1
+                x2[p] = n2 if ok else y2
+                vs[p] = nv if ok else yv
+                gs[p] = ng if ok else ya
+        costs = np.empty(n)
+        r = sig[n_steps, 0]
+        for p in range(n):
+            e = r - x1[p]
+            total = ise[p] + 0.5 * dt * e * e
+            costs[p] = total if (alive[p] and math.isfinite(total)) else np.inf
+        return costs
+
+    return kernel
+
+
+# Laws of the sampled normal-form kernels: y''* from (e, e') at the sample and r''.
+
+
+def _implicit_smc_law(explicit: bool):
+    """``smc`` with sign, its switching term explicit (sign(s_k)) or implicit
+    (sat((1 - k T) s_k / (eps T)), the implicit Euler of the set-valued sign)."""
+
+    @njit(**_INLINE)
+    def law(g, p, e, de, rdd, ts):
+        lam, kk, eps = g[0, p], g[1, p], g[2, p]
+        s = de + lam * e
+        if explicit:
+            sigma = _sign(s)
+        else:
+            predicted = s + ts * (-kk * s)
+            scale = max(abs(predicted), ts * eps)
+            sigma = predicted / scale if scale > 0.0 else 0.0
+        return rdd + lam * de + (eps * sigma + kk * s)
+
+    return law
+
+
+def _discrete_smc_law(explicit: bool):
+    """Gao's reaching law with the ZOH's factor 1/(1 + lam T/2) on the demand."""
+
+    @njit(**_INLINE)
+    def law(g, p, e, de, rdd, ts):
+        lam, qq, eps = g[0, p], g[1, p], g[2, p]
+        s = de + lam * e
+        if explicit:
+            sigma = _sign(s)
+        else:
+            predicted = s + ts * (-qq * s)
+            scale = max(abs(predicted), ts * eps)
+            sigma = predicted / scale if scale > 0.0 else 0.0
+        return rdd + (lam * de + (eps * sigma + qq * s)) / (1.0 + 0.5 * lam * ts)
+
+    return law
+
+
+_SAMPLED_LAWS = {"smc": _implicit_smc_law, "discrete_smc": _discrete_smc_law}
+
+
+def _sampled_kernel(law, terms):
+    """A normal-form plant under a stateless law read at the samples t_k = k T and held over
+    the m = T/dt RK4 substeps between them (smcjax's sampled mode); the ISE over the dt grid."""
+
+    @njit(**_INLINE)
+    def held(x1, x2, u, d, pm):
+        f, b = terms(x1, x2, pm)
+        return x2, f + b * u + d
+
+    @njit(**_JIT)
+    def kernel(g, x0, sample_sig, grid_r, dist, pm, dt, ts, m, u_lim, blowup):
+        n = g.shape[1]
+        x1 = np.full(n, x0[0])
+        x2 = np.full(n, x0[1])
+        u = np.zeros(n)
+        ise = np.zeros(n)
+        alive = np.ones(n, dtype=np.bool_)
+        half = 0.5 * dt
+        dt6 = dt / 6.0
+        n_samples = sample_sig.shape[0] - 1
+        g_min = pm[pm.shape[0] - 1]
+        for k in range(n_samples):
+            r, rd, rdd = sample_sig[k, 0], sample_sig[k, 1], sample_sig[k, 2]
+            for p in range(n):
+                y1, y2 = x1[p], x2[p]
+                target = law(g, p, r - y1, rd - y2, rdd, ts)
+                f, b = terms(y1, y2, pm)
+                reg = (g_min if b >= 0.0 else -g_min) if abs(b) < g_min else b
+                u_raw = (target - f) / reg
+                u[p] = -u_lim if u_raw < -u_lim else (u_lim if u_raw > u_lim else u_raw)
+            # The m substeps with u held: the particle loop innermost, as the other kernels.
+            for j in range(m):
+                step = k * m + j
+                da, db, dc = dist[step, 0], dist[step, 1], dist[step, 2]
+                rj = grid_r[step]
+                weight = 0.5 * dt if step == 0 else dt
+                for p in range(n):
+                    y1, y2, up = x1[p], x2[p], u[p]
+                    e = rj - y1
+                    ok_before = alive[p]
+                    ise[p] += weight * e * e if ok_before else 0.0
+                    k1a, k1b = held(y1, y2, up, da, pm)
+                    k2a, k2b = held(y1 + half * k1a, y2 + half * k1b, up, db, pm)
+                    k3a, k3b = held(y1 + half * k2a, y2 + half * k2b, up, db, pm)
+                    k4a, k4b = held(y1 + dt * k3a, y2 + dt * k3b, up, dc, pm)
+                    n1 = y1 + dt6 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
+                    n2 = y2 + dt6 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
+                    ok = ok_before & (abs(n1) <= blowup) & (abs(n2) <= blowup)
+                    alive[p] = ok
+                    x1[p] = n1 if ok else y1
+                    x2[p] = n2 if ok else y2
+        costs = np.empty(n)
+        r = grid_r[grid_r.shape[0] - 1]
+        for p in range(n):
+            e = r - x1[p]
+            total = ise[p] + 0.5 * dt * e * e
+            costs[p] = total if (alive[p] and math.isfinite(total)) else np.inf
+        return costs
+
+    return kernel
+
+
+def _normal_form_plant(doc: dict):
+    """``(terms, pm)`` of a normal-form plant (Van der Pol, the DC motor)."""
+    plant = doc["plant"]["name"]
+    params = dict(doc["plant"].get("params", {}))
+    if plant == "van_der_pol":
+        p = {**VAN_DER_POL_DEFAULTS, **params}
+        return _van_der_pol_terms, np.array([p["a"], p["mu"], p["b"], 0.0])
+    if plant == "dc_motor:plant":
+        p = {**DC_MOTOR_DEFAULTS, **params}
+        damping = p["b"] / p["J"] + p["K"] ** 2 / (p["J"] * p["R"])
+        pm = np.array([damping, p["mgl"] / p["J"], p["K"] / (p["J"] * p["R"]), 0.0])
+        return _dc_motor_terms, pm
+    raise ValueError(f"no normal-form kernel for plant {plant!r}")
+
+
+def _sampled_normal_form_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
+    """The cost function of a sampled scenario on a normal-form plant under a stateless
+    sign-type law (``smc`` explicit or implicit, ``discrete_smc``)."""
+    sim, ctl = doc["simulation"], doc["controller"]
+    if ctl["name"] not in _SAMPLED_LAWS or ctl.get("switching") != "sign":
+        raise ValueError(f"no sampled normal-form kernel for {ctl['name']!r}")
+    terms, pm = _normal_form_plant(doc)
+    explicit = ctl.get("discretisation", "explicit") == "explicit"
+    kernel = _kernel(
+        ("sampled", doc["plant"]["name"], ctl["name"], explicit),
+        lambda: _sampled_kernel(_SAMPLED_LAWS[ctl["name"]](explicit), terms),
+    )
+    ts = float(sim["sample_time"])
+    m = int(round(ts / dt))
+    n_samples = n_steps // m
+    # The samples' times k T and the grid's n dt, formed as the rollout forms them.
+    sample_sig = np.ascontiguousarray(
+        _reference(doc.get("reference", {}), np.arange(n_samples + 1) * ts)
+    )
+    grid_r = np.ascontiguousarray(
+        _reference(doc.get("reference", {}), np.arange(n_steps + 1) * dt)[:, 0]
+    )
+    dist = np.ascontiguousarray(
+        _disturbance(doc.get("disturbance", {}), _stage_times(n_steps, dt))
+    )
+    x0 = np.asarray(sim["x0"], dtype=float)
+    u_lim = float(ctl.get("u_limit", math.inf))
+
+    def cost(vectors):
+        gains = np.ascontiguousarray(gains_matrix(vectors).T)
+        return kernel(gains, x0, sample_sig, grid_r, dist, pm, dt, ts, m, u_lim, BLOWUP)
 
     return cost
 
@@ -687,6 +1048,10 @@ def scenario_kernel(doc: dict, robust_vary: dict | None = None):
         if robust_vary or doc["tuning"].get("weights"):
             raise ValueError("the continuous kernels compute the nominal ISE only")
         return _continuous_cost(doc, gains_matrix, n_steps, dt)
+    if doc["plant"]["name"] in ("van_der_pol", "dc_motor:plant"):
+        if robust_vary or doc["tuning"].get("weights"):
+            raise ValueError("the sampled normal-form kernels compute the nominal ISE only")
+        return _sampled_normal_form_cost(doc, gains_matrix, n_steps, dt)
     if float(sim["sample_time"]) != dt:
         raise ValueError("the kernels hold u for one step (sample_time = dt)")
     if ctl.get("switching", "sat") != "sat" or float(ctl.get("alpha", 0.5)) != 0.5:
@@ -775,4 +1140,11 @@ def _law_gain_order(controller: str) -> tuple:
         "smc": ("lam", "k", "eps"),
         "super_twisting": ("lam", "k1", "k2"),
         "terminal": ("beta", "gamma", "k", "eps"),
+        "adaptive_smc": ("lam", "kbar", "eps", "mu"),
+        "adaptive_super_twisting": ("lam", "omega", "eps", "mu", "alpha_m"),
+        "fixed_time": ("lam", "k1", "k2", "p", "q"),
+        "predefined_time": ("lam", "Tc", "p"),
+        "fast_terminal": ("beta", "gamma", "c", "rho", "k", "eps"),
+        "integral_smc": ("Kp", "Kd", "k"),
+        "discrete_smc": ("lam", "q", "eps"),
     }[controller]

@@ -267,3 +267,115 @@ def test_terminal_follows_its_law(plant):
     mask = np.abs(s[2:-2]) > 0.06
     assert mask.sum() > 50
     assert_matches(central(s), predicted, mask)
+
+
+# --- Adaptive, convergence-time and integral SMC (docs/derivations.md, "Adaptive,
+# convergence-time, integral and discrete SMC"), on a plant with G > 0 and one with G < 0 ---
+FAMILY_PLANTS = ["van_der_pol", "inverted_pendulum"]
+
+
+def sat(s):
+    return np.clip(s / 0.05, -1.0, 1.0)
+
+
+def on_stencil(condition):
+    """Grid points of the differenced range whose whole five-point stencil meets
+    ``condition`` (a rate that jumps inside the stencil cannot be differenced)."""
+    c = np.asarray(condition)
+    return c[:-4] & c[1:-3] & c[2:-2] & c[3:-1] & c[4:]
+
+
+def away_from_kinks(s, *thresholds):
+    """Grid points (of the differenced range) away from s = 0 and |s| = each threshold."""
+    a = np.abs(s)
+    condition = a > 0.06
+    for level in thresholds:
+        condition &= np.abs(a - level) > 0.02
+    return on_stencil(condition)
+
+
+@pytest.mark.parametrize("plant", FAMILY_PLANTS)
+def test_adaptive_smc_follows_its_law(plant):
+    """s' = -K sw(s), and the gain K' = kbar |s| sign(|s| - eps) above its floor mu."""
+    g = {"lam": 5.0, "kbar": 2.0, "eps": 0.2, "mu": 0.5}
+    _, sol = run(scenario(plant, "adaptive_smc", g, "sat"))
+    s = np.asarray(sol.s)
+    gain = np.asarray(sol.controller_state)[:, 0]
+    assert gain[0] == g["mu"]
+    mask = away_from_kinks(s, g["eps"]) & on_stencil(gain > g["mu"] + 1e-3)
+    assert mask.sum() > 50
+    assert_matches(central(s), (-gain * sat(s))[2:-2], mask)
+    rate = g["kbar"] * np.abs(s) * np.sign(np.abs(s) - g["eps"])
+    assert_matches(central(gain), rate[2:-2], mask)
+
+
+@pytest.mark.parametrize("plant", FAMILY_PLANTS)
+def test_adaptive_super_twisting_follows_its_law(plant):
+    """s' = -alpha |s|^(1/2) sw(s) + v, v' = -2 eps alpha sw(s), alpha' = omega sign(|s| - mu)."""
+    g = {"lam": 5.0, "omega": 2.0, "eps": 1.0, "mu": 0.2, "alpha_m": 1.5}
+    _, sol = run(scenario(plant, "adaptive_super_twisting", g, "sat"))
+    s = np.asarray(sol.s)
+    v, gain = np.asarray(sol.controller_state).T
+    assert gain[0] == g["alpha_m"] and v[0] == 0.0
+    mask = away_from_kinks(s, g["mu"]) & on_stencil(gain > g["alpha_m"] + 1e-3)
+    assert mask.sum() > 50
+    assert_matches(central(s), (-gain * np.sqrt(np.abs(s)) * sat(s) + v)[2:-2], mask)
+    assert_matches(central(v), (-2.0 * g["eps"] * gain * sat(s))[2:-2], mask)
+    rise = g["omega"] * np.sign(np.abs(s) - g["mu"])
+    assert_matches(central(gain), rise[2:-2], mask)
+
+
+@pytest.mark.parametrize("plant", FAMILY_PLANTS)
+def test_fixed_time_follows_its_law(plant):
+    """s' = -(k1 |s|^p + k2 |s|^q) sw(s)."""
+    g = {"lam": 5.0, "k1": 0.5, "k2": 0.5, "p": 0.5, "q": 1.5}
+    _, sol = run(scenario(plant, "fixed_time", g, "sat"))
+    s = np.asarray(sol.s)
+    mask = away_from_kinks(s)
+    assert mask.sum() > 50
+    a = np.abs(s)
+    law = -(g["k1"] * a ** g["p"] + g["k2"] * a ** g["q"]) * sat(s)
+    assert_matches(central(s), law[2:-2], mask)
+
+
+@pytest.mark.parametrize("plant", FAMILY_PLANTS)
+def test_predefined_time_follows_its_law(plant):
+    """s' = -(1/(p Tc)) exp(|s|^p) |s|^(1 - p) sw(s)."""
+    g = {"lam": 5.0, "Tc": 5.0, "p": 0.5}
+    _, sol = run(scenario(plant, "predefined_time", g, "sat"))
+    s = np.asarray(sol.s)
+    mask = away_from_kinks(s)
+    assert mask.sum() > 50
+    a = np.abs(s)
+    law = -np.exp(a ** g["p"]) * a ** (1 - g["p"]) * sat(s) / (g["p"] * g["Tc"])
+    assert_matches(central(s), law[2:-2], mask)
+
+
+@pytest.mark.parametrize("plant", FAMILY_PLANTS)
+def test_fast_terminal_follows_its_law(plant):
+    """s = e + c |e|^rho sign(e) + Phi(e')/beta obeys s' = -(k/beta) Phi'(e') sw(s), the
+    terminal law's reaching law."""
+    g = {"beta": 5.0, "gamma": 1.5, "c": 1.0, "rho": 2.0, "k": 3.0, "eps": 0.05}
+    _, sol = run(scenario(plant, "fast_terminal", g, "sat"))
+    s = np.asarray(sol.s)
+    de = central(np.asarray(sol.e))
+    slope = (de**2 + g["eps"] ** 2) ** ((g["gamma"] - 3) / 2) * (
+        g["gamma"] * de**2 + g["eps"] ** 2
+    )
+    mask = away_from_kinks(s)
+    assert mask.sum() > 50
+    assert_matches(central(s), -(g["k"] / g["beta"]) * slope * sat(s[2:-2]), mask)
+
+
+@pytest.mark.parametrize("plant", FAMILY_PLANTS)
+def test_integral_smc_stays_on_its_surface_and_follows_the_nominal_loop(plant):
+    """s(0) = 0 and s' = -k sw(s) keep s at 0: e follows the nominal loop
+    e'' = -Kp e - Kd e' from t = 0 (no reaching phase). s stays within rk4's error on the
+    reference's stages (Van der Pol's sine: 1.2e-8 measured; 0 to rounding on a constant)."""
+    g = {"Kp": 25.0, "Kd": 10.0, "k": 3.0}
+    _, sol = run(scenario(plant, "integral_smc", g, "sat"))
+    s = np.asarray(sol.s)
+    assert s[0] == 0.0 and np.max(np.abs(s)) < 1e-7
+    e = np.asarray(sol.e)
+    predicted = -g["Kp"] * e[2:-2] - g["Kd"] * central(e)
+    assert_matches(second(e), predicted, np.ones(e.size - 4, dtype=bool))

@@ -34,7 +34,19 @@ def _scenario(example):
 
 # The examples added after the recording (the laws beyond the thesis, a user's plant) have no
 # values from before the reformulation to compare with; every earlier one is recorded.
-LATER_EXAMPLES = {"dc_motor_position", "super_twisting_van_der_pol", "terminal_van_der_pol"}
+LATER_EXAMPLES = {
+    "dc_motor_position",
+    "super_twisting_van_der_pol",
+    "terminal_van_der_pol",
+    "adaptive_smc_van_der_pol",
+    "adaptive_super_twisting_van_der_pol",
+    "fixed_time_van_der_pol",
+    "predefined_time_van_der_pol",
+    "fast_terminal_van_der_pol",
+    "integral_smc_van_der_pol",
+    "discrete_smc_van_der_pol",
+    "implicit_smc_van_der_pol",
+}
 
 
 def test_every_example_is_recorded():

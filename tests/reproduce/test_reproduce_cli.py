@@ -184,15 +184,22 @@ def test_robustness_and_lyapunov_cover_every_compared_loop(results):
 
 def test_chattering_compares_the_switching_functions(results):
     measures = results["cases"]["chattering"]["data"]["measures"]
-    assert len(measures) == 9
+    assert len(measures) == 18
     assert all(math.isfinite(m["chattering"]) and m["chattering"] >= 0 for m in measures.values())
-    # The two laws beyond the thesis are there and marked; super-twisting's u is continuous
-    # (small steps) where the sign-switching PID-SMC's jumps.
+    # The laws beyond the thesis are there and marked; super-twisting's u is continuous
+    # (small steps) where the sign-switching PID-SMC's jumps, and so is the same PID-SMC's
+    # with its sign discretised implicitly.
     beyond = [k for k in measures if "beyond the thesis" in k]
-    assert len(beyond) == 2
+    assert len(beyond) == 10
     sta = next(measures[k] for k in beyond if k.startswith("super-twisting"))
-    switching = next(m for k, m in measures.items() if k.startswith("PID-SMC, sign, alpha = 0"))
+    switching = next(
+        m
+        for k, m in measures.items()
+        if k.startswith("PID-SMC, sign, alpha = 0") and "implicit" not in k
+    )
     assert sta["largest_step"] < 0.1 * switching["largest_step"]
+    implicit = next(measures[k] for k in beyond if "implicit" in k)
+    assert implicit["sliding_chattering"] < 0.01 * switching["sliding_chattering"]
 
 
 def test_progress_counts_up_to_a_total_fixed_at_the_start(quick_run, results):

@@ -1,6 +1,7 @@
 """Case 8: chattering of the switching functions sign, sat and tanh against the second-order
 law, on the pendulum held upright against d = 10 sin t; beside them, marked as beyond the
-thesis, super-twisting and nonsingular terminal SMC (docs/derivations.md)."""
+thesis, super-twisting, nonsingular (fast) terminal, adaptive, fixed- and predefined-time,
+integral and discrete-time SMC, and the sign's implicit discretisation (docs/derivations.md)."""
 
 import math
 
@@ -8,7 +9,21 @@ import numpy as np
 
 from ..plot import plot_signals
 from .context import Context
-from .laws import PI_2SMC, PID_SMC, SUPER_TWISTING, TERMINAL, gains_text, solver_text
+from .laws import (
+    ADAPTIVE_SMC,
+    ADAPTIVE_SUPER_TWISTING,
+    DISCRETE_SMC,
+    FAST_TERMINAL,
+    FIXED_TIME,
+    INTEGRAL_SMC,
+    PI_2SMC,
+    PID_SMC,
+    PREDEFINED_TIME,
+    SUPER_TWISTING,
+    TERMINAL,
+    gains_text,
+    solver_text,
+)
 from .report import Section, Table
 from .runs import Batch, closed_loop, variant, with_settings
 
@@ -18,8 +33,20 @@ SECOND_ORDER_SCENARIO = "chapter4_swing_up.toml"
 SWITCHING = ("sign", "sat", "tanh")
 # The laws beyond the thesis, each with the switching function it is meant with: the exact
 # super-twisting algorithm (sign acts on v', u stays continuous) and the terminal law with sat.
-BEYOND_THESIS = ((SUPER_TWISTING, "sign"), (TERMINAL, "sat"))
-STEPS = len(SWITCHING) + 1 + len(BEYOND_THESIS)
+BEYOND_THESIS = (
+    (SUPER_TWISTING, "sign"),
+    (TERMINAL, "sat"),
+    (ADAPTIVE_SMC, "sign"),
+    (ADAPTIVE_SUPER_TWISTING, "sign"),
+    (FIXED_TIME, "sign"),
+    (PREDEFINED_TIME, "sign"),
+    (FAST_TERMINAL, "sat"),
+    (INTEGRAL_SMC, "sat"),
+    (DISCRETE_SMC, "sign"),
+)
+# And the constant-rate PID-SMC with sign, its switching term discretised implicitly.
+IMPLICIT = "implicit"
+STEPS = len(SWITCHING) + 1 + len(BEYOND_THESIS) + 1
 # Three degrees from upright: the stabilisation start of case 1.
 X0 = (math.pi / 60, 0.0)
 ZOOM = (2.0, 2.1)
@@ -74,6 +101,15 @@ def run(ctx: Context) -> Section:
         runs[label] = batch.run(law.gains, x0=X0)
         beyond.append(label)
         ctx.progress.advance(f"chattering: {law.name}")
+    implicit = PID_SMC.controller(switching="sign", alpha=0.0, discretisation=IMPLICIT)
+    scenario = variant(base, implicit, PID_SMC.bounds)
+    batch = Batch(scenario, *closed_loop(scenario), ctx.settings.particles)
+    implicit_label = (
+        f"PID-SMC, sign, alpha = 0, ksc = {SWITCHING_GAIN:g}, implicit (beyond the thesis)"
+    )
+    runs[implicit_label] = batch.run({**PID_SMC.gains, "ksc": SWITCHING_GAIN}, x0=X0)
+    beyond.append(implicit_label)
+    ctx.progress.advance("chattering: implicit discretisation")
 
     section = Section(KEY, "Case 8: chattering, sign vs sat vs tanh vs the second-order law")
     section.text(
@@ -88,7 +124,14 @@ def run(ctx: Context) -> Section:
         f"super-twisting with sign ({gains_text(SUPER_TWISTING.gains)}; "
         f"{SUPER_TWISTING.origin.removeprefix('beyond the thesis; ')}) and nonsingular "
         f"terminal SMC with sat ({gains_text(TERMINAL.gains)}; "
-        f"{TERMINAL.origin.removeprefix('beyond the thesis; ')}). Chattering index: the "
+        f"{TERMINAL.origin.removeprefix('beyond the thesis; ')}), and with the switching "
+        "function each is meant with, adaptive SMC, adaptive super-twisting, fixed-time, "
+        "predefined-time, nonsingular fast terminal, integral and discrete-time (Gao) SMC, "
+        "each with smcjax's gains (in the table's labels' order: "
+        + "; ".join(f"{law.name}: {gains_text(law.gains)}" for law, _ in BEYOND_THESIS[2:])
+        + f"), and the constant-rate PID-SMC with sign and ksc = {SWITCHING_GAIN:g} whose "
+        "switching term is discretised implicitly (the implicit Euler step of the "
+        "set-valued sign at each 1 ms sample). Chattering index: the "
         "total variation of u, sum |u_n - u_(n-1)|, over the whole run and over the sliding "
         f"phase t >= {SLIDING_FROM:g} s; the largest step max |u_n - u_(n-1)| in that phase; "
         f"and the high-frequency power, the mean square of u minus its "
@@ -158,7 +201,7 @@ def run(ctx: Context) -> Section:
         "hold here, and so does tanh; with the thesis's own power-rate gains even sign does "
         "not chatter, because the switching term vanishes near s = 0.",
     )
-    sta, nts = (results[label] for label in beyond)
+    sta, nts = (results[label] for label in beyond[:2])
     jumps = max(thesis, key=lambda k: thesis[k]["largest_step"])
     section.text(
         f"**Beyond the thesis.** {beyond[0]}: steady-state |e| = "
@@ -174,6 +217,23 @@ def run(ctx: Context) -> Section:
         f"largest step {nts['largest_step']:.3g} N: its switching term k sw(s) acts on u "
         "directly, so it needs the boundary layer as the first-order laws do, and inside the "
         "layer its convergence is no longer finite-time.",
+    )
+    explicit_label = next(k for k in thesis if k.startswith("PID-SMC, sign, alpha = 0"))
+    explicit, implicit_run = results[explicit_label], results[implicit_label]
+    others = [label for label in beyond[2:] if label != implicit_label]
+    section.text(
+        "The other laws beyond the thesis, TV(u) in the sliding phase: "
+        + "; ".join(f"{label} {results[label]['sliding_chattering']:.3g} N" for label in others)
+        + ". Those whose switching term is a sign acting on u (adaptive SMC, Gao's law) chatter "
+        "at the sample rate like PID-SMC with sign; the continuous ones (adaptive "
+        "super-twisting, the fixed- and predefined-time laws, whose |s|^p sign(s) vanishes at "
+        "s = 0) and those with sat do not. The implicit discretisation of the sign: TV(u) = "
+        f"{implicit_run['sliding_chattering']:.3g} N against {explicit['sliding_chattering']:.3g}"
+        f" N for the explicit law with the same gains ({explicit_label}), largest step "
+        f"{implicit_run['largest_step']:.3g} N against {explicit['largest_step']:.3g} N, "
+        f"steady-state |e| = {implicit_run['steady_state_error']:.2g} rad against "
+        f"{explicit['steady_state_error']:.2g} rad: the switching term lands s on zero at "
+        "each sample instead of overshooting it.",
     )
     plot_signals(
         list(runs.values()),

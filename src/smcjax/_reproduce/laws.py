@@ -137,6 +137,70 @@ TERMINAL = Law(
     {"beta": [0.5, 100.0], "gamma": [1.1, 1.9], "k": [1.0, 500.0], "eps": [1e-3, 1.0]},
 )
 
+# Beyond the thesis too: adaptive, convergence-time, integral and discrete SMC
+# (docs/derivations.md), in the chattering case on the pendulum against d = 10 sin t.
+ADAPTIVE_SMC = Law(
+    "adaptive_smc",
+    "adaptive SMC (beyond the thesis)",
+    {"lam": 10.0, "kbar": 1000.0, "eps": 0.05, "mu": 0.5},
+    "beyond the thesis; smcjax's choice: the gain adapts from its floor mu = 0.5",
+    {"lam": [1.0, 200.0], "kbar": [10.0, 1e4], "eps": [1e-3, 1.0], "mu": [0.01, 10.0]},
+)
+ADAPTIVE_SUPER_TWISTING = Law(
+    "adaptive_super_twisting",
+    "adaptive super-twisting (beyond the thesis)",
+    {"lam": 10.0, "omega": 20.0, "eps": 1.0, "mu": 0.01, "alpha_m": 1.0},
+    "beyond the thesis; smcjax's choice: the gain adapts from its floor alpha_m = 1",
+    {
+        "lam": [1.0, 200.0],
+        "omega": [1.0, 500.0],
+        "eps": [0.1, 10.0],
+        "mu": [1e-3, 0.1],
+        "alpha_m": [0.1, 50.0],
+    },
+)
+FIXED_TIME = Law(
+    "fixed_time",
+    "fixed-time SMC (beyond the thesis)",
+    {"lam": 10.0, "k1": 30.0, "k2": 5.0, "p": 0.5, "q": 1.5},
+    "beyond the thesis; smcjax's choice: reaching within 1/(k1 (1 - p)) + 1/(k2 (q - 1)) = 0.47 s",
+    {
+        "lam": [1.0, 200.0],
+        "k1": [1.0, 500.0],
+        "k2": [1.0, 500.0],
+        "p": [0.1, 0.9],
+        "q": [1.1, 2.0],
+    },
+)
+PREDEFINED_TIME = Law(
+    "predefined_time",
+    "predefined-time SMC (beyond the thesis)",
+    {"lam": 10.0, "Tc": 0.05, "p": 0.5},
+    "beyond the thesis; smcjax's choice: reaching within Tc = 0.05 s",
+    {"lam": [1.0, 200.0], "Tc": [0.01, 1.0], "p": [0.1, 0.9]},
+)
+FAST_TERMINAL = Law(
+    "fast_terminal",
+    "nonsingular fast terminal SMC (beyond the thesis)",
+    {"beta": 5.0, "gamma": 1.5, "c": 1.0, "rho": 2.0, "k": 20.0, "eps": 0.01},
+    "beyond the thesis; smcjax's choice: the terminal law's gains, c = 1, rho = 2",
+    {**TERMINAL.bounds, "c": [0.01, 10.0], "rho": [1.1, 3.0]},
+)
+INTEGRAL_SMC = Law(
+    "integral_smc",
+    "integral SMC (beyond the thesis)",
+    {"Kp": 100.0, "Kd": 20.0, "k": 20.0},
+    "beyond the thesis; smcjax's choice: nominal poles -10, -10, k = 20 > |d| = 10",
+    {"Kp": [1.0, 1000.0], "Kd": [1.0, 100.0], "k": [1.0, 500.0]},
+)
+DISCRETE_SMC = Law(
+    "discrete_smc",
+    "discrete-time SMC, Gao's law (beyond the thesis)",
+    {"lam": 10.0, "q": 35.0, "eps": 30.0},
+    "beyond the thesis; smcjax's choice: eps = 30 > |d| = 10, q T = 0.035 < 1",
+    {"lam": [1.0, 200.0], "q": [1.0, 900.0], "eps": [1.0, 500.0]},
+)
+
 
 def gains_text(gains: dict) -> str:
     """``Kp = 105, Ki = 4, ...`` with 4 significant digits."""

@@ -26,16 +26,14 @@ class DiscreteSMC(AbstractSignLaw, entry="discrete_smc"):
     switching: str = eqx.field(static=True, default="sign")
     boundary: float = 0.05
 
-    def __check_init__(self):
-        if self.sample_time is None or not self.sample_time > 0:
-            raise ValueError("discrete_smc is a sampled law: give it the loop's sample_time")
-
     def surface(self, sig, state, gains):
         return linear_surface(sig.e, sig.de, gains["lam"])
 
     def control(self, t, x, state, gains, plant, params, reference):
         sig = error_signals(t, x, plant, params, reference)
         s = self.surface(sig, state, gains)
+        if self.sample_time is None or not self.sample_time > 0:
+            raise ValueError("discrete_smc is a sampled law: give it the loop's sample_time")
         lam, q, eps = gains["lam"], gains["q"], gains["eps"]
         sw = self.switch(s, lambda: (eps, -q * s))
         hold = 1.0 + 0.5 * lam * self.sample_time

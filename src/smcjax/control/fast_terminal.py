@@ -3,12 +3,7 @@
 
 import equinox as eqx
 
-from ..sliding import (
-    fast_terminal_gain,
-    fast_terminal_surface,
-    terminal_equivalent,
-    terminal_slope,
-)
+from ..sliding import fast_terminal_equivalent, fast_terminal_surface, terminal_slope
 from .base import error_signals
 from .discretisation import AbstractSignLaw
 
@@ -38,10 +33,8 @@ class FastTerminal(AbstractSignLaw, entry="fast_terminal"):
         g = gains
         sig = error_signals(t, x, plant, params, reference)
         s = self.surface(sig, state, gains)
-        equivalent = (
-            g["beta"]
-            * fast_terminal_gain(sig.e, g["c"], g["rho"])
-            * terminal_equivalent(sig.de, g["gamma"], g["eps"])
+        equivalent = g["beta"] * fast_terminal_equivalent(
+            sig.e, sig.de, g["gamma"], g["c"], g["rho"], g["eps"]
         )
         # s' = -(k / beta) Phi'(e') sw(s): the implicit step's height.
         sw = self.switch(

@@ -16,7 +16,7 @@ from .reaching import predefined_time as predefined_time
 from .reaching import predefined_time_height as predefined_time_height
 from .reaching import second_order as second_order
 from .reaching import super_twisting as super_twisting
-from .surfaces import fast_terminal_gain as fast_terminal_gain
+from .surfaces import fast_terminal_equivalent as fast_terminal_equivalent
 from .surfaces import fast_terminal_surface as fast_terminal_surface
 from .surfaces import linear_surface as linear_surface
 from .surfaces import nonsingular_terminal_surface as nonsingular_terminal_surface

@@ -75,11 +75,21 @@ def super_twisting(s, sw, v, k1):
     return -k1 * _abs_pow(s, 0.5) * sw + v
 
 
+def _positive_power(a, exponent):
+    """a^exponent for a >= 0 and a traced exponent > 0 (a tuned gain), 0 at a = 0 with a
+    finite gradient there, as exp(exponent log a): XLA:CPU evaluates float64 exp and log as
+    vector polynomials, its power as a call per element, about ten times slower
+    (benchmarks/README.md)."""
+    positive = a > 0.0
+    return jnp.where(positive, jnp.exp(exponent * jnp.log(jnp.where(positive, a, 1.0))), 0.0)
+
+
 def bi_power(s, sw, k1, k2, p, q):
     """s' = -(k1 |s|^p + k2 |s|^q) sw(s), 0 < p < 1 < q: the fixed-time bi-power law, whose
     reaching time is below 1/(k1 (1 - p)) + 1/(k2 (q - 1)) from any s(0) (docs/derivations.md,
     "Fixed-time SMC")."""
-    return -(k1 * _abs_pow(s, p) + k2 * _abs_pow(s, q)) * sw
+    a = jnp.abs(s)
+    return -(k1 * _positive_power(a, p) + k2 * _positive_power(a, q)) * sw
 
 
 def predefined_time(s, sw, Tc, p):
@@ -89,5 +99,9 @@ def predefined_time(s, sw, Tc, p):
 
 
 def predefined_time_height(s, Tc, p):
-    """(1 / (p Tc)) exp(|s|^p) |s|^(1 - p), the height of :func:`predefined_time`'s term."""
-    return jnp.exp(_abs_pow(s, p)) * _abs_pow(s, 1.0 - p) / (p * Tc)
+    """(1 / (p Tc)) exp(|s|^p) |s|^(1 - p), the height of :func:`predefined_time`'s term
+    (0 at s = 0), with |s|^(1 - p) = |s| / |s|^p: one power, not two."""
+    a = jnp.abs(s)
+    w = _positive_power(a, p)
+    positive = w > 0.0
+    return jnp.exp(w) * jnp.where(positive, a / jnp.where(positive, w, 1.0), 0.0) / (p * Tc)

@@ -61,21 +61,40 @@ def terminal_slope(de, gamma, eps):
     return _smooth_power(r2, 0.5 * (gamma - 3.0)) * (gamma * de * de + eps * eps)
 
 
+def _positive_power(a, exponent):
+    """a^exponent for a >= 0 and a traced exponent, 0 at a = 0 with a finite gradient there,
+    as exp(exponent log a) (XLA:CPU's float64 power is a call per element, its exp and log
+    vector polynomials; benchmarks/README.md)."""
+    positive = a > 0.0
+    return jnp.where(positive, jnp.exp(exponent * jnp.log(jnp.where(positive, a, 1.0))), 0.0)
+
+
+def _fast_terminal_parts(e, de, gamma, rho, eps):
+    """|e|^rho and (e'^2 + eps^2)^((gamma - 1)/2), the fast terminal surface's two powers,
+    shared by its surface and its equivalent term."""
+    return _positive_power(jnp.abs(e), rho), _positive_power(
+        de * de + eps * eps, 0.5 * (gamma - 1.0)
+    )
+
+
 def fast_terminal_surface(e, de, beta, gamma, c, rho, eps):
     """s = e + c |e|^rho sign(e) + Phi(e')/beta, the nonsingular fast terminal surface
-    (rho > 1, 1 < gamma < 2; docs/derivations.md, "Nonsingular fast terminal SMC")."""
-    return e + c * _signed_power(e, rho) + terminal_power(de, gamma, eps) / beta
+    (rho > 1, 1 < gamma < 2; docs/derivations.md, "Nonsingular fast terminal SMC"); Phi is
+    :func:`terminal_power`."""
+    power_e, power_de = _fast_terminal_parts(e, de, gamma, rho, eps)
+    return e + c * power_e * jnp.sign(e) + de * power_de / beta
 
 
-def _signed_power(x, exponent):
-    """|x|^exponent sign(x), 0 at x = 0 with a finite gradient there (exponent > 0)."""
-    a = jnp.abs(x)
-    positive = a > 0.0
-    return jnp.where(positive, jnp.where(positive, a, 1.0) ** exponent, 0.0) * jnp.sign(x)
-
-
-def fast_terminal_gain(e, c, rho):
-    """1 + c rho |e|^(rho - 1): d/de of e + c |e|^rho sign(e), finite at e = 0 for rho > 1."""
+def fast_terminal_equivalent(e, de, gamma, c, rho, eps):
+    """(1 + c rho |e|^(rho - 1)) e'/Phi'(e'): the fast terminal law's equivalent term over
+    beta. e'/Phi'(e') is :func:`terminal_equivalent`, here from the surface's power as
+    e' (q / q^((gamma - 1)/2)) / (gamma e'^2 + eps^2), q = e'^2 + eps^2, and
+    |e|^(rho - 1) = |e|^rho / |e|: no power beyond the surface's two."""
+    power_e, power_de = _fast_terminal_parts(e, de, gamma, rho, eps)
     a = jnp.abs(e)
-    positive = a > 0.0
-    return 1.0 + c * rho * jnp.where(positive, jnp.where(positive, a, 1.0) ** (rho - 1.0), 0.0)
+    q = de * de + eps * eps
+    slope = 1.0 + c * rho * jnp.where(a > 0.0, power_e / jnp.where(a > 0.0, a, 1.0), 0.0)
+    den = gamma * de * de + eps * eps
+    ok = (den > 0.0) & (power_de > 0.0)
+    ratio = jnp.where(ok, de * (q / jnp.where(ok, power_de, 1.0)) / jnp.where(ok, den, 1.0), 0.0)
+    return slope * ratio

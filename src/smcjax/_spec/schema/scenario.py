@@ -391,7 +391,8 @@ def check_sampling(
     (docs/derivations.md, "Discrete-time SMC" and "Implicit discretisation")."""
     info = controller.info
     implicit = controller.settings.get("discretisation") == "implicit"
-    discrete = info.sampled_gain_intervals is not None
+    sampled_intervals = info.sampled_gain_intervals
+    discrete = sampled_intervals is not None
     if (implicit or discrete) and simulation.mode != "sampled":
         what = (
             "controller.discretisation 'implicit' discretises the switching term at the "
@@ -400,9 +401,9 @@ def check_sampling(
             else f"controller {quoted(controller.name)} is a discrete-time law"
         )
         raise ConfigError(f"{what}; it needs simulation.mode 'sampled' with a sample_time")
-    if not discrete:
+    if sampled_intervals is None:
         return
-    intervals = info.sampled_gain_intervals(simulation.sample_time)
+    intervals = sampled_intervals(simulation.sample_time)
     where = f" at sample_time {simulation.sample_time:g} s"
     for name, (lo, hi) in intervals.items():
         value = controller.gains[name]
