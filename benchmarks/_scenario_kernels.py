@@ -47,6 +47,31 @@ the super-twisting law. Cost: the trapezoidal ISE of e over the grid. Laws (docs
   y''* = r'' + beta e' q^((3-gamma)/2) / (gamma e'^2 + eps^2) + k sw(s). Both powers come
   from one libm ``pow``, q^((3-gamma)/2) = q / q^((gamma-1)/2) (the same value to a few ulps),
   where smcjax evaluates two.
+- ``adaptive_smc``: s = e' + lam e, y''* = r'' + lam e' + K sw(s), the gain K the state,
+  K' = kbar |s| sign(|s| - eps) while K > mu, mu otherwise, K(0) = mu, no anti-windup;
+- ``fixed_time``: y''* = r'' + lam e' + (k1 |s|^p + k2 |s|^q) sw(s);
+- ``predefined_time``: y''* = r'' + lam e' + exp(|s|^p) |s|^(1 - p) sw(s) / (p Tc), with
+  |s|^(1 - p) = |s| / |s|^p (one ``pow``, as smcjax's);
+- ``fast_terminal``: the terminal law's powers plus |e|^rho, s = e + c |e|^rho sign(e) +
+  e' q^((gamma-1)/2) / beta, y''* = r'' + beta (1 + c rho |e|^rho / |e|) e' (q / q^((gamma-1)/2))
+  / (gamma e'^2 + eps^2) + k sw(s) (two ``pow`` per stage);
+- ``integral_smc``: s = e' - w, w' = -Kp e - Kd e', w(0) = e'(0), y''* = r'' + Kp e + Kd e' +
+  k sw(s), no anti-windup;
+- ``adaptive_super_twisting`` (a kernel of two states, :func:`_continuous_kernel2`):
+  y''* = r'' + lam e' + alpha |s|^(1/2) sw(s) - v, v' = -2 eps alpha sw(s) (du/dv = -1/G),
+  alpha' = omega sign(|s| - mu) while alpha > alpha_m, omega otherwise; v(0) = 0,
+  alpha(0) = alpha_m.
+
+The kernels evaluate |s|^p with libm's ``pow``; smcjax as exp(p log |s|) (XLA:CPU's float64
+``power`` is a call per element, its ``exp`` and ``log`` vector polynomials): the same values
+to a few ulps.
+
+Closed loop of a ``sampled`` scenario on a normal-form plant (:func:`_sampled_kernel`): at each
+sample t_k = k T the law reads the state and u = clip(u_raw) is held over the m = T/dt RK4
+substeps (the particle loop innermost), the ISE over the dt grid; no law state. Laws, with
+sign: ``smc`` with its switching term explicit (sign(s_k)) or implicit (sigma_k =
+sat((1 - k T) s_k / (eps T)), docs/derivations.md, "Implicit discretisation"), and
+``discrete_smc``, y''* = r'' + (lam e' + q s + eps sigma_k) / (1 + lam T/2).
 """
 
 from __future__ import annotations

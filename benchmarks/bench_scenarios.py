@@ -377,6 +377,19 @@ NOTES = """Reading the table:
   (`ControlAffine(..., prepare=terms)`, docs/extending.md), which this table measures. Both
   evaluate 4 `sine` (the gravity torque, one per stage) and 4 `tanh` per step; XLA's f64
   `tanh` is a vectorised polynomial, the kernel's libm's.
+- The adaptive, convergence-time, integral and discrete laws (docs/derivations.md, "Adaptive,
+  convergence-time, integral and discrete SMC"). The adaptive and integral laws add a state
+  and no transcendental. The fixed- and predefined-time and fast terminal laws raise |s| (or
+  |e|, e'^2 + eps^2) to tuned, traced exponents: smcjax as exp(p log x), the kernel with libm's
+  `pow`. In the rollout's loop, compiled as one function, XLA's float64 `exp` and `log` cost
+  about as much per element as a libm call (a one-operation loop vectorises them, about ten
+  times faster), and its `power` more: exp(p log x) measured 1.7 times faster per rollout
+  than `power`. Per stage smcjax evaluates 1 log and 2 exp (fixed time), 1 log and 2 exp
+  (predefined time) and 2 log and 3 exp (fast terminal; the profile), the kernel 2 `pow`,
+  a `pow` and an `exp`, and 2 `pow`.
+  `discrete_smc` and `implicit_smc` are sampled at 0.05 s with dt = 0.05 s on Van der Pol:
+  one RK4 step with u held per sample, so little arithmetic that a loop iteration's fixed cost
+  (the metrics' updates, the loop itself) dominates smcjax's time.
 """
 
 

@@ -205,6 +205,18 @@ def test_integral_smc_has_no_reaching_phase():
     assert np.max(np.abs(e - nominal)) < 2e-3
 
 
+def test_integral_smc_starts_from_what_a_noiseless_sensor_reads():
+    """The law's w(0) is e'(0) as the law sees it: through a noiseless sensor of every state
+    the loop is the exact one to the last bit."""
+    data = example("integral_smc").replace(t1=0.2).to_dict()
+    data.pop("tuning")
+    plain = simulate(sj.scenario_from_dict(data))
+    data["sensor"] = {"measure": ["x2", "x1"]}
+    read = simulate(sj.scenario_from_dict(data))
+    np.testing.assert_array_equal(np.asarray(read.u), np.asarray(plain.u))
+    np.testing.assert_array_equal(np.asarray(read.controller_state), plain.controller_state)
+
+
 # --- discrete-time SMC and the implicit switching term ------------------------------------
 GAO = {"lam": 2.0, "q": 4.0, "eps": 1.0}
 SAMPLE = 0.05
@@ -309,3 +321,22 @@ def test_tune_and_refine(name):
     refined = sj.refine(scenario.replace(gains=tuned.gains), steps=2)
     assert np.isfinite(refined.grad_norm)
     assert refined.final_cost <= refined.start_cost
+
+
+def test_the_trace_reports_the_adaptive_gain(cli, tmp_path):
+    """The gain is the law's state: the trace's ``adaptive_gain`` column (beside
+    super-twisting's ``v``), starting at its floor."""
+    import csv
+
+    import tomli_w
+
+    data = example("adaptive_super_twisting").to_dict()
+    data["simulation"].update(t1=0.05, sample_time=0.05)  # None is no TOML value
+    path = tmp_path / "asta.toml"
+    path.write_text(tomli_w.dumps(data))
+    run = cli("simulate", path, "--out", tmp_path / "trace.csv")
+    assert run.returncode == 0, run.stderr
+    with open(tmp_path / "trace.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {"v", "adaptive_gain"} <= set(rows[0])
+    assert float(rows[0]["adaptive_gain"]) == data["controller"]["gains"]["alpha_m"]

@@ -48,7 +48,7 @@ def _rollouts(system, gains, params, starts, config):
 @eqx.filter_jit
 def _surface(loop, params, points):
     def one(display):
-        z = loop.initial(loop.system.plant.to_state(display, params))
+        z = loop.initial(loop.system.plant.to_state(display, params), params)
         return loop.outputs(0.0, z, params)[2]
 
     return jax.vmap(one)(points)

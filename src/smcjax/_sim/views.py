@@ -66,8 +66,10 @@ def loop_functions(scenario: Scenario) -> LoopFunctions:
             return system
         return eqx.tree_at(lambda s: s.reference, system, ConstantReference(y_d))
 
-    def initial(x):
-        return system.initial_state(jnp.asarray(x, dtype=float))
+    def initial(x, params=None):
+        # A law that starts from what it sees at t = 0 (integral SMC) needs the parameters.
+        traced = {name: jnp.asarray(value, dtype=float) for name, value in gains.items()}
+        return system.initial_state(jnp.asarray(x, dtype=float), params, None, traced)
 
     def rate(t, z, params, y_d=None):
         return at(y_d).vector_field(t, z, gains, params)

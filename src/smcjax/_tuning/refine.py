@@ -215,8 +215,11 @@ def make_gradient_transformation(optimizer: str, lr: float | None, clip_norm: fl
 
 
 def surrogate_scenario(scenario: Scenario) -> Scenario | None:
-    """The smooth stand-in for a sign-switching scenario (tanh, same phi); None otherwise."""
-    if scenario.controller.switching != "sign":
+    """The smooth stand-in for a sign-switching scenario (tanh, same phi); None otherwise.
+    An implicit switching term needs none: its sign is resolved as a saturation, continuous
+    in the state (docs/derivations.md, "Implicit discretisation")."""
+    implicit = scenario.controller.settings.get("discretisation") == "implicit"
+    if scenario.controller.switching != "sign" or implicit:
         return None
     data = scenario.to_dict()
     data["controller"]["switching"] = SURROGATE_SWITCHING
