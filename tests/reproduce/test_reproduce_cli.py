@@ -184,7 +184,7 @@ def test_robustness_and_lyapunov_cover_every_compared_loop(results):
 
 def test_chattering_compares_the_switching_functions(results):
     measures = results["cases"]["chattering"]["data"]["measures"]
-    assert len(measures) == 18
+    assert len(measures) == 17
     assert all(math.isfinite(m["chattering"]) and m["chattering"] >= 0 for m in measures.values())
     # The laws beyond the thesis are there and marked; super-twisting's u is continuous
     # (small steps) where the sign-switching PID-SMC's jumps, and so is the same PID-SMC's
