@@ -34,7 +34,14 @@ def _scenario(example):
 
 # The examples added after the recording (the laws beyond the thesis, a user's plant) have no
 # values from before the reformulation to compare with; every earlier one is recorded.
-LATER_EXAMPLES = {"dc_motor_position", "super_twisting_van_der_pol", "terminal_van_der_pol"}
+LATER_EXAMPLES = {
+    "dc_motor_position",
+    "super_twisting_van_der_pol",
+    "terminal_van_der_pol",
+    "twisting_van_der_pol",
+    "quasi_continuous_van_der_pol",
+    "hosm_dc_motor_lag",
+}
 
 
 def test_every_example_is_recorded():

@@ -290,6 +290,18 @@ PLANTS: dict[str, PlantInfo] = _table(
         (1.0, 0.0),
         rules={"m": "positive"},
     ),
+    # Relative degree 3: the armature current lags the voltage (the higher-order laws' plant).
+    PlantInfo(
+        "dc_motor_lag",
+        "smcjax.plants.dc_motor_lag:DCMotorLag",
+        {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "L": 0.05, "mgl": 0.05},
+        ("theta", "omega", "i"),
+        3,
+        (0.0, 0.0, 0.0),
+        rules=dict.fromkeys(("J", "K", "R", "L"), "positive")
+        | dict.fromkeys(("b", "mgl"), "non-negative"),
+        derivatives=MappingProxyType({"omega": "theta"}),
+    ),
 )
 """The built-in plants (one entry each)."""
 
@@ -298,6 +310,15 @@ def _pid_derivative_gain(gains: dict, relative_degree: int) -> None:
     """A first-order plant has no measured e': the PID's derivative term must be off."""
     if relative_degree == 1 and gains["Kd"] != 0:
         raise ConfigError("pid on a plant of relative degree 1 needs Kd = 0")
+
+
+def _twisting_gains(gains: dict, relative_degree: int) -> None:
+    """The twisting algorithm needs r1 > r2 (> 0 by ``positive_gains``): the larger gain on
+    sign(e) is what makes the trajectory twist into the origin (docs/derivations.md)."""
+    if not gains["r1"] > gains["r2"]:
+        raise ConfigError(
+            f"twisting needs r1 > r2 > 0, got r1 = {gains['r1']:g}, r2 = {gains['r2']:g}"
+        )
 
 
 _PID_GAINS = {"Kp": 105.0, "Ki": 4.0, "Kd": 0.8}
@@ -373,6 +394,31 @@ CONTROLLERS: dict[str, ControllerInfo] = _table(
         ("beta", "gamma", "k", "eps"),
         ("beta",),
         gain_intervals=MappingProxyType({"gamma": (1.0, 2.0)}),
+    ),
+    # Higher-order sliding modes on the output error (docs/derivations.md, "Higher-order
+    # sliding modes"): each is the exact law, so sign where it has a switching function.
+    ControllerInfo(
+        "twisting",
+        "smcjax.control.twisting:Twisting",
+        ("r1", "r2"),
+        ("r1", "r2"),
+        switching="sign",
+        check_gains=_twisting_gains,
+    ),
+    ControllerInfo(
+        "quasi_continuous",
+        "smcjax.control.quasi_continuous:QuasiContinuous",
+        ("k",),
+        ("k",),
+        switching="sign",
+    ),
+    ControllerInfo(
+        "hosm",
+        "smcjax.control.hosm:HOSM",
+        ("k", "lam"),
+        ("k", "lam"),
+        (1, 2, 3, 4),
+        switching="sign",
     ),
 )
 """The built-in controllers (one entry each)."""

@@ -1,5 +1,6 @@
-"""Controllers: the PID baseline, the thesis's sliding-mode laws, and two beyond it
-(super-twisting and nonsingular terminal SMC)."""
+"""Controllers: the PID baseline, the thesis's sliding-mode laws, and those beyond it
+(super-twisting, nonsingular terminal SMC, and the higher-order sliding modes twisting,
+quasi-continuous and arbitrary-order HOSM)."""
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
 from .._spec import registry
@@ -7,6 +8,7 @@ from .base import AbstractController as AbstractController
 from .base import AbstractIntegralController as AbstractIntegralController
 from .base import ErrorSignals as ErrorSignals
 from .base import error_signals as error_signals
+from .hosm import HOSM as HOSM
 from .none import NoControl as NoControl
 from .pi_2smc import PI2SMC as PI2SMC
 from .pi_2smc_pd import PI2SMCWithPD as PI2SMCWithPD
@@ -14,9 +16,11 @@ from .pi_smc import PISMC as PISMC
 from .pid import PID as PID
 from .pid_smc import PIDSMC as PIDSMC
 from .pid_smc_eq import PIDSMCEquivalent as PIDSMCEquivalent
+from .quasi_continuous import QuasiContinuous as QuasiContinuous
 from .smc import SMC as SMC
 from .super_twisting import SuperTwisting as SuperTwisting
 from .terminal import Terminal as Terminal
+from .twisting import Twisting as Twisting
 
 # Name -> class of the built-in laws, from the registry (one line per law there).
 CONTROLLERS = {name: entry.load() for name, entry in registry.CONTROLLERS.items()}

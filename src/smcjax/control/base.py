@@ -33,17 +33,30 @@ from ..sliding import switching_function
 
 class ErrorSignals(eqx.Module):
     """e = y_d - y and its derivatives e^(i), i < r, r the plant's relative degree (those
-    known from the state), with the reference's y_d, y_d', y_d''."""
+    known from the state), with the reference's y_d, y_d', y_d'' (and up to y_d^(r) for
+    r > 2)."""
 
     e: object
     de: object  # None for plants of relative degree 1
-    ref: object  # (y_d, y_d', y_d'')
+    ref: object  # (y_d, y_d', y_d''), and on to y_d^(r) for r > 2
+    higher: tuple = ()  # (e'', ..., e^(r-1)) for r > 2
+
+    @property
+    def errors(self) -> tuple:
+        """``(e, e', ..., e^(r-1))``."""
+        return (self.e,) if self.de is None else (self.e, self.de, *self.higher)
 
 
 def error_signals(t, x, plant, params, reference) -> ErrorSignals:
+    r = plant.relative_degree
+    if r > 2:
+        ref = reference.derivatives(t, r)
+        outputs = plant.output_derivatives(x, params)
+        errors = tuple(a - b for a, b in zip(ref[:r], outputs, strict=True))
+        return ErrorSignals(e=errors[0], de=errors[1], ref=ref, higher=errors[2:])
     ref = reference(t)
     e = ref[0] - plant.output(x, params)
-    de = ref[1] - plant.output_rate(x, params) if plant.relative_degree >= 2 else None
+    de = ref[1] - plant.output_rate(x, params) if r >= 2 else None
     return ErrorSignals(e=e, de=de, ref=ref)
 
 

@@ -28,6 +28,9 @@ from .._spec.registry import PLANTS, PlantInfo
 from .._spec.text import cut, quoted
 from .._spec.user_code import call_user_code
 
+RELATIVE_DEGREES = (1, 2, 3, 4)
+"""The relative degrees a plant may declare: those some law is written for (``hosm``)."""
+
 
 class AbstractPlant(eqx.Module):
     """Abstract control-affine plant: the stable contract of a user's own plant.
@@ -46,7 +49,8 @@ class AbstractPlant(eqx.Module):
     state_names : tuple of str
         Names of the displayed state components, in order (the CSV columns).
     relative_degree : int
-        Relative degree of the controlled output with respect to u (1 or 2).
+        Relative degree of the controlled output with respect to u (1 to 4; most laws need 1
+        or 2, the higher-order sliding mode ``hosm`` any of them).
     input_sign : float
         Sign of G near the operating point; the PID baseline multiplies its output by it.
     keep_stages : bool
@@ -91,8 +95,23 @@ class AbstractPlant(eqx.Module):
         """The controlled output y."""
 
     def output_rate(self, x, params) -> Float[Array, ""]:
-        """y' as a function of the state (plants of relative degree 2 only)."""
+        """y' as a function of the state (plants of relative degree 2 or more)."""
         raise NotImplementedError(f"{self.name} has relative degree {self.relative_degree}")
+
+    def output_derivatives(self, x, params) -> tuple:
+        """``(y, y', ..., y^(r-1))`` as functions of the state, r the relative degree: what a
+        law of order r reads (``smcjax.control.error_signals``).
+
+        Default: :meth:`output` and, for r = 2, :meth:`output_rate`. A plant of relative
+        degree 3 or 4 whose state is not the normal form overrides it.
+        """
+        if self.relative_degree == 1:
+            return (self.output(x, params),)
+        if self.relative_degree == 2:
+            return self.output(x, params), self.output_rate(x, params)
+        raise NotImplementedError(
+            f"{self.name} has relative degree {self.relative_degree}: give output_derivatives"
+        )
 
     @abc.abstractmethod
     def affine_terms(self, x, params) -> tuple[Array, Array]:
@@ -196,6 +215,9 @@ class AbstractNormalFormPlant(AbstractPlant):
     def output_rate(self, x, params):
         return x[1]
 
+    def output_derivatives(self, x, params):
+        return tuple(x[i] for i in range(self.relative_degree))
+
     def state_derivatives(self):
         return None
 
@@ -203,12 +225,16 @@ class AbstractNormalFormPlant(AbstractPlant):
 def check_plant(plant: AbstractPlant, params, x0, where: str) -> None:
     """A user plant evaluated once at x0 under its default parameters: ``affine_terms`` gives
     two finite scalars, ``dynamics`` a finite vector of one entry per state, and both can be
-    traced by JAX (a Python ``if`` on the state is refused here, not deep inside a rollout)."""
+    traced by JAX (a Python ``if`` on the state is refused here, not deep inside a rollout);
+    for relative degree r > 2, ``output_derivatives`` r finite scalars."""
     n = len(plant.state_names)
     if len(x0) != n:
         raise ConfigError(f"{where}: default_x0 has {len(x0)} values for {n} states")
-    if plant.relative_degree not in (1, 2):
-        raise ConfigError(f"{where}: relative degree {plant.relative_degree}; smcjax needs 1 or 2")
+    if plant.relative_degree not in RELATIVE_DEGREES:
+        raise ConfigError(
+            f"{where}: relative degree {plant.relative_degree!r}; smcjax needs one of "
+            f"{', '.join(map(str, RELATIVE_DEGREES))}"
+        )
     x = call_user_code(plant.to_state, f"{where}: to_state", jnp.asarray(x0, dtype=float), params)
     terms = call_user_code(plant.affine_terms, f"{where}: affine_terms", x, params)
     if not (isinstance(terms, tuple) and len(terms) == 2):
@@ -224,6 +250,8 @@ def check_plant(plant: AbstractPlant, params, x0, where: str) -> None:
                 f"{where}: affine_terms at x0 = {tuple(x0)} gives {label} = {float(value)}, "
                 "not finite"
             )
+    if plant.relative_degree > 2:
+        _check_output_derivatives(plant, x, params, x0, where)
     rate = call_user_code(plant.dynamics, f"{where}: dynamics", 0.0, x, 0.0, params)
     if jnp.shape(rate) != (n,):
         raise ConfigError(
@@ -235,6 +263,21 @@ def check_plant(plant: AbstractPlant, params, x0, where: str) -> None:
     # The rollout traces both: do it once now, so untraceable code is one line naming it.
     call_user_code(jax.eval_shape, f"{where}: affine_terms", plant.affine_terms, x, params)
     call_user_code(jax.eval_shape, f"{where}: dynamics", plant.dynamics, 0.0, x, 0.0, params)
+
+
+def _check_output_derivatives(plant: AbstractPlant, x, params, x0, where: str) -> None:
+    """``output_derivatives`` at x0: r finite scalars, traceable."""
+    label = f"{where}: output_derivatives"
+    r = plant.relative_degree
+    chain = call_user_code(plant.output_derivatives, label, x, params)
+    if not (isinstance(chain, tuple | list) and len(chain) == r):
+        raise ConfigError(f"{label} must return (y, ..., y^({r - 1})), {r} scalars")
+    for i, value in enumerate(chain):
+        if jnp.shape(value) != () or not np.isfinite(float(value)):
+            raise ConfigError(
+                f"{label} at x0 = {tuple(x0)}: y^({i}) is {cut(repr(value))}, not a finite scalar"
+            )
+    call_user_code(jax.eval_shape, label, plant.output_derivatives, x, params)
 
 
 def plant_entry(obj, where: str, name: str | None = None) -> PlantInfo:

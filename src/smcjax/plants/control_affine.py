@@ -10,7 +10,7 @@ import jax.numpy as jnp
 from .._spec.errors import ConfigError
 from .._spec.text import cut
 from .._spec.user_code import call_user_code
-from .base import AbstractNormalFormPlant
+from .base import RELATIVE_DEGREES, AbstractNormalFormPlant
 
 
 class PreparedParams(NamedTuple):
@@ -37,12 +37,13 @@ class ControlAffine(AbstractNormalFormPlant):
     x0 : sequence of float
         The default initial state.
     relative_degree : int, optional
-        1 or 2. Default: ``len(states)``, the normal form x = (y, y', ..., y^(r-1)).
+        1 to 4. Default: ``len(states)``, the normal form x = (y, y', ..., y^(r-1)).
     dynamics : callable, optional
         ``(t, x, u, p) -> x'`` for a state that is not the normal form. By default the
         dynamics follow from F and G: x_i' = x_(i+1), x_r' = F + G u. The disturbance d is
         added to y^(r) = the last component of x' (normal form) or to the component of index
-        ``relative_degree - 1`` of x' (given dynamics, whose y = x[0] and y' = x[1]).
+        ``relative_degree - 1`` of x' (given dynamics, whose first r states are the output's
+        chain y = x[0], y' = x[1], ..., y^(r-1) = x[r-1]).
     g_min : float, optional
         Enables the singularity regularisation: where |G| < g_min the law divides by g_min
         with G's sign, and such steps are counted as near-singular.
@@ -59,8 +60,9 @@ class ControlAffine(AbstractNormalFormPlant):
 
     Notes
     -----
-    The output is y = x[0] and, for relative degree 2, y' = x[1]. The input sign (for the
-    PID baseline) is the sign of G at x0 under the default parameters.
+    The output is y = x[0] and its derivatives below the relative degree r are
+    y^(i) = x[i], i < r. The input sign (for the PID baseline) is the sign of G at x0 under the
+    default parameters.
     """
 
     affine_fn: Callable = eqx.field(static=True)
@@ -105,10 +107,11 @@ class ControlAffine(AbstractNormalFormPlant):
         if len(x0) != len(states):
             raise ConfigError(f"{where}: x0 has {len(x0)} values for {len(states)} states")
         degree = len(states) if relative_degree is None else relative_degree
-        if degree not in (1, 2):
+        if degree not in RELATIVE_DEGREES or degree > len(states):
             raise ConfigError(
-                f"{where}: relative degree {degree}; smcjax's laws need 1 or 2 (give "
-                "relative_degree and dynamics for a state beyond the normal form)"
+                f"{where}: relative degree {degree} with {len(states)} states; smcjax's laws "
+                f"need one of {', '.join(map(str, RELATIVE_DEGREES))}, at most the number of "
+                "states (give relative_degree and dynamics for a state beyond the normal form)"
             )
         if dynamics is None and degree != len(states):
             raise ConfigError(
@@ -165,9 +168,9 @@ class ControlAffine(AbstractNormalFormPlant):
     def state_derivatives(self):
         if self.dynamics_fn is None:
             return None  # the normal form
-        # Given dynamics: y = x[0] and, for relative degree 2, y' = x[1].
-        states = self.state_names
-        return {states[1]: states[0]} if self.relative_degree == 2 else {}
+        # Given dynamics: the first r states are the output's chain y, y', ..., y^(r-1).
+        chain = self.state_names[: self.relative_degree]
+        return dict(zip(chain[1:], chain[:-1], strict=False))
 
     def input_bounds(self, params):
         if callable(self.bounds):

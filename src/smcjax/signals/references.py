@@ -5,6 +5,12 @@ import jax.numpy as jnp
 from .base import AbstractReference
 
 
+def _held(values, order):
+    """The derivatives of a piecewise-constant reference: y_d, then zeros up to order."""
+    value, zero, _ = values
+    return (value,) + (zero,) * order
+
+
 class ConstantReference(AbstractReference):
     """y_d(t) = value."""
 
@@ -13,6 +19,9 @@ class ConstantReference(AbstractReference):
     def __call__(self, t):
         zero = jnp.zeros_like(jnp.asarray(t, dtype=float))
         return zero + self.value, zero, zero
+
+    def derivatives(self, t, order):
+        return _held(self(t), order)
 
     def settle_scale(self, y0, t1):
         return jnp.abs(self.value - y0)
@@ -34,6 +43,9 @@ class StepReference(AbstractReference):
         zero = jnp.zeros_like(t)
         return jnp.where(t < self.time, self.initial, self.final) + zero, zero, zero
 
+    def derivatives(self, t, order):
+        return _held(self(t), order)
+
     def settle_scale(self, y0, t1):
         return jnp.abs(self.final - y0)
 
@@ -53,6 +65,14 @@ class SineReference(AbstractReference):
             a * w * jnp.cos(w * t),
             -a * w**2 * jnp.sin(w * t),
         )
+
+    def derivatives(self, t, order):
+        # y_d^(n) = a w^n sin(w t + n pi/2): the phases cycle through sin, cos, -sin, -cos.
+        values = self(t)[: order + 1]
+        t = jnp.asarray(t, dtype=float)
+        a, w = self.amplitude, self.omega
+        cycle = (jnp.sin, jnp.cos, lambda v: -jnp.sin(v), lambda v: -jnp.cos(v))
+        return values + tuple(a * w**n * cycle[n % 4](w * t) for n in range(3, order + 1))
 
     def settle_scale(self, y0, t1):
         # For tracking, the 2 % band is taken relative to the reference's amplitude.

@@ -4,6 +4,10 @@ Each is one small pure function of JAX scalars (or arrays, elementwise).
 """
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .higher_order import QUASI_CONTINUOUS_BETAS as QUASI_CONTINUOUS_BETAS
+from .higher_order import quasi_continuous as quasi_continuous
+from .higher_order import quasi_continuous_ratio as quasi_continuous_ratio
+from .higher_order import twisting as twisting
 from .reaching import constant_rate as constant_rate
 from .reaching import exponential as exponential
 from .reaching import first_order_pd as first_order_pd

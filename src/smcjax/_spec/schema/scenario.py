@@ -9,6 +9,7 @@ scenario into the closed loop.
 """
 
 import dataclasses
+import itertools
 import math
 from pathlib import Path
 
@@ -320,7 +321,7 @@ def parse_controller(table: dict, plant: PlantSpec, base: str | None = None) -> 
     check_keys(table, allowed, "controller")
     degree = plant.info.relative_degree
     if degree not in info.relative_degrees:
-        hint = "pi_smc" if degree == 1 else "pid_smc"
+        hint = {1: "pi_smc", 2: "pid_smc"}.get(degree, "hosm")
         raise ConfigError(
             f"controller {quoted(name)} needs a plant of relative degree "
             f"{' or '.join(map(str, info.relative_degrees))}; {quoted(plant.name)[1:-1]} has "
@@ -459,7 +460,26 @@ def _estimator_bounds(name: str, lo: float, hi: float, estimator) -> None:
         )
 
 
-def parse_tuning(table: dict, controller: ControllerSpec, estimator=None) -> TuningSpec:
+def _check_gain_box(info: registry.ControllerInfo, controller, bounds: dict, degree) -> None:
+    """The law's own gain rule (``check_gains``: twisting's r1 > r2) at every corner of the
+    tuning box, the untuned gains at the scenario's values: a rule linear in the gains (all
+    of the built-in ones) then holds in the whole box, so no tuned gain breaks it."""
+    tuned = [name for name in bounds if name in info.gain_names]
+    if info.check_gains is None or not tuned:
+        return
+    for corner in itertools.product(*(bounds[name] for name in tuned)):
+        gains = {**controller.gains, **dict(zip(tuned, corner, strict=True))}
+        try:
+            info.check_gains(gains, degree)
+        except ConfigError as err:
+            raise ConfigError(
+                f"tuning.bounds leave the gain rule of {info.name} at a corner of the box: {err}"
+            ) from None
+
+
+def parse_tuning(
+    table: dict, controller: ControllerSpec, estimator=None, degree: int | None = None
+) -> TuningSpec:
     check_keys(table, ("bounds", "objective", "log_scale", "weights"), "tuning")
     bounds = table.get("bounds", {})
     if not isinstance(bounds, dict):
@@ -494,6 +514,7 @@ def parse_tuning(table: dict, controller: ControllerSpec, estimator=None) -> Tun
                 f"({inside_lo:g}, {inside_hi:g}); the bounds [{lo:g}, {hi:g}] leave it"
             )
         parsed[name] = (lo, hi)
+    _check_gain_box(info, controller, parsed, degree)
     objective = choice(table.get("objective", "ise"), OBJECTIVES, "objective")
     log_scale = table.get("log_scale", [])
     if isinstance(log_scale, bool):
@@ -563,7 +584,9 @@ def scenario_from_dict(data: dict, source: str | None = None) -> Scenario:
         steps //= round(simulation.sample_time / simulation.dt)
     sensor = parse_sensor(table_of(data, "sensor"), plant.info.states, steps, simulation.solver)
     estimator = parse_estimator(table_of(data, "estimator"), plant.info, sensor, base)
-    tuning = parse_tuning(table_of(data, "tuning"), controller, estimator)
+    tuning = parse_tuning(
+        table_of(data, "tuning"), controller, estimator, plant.info.relative_degree
+    )
     robust = parse_robust(table_of(data, "robust"), plant, simulation)
     return Scenario(
         plant,
