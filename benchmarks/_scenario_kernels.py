@@ -69,6 +69,8 @@ PENDULUM_DEFAULTS = {"M": 1.0, "m": 0.1, "I": 0.006, "l": 0.3, "g": 9.8, "b": 0.
 VAN_DER_POL_DEFAULTS = {"a": 2.0, "mu": 3.0, "b": 1.0}
 # examples/dc_motor.py's MotorParams (the user plant's defaults; the scenario overrides none).
 DC_MOTOR_DEFAULTS = {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "mgl": 0.05}
+# The dc_motor_lag plant's registry defaults.
+DC_MOTOR_LAG_DEFAULTS = {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "L": 0.05, "mgl": 0.05}
 TANK_DEFAULTS = {
     "R": 17.5,
     "H": 70.0,
@@ -84,18 +86,20 @@ TANK_DEFAULTS = {
 # ---------------------------------------------------------------------------------------------
 
 
-def _reference(spec: dict, t: np.ndarray) -> np.ndarray:
-    """``(r, r', r'')`` at the times ``t``, shape (len(t), 3)."""
+def _reference(spec: dict, t: np.ndarray, order: int = 2) -> np.ndarray:
+    """``(r, r', ..., r^(order))`` at the times ``t``, shape (len(t), order + 1)."""
     kind = spec.get("kind", "constant")
     zero = np.zeros_like(t)
     if kind == "constant":
-        return np.stack([zero + float(spec.get("value", 0.0)), zero, zero], axis=1)
+        return np.stack([zero + float(spec.get("value", 0.0)), *[zero] * order], axis=1)
     if kind == "sine":
         a, w = float(spec.get("amplitude", 1.0)), float(spec.get("omega", 1.0))
         off = float(spec.get("offset", 0.0))
-        return np.stack(
-            [off + a * np.sin(w * t), a * w * np.cos(w * t), -a * w**2 * np.sin(w * t)], axis=1
-        )
+        columns = [off + a * np.sin(w * t), a * w * np.cos(w * t), -a * w**2 * np.sin(w * t)]
+        # r^(n) = a w^n sin(w t + n pi/2), as SineReference.derivatives writes it.
+        cycle = (np.sin, np.cos, lambda v: -np.sin(v), lambda v: -np.cos(v))
+        columns += [a * w**n * cycle[n % 4](w * t) for n in range(3, order + 1)]
+        return np.stack(columns[: order + 1], axis=1)
     raise ValueError(f"reference kind {kind!r} is not modelled")
 
 
@@ -231,10 +235,40 @@ def _terminal_law(sw):
     return law
 
 
+def _twisting_law(sw):
+    @njit(**_INLINE)
+    def law(g, p, e, de, integ, rdd, phi):
+        r1, r2 = g[0, p], g[1, p]
+        reach = -r1 * sw(e, phi) - r2 * sw(de, phi)
+        return rdd - reach, e, 1.0
+
+    return law
+
+
+@njit(**_INLINE)
+def _sign(v):
+    return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else v)
+
+
+def _quasi_continuous_law(sw):
+    @njit(**_INLINE)
+    def law(g, p, e, de, integ, rdd, phi):
+        k = g[0, p]
+        a = abs(e)
+        root = math.sqrt(a) if a > 0.0 else 0.0
+        size = abs(de) + root
+        ratio = (de + root * _sign(e)) / size if size > 0.0 else 0.0
+        return rdd - (-k * ratio), e, 1.0
+
+    return law
+
+
 _CONTINUOUS_LAWS = {
     "smc": _smc_law,
     "super_twisting": _super_twisting_law,
     "terminal": _terminal_law,
+    "twisting": _twisting_law,
+    "quasi_continuous": _quasi_continuous_law,
 }
 
 
@@ -606,7 +640,8 @@ def _continuous_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
         raise ValueError(f"no continuous kernel for plant {plant!r}")
     if ctl["name"] not in _CONTINUOUS_LAWS:
         raise ValueError(f"no continuous kernel for controller {ctl['name']!r}")
-    switching = ctl["switching"]  # resolved by the schema (to_dict), each law's default
+    # Every example of a law with a switching function names it (quasi_continuous has none).
+    switching = ctl.get("switching", "sign")
     kernel = _kernel(
         ("continuous", plant, ctl["name"], switching),
         lambda: _continuous_kernel(_CONTINUOUS_LAWS[ctl["name"]](_switch(switching)), terms),
@@ -624,6 +659,121 @@ def _continuous_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
         # Gains as (D, P) rows: each gain's particles contiguous, for vector loads.
         gains = np.ascontiguousarray(gains_matrix(vectors).T)
         return kernel(gains, x0, sig, stage_sig, dist, pm, dt, phi, u_lim, BLOWUP)
+
+    return cost
+
+
+@njit(**_INLINE)
+def _hosm3(g, p, e0, e1, e2, rddd):
+    """hosm on relative degree 3: e^(3)* = -k Psi_(2,3)(e, e'/lam, e''/lam^2), betas (1, 2)."""
+    k, lam = g[0, p], g[1, p]
+    s0, s1, s2 = e0 / 1.0, e1 / lam, e2 / (lam * lam)
+    size = abs(s0)
+    term = size ** (2.0 / 3.0) if size > 0.0 else 0.0
+    ratio = _sign(s0)
+    size = abs(s1) + term
+    ratio = (s1 + term * ratio) / size if size > 0.0 else 0.0
+    term = 2.0 * (math.sqrt(size) if size > 0.0 else 0.0)
+    size = abs(s2) + term
+    ratio = (s2 + term * ratio) / size if size > 0.0 else 0.0
+    return rddd - (-k * ratio)
+
+
+def _dc_motor_lag_kernel(law):
+    """The DC motor with current lag (theta, omega, i), sampled with sample_time = dt: the law
+    reads (theta, omega, omega') at t_n, u = clip(u_raw) is held over [t_n, t_n + dt] and
+    the plant integrated by RK4. pm = (K/J, b/J, mgl/J, R/L, K/L, 1/L, J/K, K/(J L)), the
+    ratios ``DCMotorLag.prepare`` forms once per rollout."""
+
+    @njit(**_INLINE)
+    def acceleration(th, om, cur, pm):
+        return pm[0] * cur - pm[1] * om - pm[2] * math.sin(th)
+
+    @njit(**_INLINE)
+    def current_rate(om, cur, u, d, pm):
+        return pm[5] * u - pm[3] * cur - pm[4] * om + pm[6] * d
+
+    @njit(**_INLINE)
+    def control(g, p, th, om, cur, r, rd, rdd, rddd, pm, u_lim):
+        acc = acceleration(th, om, cur, pm)
+        e = r - th
+        target = law(g, p, e, rd - om, rdd - acc, rddd)
+        f = -pm[0] * (pm[3] * cur + pm[4] * om) - pm[1] * acc - pm[2] * math.cos(th) * om
+        u_raw = (target - f) / pm[7]
+        u = -u_lim if u_raw < -u_lim else (u_lim if u_raw > u_lim else u_raw)
+        return u, e
+
+    @njit(**_JIT)
+    def kernel(g, x0, sig, dist, pm, dt, u_lim, w_tv, blowup):
+        n = g.shape[1]
+        th = np.full(n, x0[0])
+        om = np.full(n, x0[1])
+        cur = np.full(n, x0[2])
+        ise = np.zeros(n)
+        tv = np.zeros(n)
+        u_prev = np.zeros(n)
+        alive = np.ones(n, dtype=np.bool_)
+        half = 0.5 * dt
+        dt6 = dt / 6.0
+        n_steps = dist.shape[0]
+        for step in range(n_steps):
+            r, rd, rdd, rddd = sig[step, 0], sig[step, 1], sig[step, 2], sig[step, 3]
+            da, db, dc = dist[step, 0], dist[step, 1], dist[step, 2]
+            weight = 0.5 * dt if step == 0 else dt
+            for p in range(n):
+                y0, y1, y2 = th[p], om[p], cur[p]
+                u, e = control(g, p, y0, y1, y2, r, rd, rdd, rddd, pm, u_lim)
+                ok_before = alive[p]
+                ise[p] += weight * e * e if ok_before else 0.0
+                change = abs(u - u_prev[p]) if step > 0 else 0.0
+                tv[p] += change if ok_before else 0.0
+                u_prev[p] = u
+                a1, b1, c1 = y1, acceleration(y0, y1, y2, pm), current_rate(y1, y2, u, da, pm)
+                q0, q1, q2 = y0 + half * a1, y1 + half * b1, y2 + half * c1
+                a2, b2, c2 = q1, acceleration(q0, q1, q2, pm), current_rate(q1, q2, u, db, pm)
+                q0, q1, q2 = y0 + half * a2, y1 + half * b2, y2 + half * c2
+                a3, b3, c3 = q1, acceleration(q0, q1, q2, pm), current_rate(q1, q2, u, db, pm)
+                q0, q1, q2 = y0 + dt * a3, y1 + dt * b3, y2 + dt * c3
+                a4, b4, c4 = q1, acceleration(q0, q1, q2, pm), current_rate(q1, q2, u, dc, pm)
+                n0 = y0 + dt6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                n1 = y1 + dt6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                n2 = y2 + dt6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+                ok = ok_before & (abs(n0) <= blowup) & (abs(n1) <= blowup) & (abs(n2) <= blowup)
+                alive[p] = ok
+                th[p] = n0 if ok else y0
+                om[p] = n1 if ok else y1
+                cur[p] = n2 if ok else y2
+        costs = np.empty(n)
+        r, rd, rdd, rddd = sig[n_steps, 0], sig[n_steps, 1], sig[n_steps, 2], sig[n_steps, 3]
+        for p in range(n):
+            u, e = control(g, p, th[p], om[p], cur[p], r, rd, rdd, rddd, pm, u_lim)
+            total = ise[p] + 0.5 * dt * e * e + w_tv * (tv[p] + abs(u - u_prev[p]))
+            costs[p] = total if (alive[p] and math.isfinite(total)) else np.inf
+        return costs
+
+    return kernel
+
+
+def _dc_motor_lag_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
+    """The cost function of a sampled scenario on dc_motor_lag under hosm."""
+    sim, ctl = doc["simulation"], doc["controller"]
+    if ctl["name"] != "hosm" or float(sim["sample_time"]) != dt:
+        raise ValueError("the dc_motor_lag kernel models hosm, sampled with sample_time = dt")
+    p = {**DC_MOTOR_LAG_DEFAULTS, **dict(doc["plant"].get("params", {}))}
+    J, b, K, R, L, mgl = (p[k] for k in ("J", "b", "K", "R", "L", "mgl"))
+    pm = np.array([K / J, b / J, mgl / J, R / L, K / L, 1.0 / L, J / K, K / (J * L)])
+    kernel = _kernel(("dc_motor_lag", "hosm"), lambda: _dc_motor_lag_kernel(_hosm3))
+    grid = np.arange(n_steps + 1) * dt
+    sig = np.ascontiguousarray(_reference(doc.get("reference", {}), grid, order=3))
+    stages = _stage_times(n_steps, dt)
+    dist = np.ascontiguousarray(_disturbance(doc.get("disturbance", {}), stages))
+    x0 = np.asarray(sim["x0"], dtype=float)
+    u_lim = float(ctl.get("u_limit", math.inf))
+    w_tv = float(doc["tuning"].get("weights", {}).get("chattering", 0.0))
+
+    def cost(vectors):
+        gains = np.ascontiguousarray(gains_matrix(vectors).T)
+        return kernel(gains, x0, sig, dist, pm, dt, u_lim, w_tv, BLOWUP)
 
     return cost
 
@@ -687,6 +837,8 @@ def scenario_kernel(doc: dict, robust_vary: dict | None = None):
         if robust_vary or doc["tuning"].get("weights"):
             raise ValueError("the continuous kernels compute the nominal ISE only")
         return _continuous_cost(doc, gains_matrix, n_steps, dt)
+    if doc["plant"]["name"] == "dc_motor_lag":
+        return _dc_motor_lag_cost(doc, gains_matrix, n_steps, dt)
     if float(sim["sample_time"]) != dt:
         raise ValueError("the kernels hold u for one step (sample_time = dt)")
     if ctl.get("switching", "sat") != "sat" or float(ctl.get("alpha", 0.5)) != 0.5:
@@ -775,4 +927,7 @@ def _law_gain_order(controller: str) -> tuple:
         "smc": ("lam", "k", "eps"),
         "super_twisting": ("lam", "k1", "k2"),
         "terminal": ("beta", "gamma", "k", "eps"),
+        "twisting": ("r1", "r2"),
+        "quasi_continuous": ("k",),
+        "hosm": ("k", "lam"),
     }[controller]

@@ -35,7 +35,6 @@ class AbstractReference(eqx.Module):
             values += (derivative(t),)
         return values
 
-
     @abc.abstractmethod
     def settle_scale(self, y0: Float[Array, ""], t1: float) -> Array:
         """The size of the manoeuvre, used for the 10-90 % and 2 % bands of the metrics."""

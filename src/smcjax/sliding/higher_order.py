@@ -15,7 +15,8 @@ TAC 50(11)), tuned there so that the controller converges for a large enough gai
 
 
 def twisting(sw_sigma, sw_rate, r1, r2):
-    """sigma''* = -r1 sw(sigma) - r2 sw(sigma'), the twisting algorithm (Levant 1993), r1 > r2 > 0."""
+    """sigma''* = -r1 sw(sigma) - r2 sw(sigma'): the twisting algorithm (Levant 1993),
+    r1 > r2 > 0."""
     return -r1 * sw_sigma - r2 * sw_rate
 
 
@@ -47,7 +48,9 @@ def quasi_continuous_ratio(sigma: tuple, betas: tuple | None = None):
         term = betas[i - 1] * _power(size, (r - i) / (r - i + 1))
         size = jnp.abs(sigma[i]) + term
         positive = size > 0.0
-        ratio = jnp.where(positive, (sigma[i] + term * ratio) / jnp.where(positive, size, 1.0), 0.0)
+        ratio = jnp.where(
+            positive, (sigma[i] + term * ratio) / jnp.where(positive, size, 1.0), 0.0
+        )
     return ratio
 
 
