@@ -184,15 +184,24 @@ def test_robustness_and_lyapunov_cover_every_compared_loop(results):
 
 def test_chattering_compares_the_switching_functions(results):
     measures = results["cases"]["chattering"]["data"]["measures"]
-    assert len(measures) == 9
+    assert len(measures) == 12
     assert all(math.isfinite(m["chattering"]) and m["chattering"] >= 0 for m in measures.values())
-    # The two laws beyond the thesis are there and marked; super-twisting's u is continuous
+    # The laws beyond the thesis are there and marked; super-twisting's u is continuous
     # (small steps) where the sign-switching PID-SMC's jumps.
     beyond = [k for k in measures if "beyond the thesis" in k]
-    assert len(beyond) == 2
+    assert len(beyond) == 5
     sta = next(measures[k] for k in beyond if k.startswith("super-twisting"))
     switching = next(m for k, m in measures.items() if k.startswith("PID-SMC, sign, alpha = 0"))
     assert sta["largest_step"] < 0.1 * switching["largest_step"]
+    # The higher-order laws hold the angle error itself: at most the first-order sign law's
+    # steady error; hosm of order 2 is the quasi-continuous law.
+    twisting, qc, hosm = (
+        next(m for k, m in measures.items() if k.startswith(name))
+        for name in ("twisting", "quasi-continuous 2-SMC", "quasi-continuous HOSM")
+    )
+    for law in (twisting, qc):
+        assert law["steady_state_error"] <= switching["steady_state_error"]
+    assert hosm == pytest.approx(qc, rel=1e-9)
 
 
 def test_progress_counts_up_to_a_total_fixed_at_the_start(quick_run, results):

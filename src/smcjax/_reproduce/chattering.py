@@ -1,6 +1,7 @@
 """Case 8: chattering of the switching functions sign, sat and tanh against the second-order
 law, on the pendulum held upright against d = 10 sin t; beside them, marked as beyond the
-thesis, super-twisting and nonsingular terminal SMC (docs/derivations.md)."""
+thesis, super-twisting, nonsingular terminal SMC and the higher-order sliding modes twisting,
+quasi-continuous 2-SMC and quasi-continuous HOSM (docs/derivations.md)."""
 
 import math
 
@@ -8,7 +9,17 @@ import numpy as np
 
 from ..plot import plot_signals
 from .context import Context
-from .laws import PI_2SMC, PID_SMC, SUPER_TWISTING, TERMINAL, gains_text, solver_text
+from .laws import (
+    HOSM,
+    PI_2SMC,
+    PID_SMC,
+    QUASI_CONTINUOUS,
+    SUPER_TWISTING,
+    TERMINAL,
+    TWISTING,
+    gains_text,
+    solver_text,
+)
 from .report import Section, Table
 from .runs import Batch, closed_loop, variant, with_settings
 
@@ -17,8 +28,11 @@ SCENARIO = "pendulum_swing_up.toml"
 SECOND_ORDER_SCENARIO = "chapter4_swing_up.toml"
 SWITCHING = ("sign", "sat", "tanh")
 # The laws beyond the thesis, each with the switching function it is meant with: the exact
-# super-twisting algorithm (sign acts on v', u stays continuous) and the terminal law with sat.
-BEYOND_THESIS = ((SUPER_TWISTING, "sign"), (TERMINAL, "sat"))
+# super-twisting algorithm (sign acts on v', u stays continuous), the terminal law with sat,
+# and the higher-order sliding modes on the angle error, each the exact law (the
+# quasi-continuous ones have no switching function).
+HIGHER_ORDER = ((TWISTING, "sign"), (QUASI_CONTINUOUS, None), (HOSM, None))
+BEYOND_THESIS = ((SUPER_TWISTING, "sign"), (TERMINAL, "sat"), *HIGHER_ORDER)
 STEPS = len(SWITCHING) + 1 + len(BEYOND_THESIS)
 # Three degrees from upright: the stabilisation start of case 1.
 X0 = (math.pi / 60, 0.0)
@@ -68,9 +82,11 @@ def run(ctx: Context) -> Section:
     ctx.progress.advance("chattering: second-order law")
     beyond = []
     for law, switching in BEYOND_THESIS:
-        scenario = variant(base, law.controller(switching=switching), law.bounds)
+        # None: a law without a switching function (its scenario default is left as it is).
+        settings = {} if switching is None else {"switching": switching}
+        scenario = variant(base, law.controller(**settings), law.bounds)
         batch = Batch(scenario, *closed_loop(scenario), ctx.settings.particles)
-        label = f"{law.label}, {switching}"
+        label = law.label if switching is None else f"{law.label}, {switching}"
         runs[label] = batch.run(law.gains, x0=X0)
         beyond.append(label)
         ctx.progress.advance(f"chattering: {law.name}")
@@ -88,7 +104,12 @@ def run(ctx: Context) -> Section:
         f"super-twisting with sign ({gains_text(SUPER_TWISTING.gains)}; "
         f"{SUPER_TWISTING.origin.removeprefix('beyond the thesis; ')}) and nonsingular "
         f"terminal SMC with sat ({gains_text(TERMINAL.gains)}; "
-        f"{TERMINAL.origin.removeprefix('beyond the thesis; ')}). Chattering index: the "
+        f"{TERMINAL.origin.removeprefix('beyond the thesis; ')}); and the higher-order sliding "
+        "modes on the angle error itself, of relative degree 2: twisting "
+        f"({gains_text(TWISTING.gains)}; {TWISTING.origin.removeprefix('beyond the thesis; ')}), "
+        f"the quasi-continuous 2-SMC ({gains_text(QUASI_CONTINUOUS.gains)}) and hosm of order 2 "
+        f"({gains_text(HOSM.gains)}: the same law, computed by the arbitrary-order recursion). "
+        "Chattering index: the "
         "total variation of u, sum |u_n - u_(n-1)|, over the whole run and over the sliding "
         f"phase t >= {SLIDING_FROM:g} s; the largest step max |u_n - u_(n-1)| in that phase; "
         f"and the high-frequency power, the mean square of u minus its "
@@ -158,7 +179,7 @@ def run(ctx: Context) -> Section:
         "hold here, and so does tanh; with the thesis's own power-rate gains even sign does "
         "not chatter, because the switching term vanishes near s = 0.",
     )
-    sta, nts = (results[label] for label in beyond)
+    sta, nts = results[beyond[0]], results[beyond[1]]
     jumps = max(thesis, key=lambda k: thesis[k]["largest_step"])
     section.text(
         f"**Beyond the thesis.** {beyond[0]}: steady-state |e| = "
@@ -174,6 +195,32 @@ def run(ctx: Context) -> Section:
         f"largest step {nts['largest_step']:.3g} N: its switching term k sw(s) acts on u "
         "directly, so it needs the boundary layer as the first-order laws do, and inside the "
         "layer its convergence is no longer finite-time.",
+    )
+    higher = beyond[len(BEYOND_THESIS) - len(HIGHER_ORDER) :]
+    twisting, qc, hosm = (results[label] for label in higher)
+    section.text(
+        "**Higher-order sliding modes.** "
+        + "; ".join(
+            f"{label}: steady-state |e| = {results[label]['steady_state_error']:.2g} rad, "
+            f"TV(u) = {results[label]['sliding_chattering']:.3g} N, largest step "
+            f"{results[label]['largest_step']:.3g} N"
+            for label in higher
+        )
+        + ". They hold e and e' themselves at zero, to O(T^2) and O(T) in the sample time "
+        "T, with no surface between. Neither is a continuous control on a sampled loop: "
+        "twisting switches u with the signs of e and e' at every sample, a jump of up to "
+        "2 (r1 + r2)/|G|; the quasi-continuous u, continuous except at e = e' = 0, is "
+        "evaluated within O(T^2) of that point, where its ratio changes sign from sample to "
+        f"sample. Their TV(u), {twisting['sliding_chattering']:.3g} N and "
+        f"{qc['sliding_chattering']:.3g} N, is of the order of the sign-switching PID-SMC's "
+        f"({thesis[jumps]['sliding_chattering']:.3g} N), against super-twisting's "
+        f"{sta['sliding_chattering']:.3g} N, whose discontinuity acts on v'. hosm of order 2 "
+        "is the quasi-continuous law computed by the arbitrary-order recursion: "
+        + (
+            "its row is that law's to rounding."
+            if all(math.isclose(hosm[k], qc[k], rel_tol=1e-9, abs_tol=1e-15) for k in qc)
+            else f"its TV(u) is {hosm['sliding_chattering']:.3g} N."
+        ),
     )
     plot_signals(
         list(runs.values()),

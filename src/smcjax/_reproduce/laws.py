@@ -138,6 +138,32 @@ TERMINAL = Law(
 )
 
 
+# The higher-order sliding modes (docs/derivations.md, "Higher-order sliding modes") on the
+# pendulum's angle error (relative degree 2), with smcjax's gains for |d| <= 10 that keep u
+# within the case's 20 N (|G| = 1.9 near upright: |theta''*| <= 38).
+TWISTING = Law(
+    "twisting",
+    "twisting (beyond the thesis)",
+    {"r1": 25.0, "r2": 12.0},
+    "beyond the thesis; smcjax's choice: r1 - r2 = 13 > |d| = 10 and r2 = 12 > |d|",
+    {"r1": [11.0, 200.0], "r2": [0.5, 10.9]},
+)
+QUASI_CONTINUOUS = Law(
+    "quasi_continuous",
+    "quasi-continuous 2-SMC (beyond the thesis)",
+    {"k": 30.0},
+    "beyond the thesis; smcjax's choice: k = 30 > |d| = 10",
+    {"k": [1.0, 500.0]},
+)
+HOSM = Law(
+    "hosm",
+    "quasi-continuous HOSM (beyond the thesis)",
+    {"k": 30.0, "lam": 1.0},
+    "beyond the thesis; smcjax's choice: order 2 (the pendulum's), k = 30, Levant's time scale",
+    {"k": [1.0, 500.0], "lam": [0.1, 10.0]},
+)
+
+
 def gains_text(gains: dict) -> str:
     """``Kp = 105, Ki = 4, ...`` with 4 significant digits."""
     return ", ".join(f"{name} = {value:.4g}" for name, value in gains.items())
