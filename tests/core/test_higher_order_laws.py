@@ -194,6 +194,14 @@ def test_convergence_is_finite_time_with_the_homogeneous_scaling(law, r, gains, 
     np.testing.assert_allclose(times / kappas[:, None], expected, rtol=1e-2)
     first, second = np.diff(times[1])
     assert 0 < second < 0.5 * first
+    if isinstance(law, sj.control.Twisting):
+        # From (e0, 0) each half-turn takes sqrt(2 e0 / (r1 - r2)) (1 + q) and leaves the
+        # amplitude q e0, q = (r1 - r2)/(r1 + r2): the total is a geometric series
+        # (docs/derivations.md), 4.461 s here; the last band is entered just before.
+        r1, r2 = float(gains["r1"]), float(gains["r2"])
+        q = (r1 - r2) / (r1 + r2)
+        total = math.sqrt(2.0 / (r1 - r2)) * (1.0 + q) / (1.0 - math.sqrt(q))
+        assert total - 0.02 < times[1, -1] <= total
 
 
 # --- accuracy in the sample step ------------------------------------------------------------
