@@ -46,7 +46,14 @@ the super-twisting law. Cost: the trapezoidal ISE of e over the grid. Laws (docs
 - ``terminal``: q = e'^2 + eps^2, s = e + e' q^((gamma-1)/2) / beta,
   y''* = r'' + beta e' q^((3-gamma)/2) / (gamma e'^2 + eps^2) + k sw(s). Both powers come
   from one libm ``pow``, q^((3-gamma)/2) = q / q^((gamma-1)/2) (the same value to a few ulps),
-  where smcjax evaluates two.
+  where smcjax evaluates two;
+- ``twisting``: y''* = r'' + r1 sw(e) + r2 sw(e');
+- ``quasi_continuous``: y''* = r'' + k (e' + |e|^(1/2) sign e) / (|e'| + |e|^(1/2)) (0 at the
+  origin).
+
+The DC motor with current lag (``dc_motor_lag``, relative degree 3: theta, omega, i) under
+``hosm``, y^(3)* = r^(3) + k Psi_(2,3)(e, e'/lam, e''/lam^2) with Levant's coefficients (1, 2),
+continuous (the law at every RK4 stage, as above) or sampled with sample_time = dt.
 """
 
 from __future__ import annotations
@@ -679,11 +686,12 @@ def _hosm3(g, p, e0, e1, e2, rddd):
     return rddd - (-k * ratio)
 
 
-def _dc_motor_lag_kernel(law):
-    """The DC motor with current lag (theta, omega, i), sampled with sample_time = dt: the law
-    reads (theta, omega, omega') at t_n, u = clip(u_raw) is held over [t_n, t_n + dt] and
-    the plant integrated by RK4. pm = (K/J, b/J, mgl/J, R/L, K/L, 1/L, J/K, K/(J L)), the
-    ratios ``DCMotorLag.prepare`` forms once per rollout."""
+def _dc_motor_lag_kernel(law, continuous: bool):
+    """The DC motor with current lag (theta, omega, i) integrated by RK4, the law reading
+    (theta, omega, omega'): at every RK4 stage from the stage's state and time
+    (``continuous``), or sampled with sample_time = dt, u = clip(u_raw) held over
+    [t_n, t_n + dt]. pm = (K/J, b/J, mgl/J, R/L, K/L, 1/L, J/K, K/(J L)), the ratios
+    ``DCMotorLag.prepare`` forms once per rollout."""
 
     @njit(**_INLINE)
     def acceleration(th, om, cur, pm):
@@ -702,6 +710,56 @@ def _dc_motor_lag_kernel(law):
         u_raw = (target - f) / pm[7]
         u = -u_lim if u_raw < -u_lim else (u_lim if u_raw > u_lim else u_raw)
         return u, e
+
+    @njit(**_JIT)
+    def continuous_kernel(g, x0, sig, stage_sig, dist, pm, dt, u_lim, blowup):
+        n = g.shape[1]
+        th = np.full(n, x0[0])
+        om = np.full(n, x0[1])
+        cur = np.full(n, x0[2])
+        ise = np.zeros(n)
+        alive = np.ones(n, dtype=np.bool_)
+        half = 0.5 * dt
+        dt6 = dt / 6.0
+        n_steps = dist.shape[0]
+        for step in range(n_steps):
+            ra, rda, rdda, rddda = sig[step, 0], sig[step, 1], sig[step, 2], sig[step, 3]
+            rb, rdb, rddb = stage_sig[step, 0], stage_sig[step, 1], stage_sig[step, 2]
+            rdddb = stage_sig[step, 3]
+            rc, rdc, rddc = sig[step + 1, 0], sig[step + 1, 1], sig[step + 1, 2]
+            rdddc = sig[step + 1, 3]
+            da, db, dc = dist[step, 0], dist[step, 1], dist[step, 2]
+            weight = 0.5 * dt if step == 0 else dt
+            for p in range(n):
+                y0, y1, y2 = th[p], om[p], cur[p]
+                u, e = control(g, p, y0, y1, y2, ra, rda, rdda, rddda, pm, u_lim)
+                a1, b1, c1 = y1, acceleration(y0, y1, y2, pm), current_rate(y1, y2, u, da, pm)
+                q0, q1, q2 = y0 + half * a1, y1 + half * b1, y2 + half * c1
+                u, _ = control(g, p, q0, q1, q2, rb, rdb, rddb, rdddb, pm, u_lim)
+                a2, b2, c2 = q1, acceleration(q0, q1, q2, pm), current_rate(q1, q2, u, db, pm)
+                q0, q1, q2 = y0 + half * a2, y1 + half * b2, y2 + half * c2
+                u, _ = control(g, p, q0, q1, q2, rb, rdb, rddb, rdddb, pm, u_lim)
+                a3, b3, c3 = q1, acceleration(q0, q1, q2, pm), current_rate(q1, q2, u, db, pm)
+                q0, q1, q2 = y0 + dt * a3, y1 + dt * b3, y2 + dt * c3
+                u, _ = control(g, p, q0, q1, q2, rc, rdc, rddc, rdddc, pm, u_lim)
+                a4, b4, c4 = q1, acceleration(q0, q1, q2, pm), current_rate(q1, q2, u, dc, pm)
+                n0 = y0 + dt6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                n1 = y1 + dt6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                n2 = y2 + dt6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+                ok_before = alive[p]
+                ise[p] += weight * e * e if ok_before else 0.0
+                ok = ok_before & (abs(n0) <= blowup) & (abs(n1) <= blowup) & (abs(n2) <= blowup)
+                alive[p] = ok
+                th[p] = n0 if ok else y0
+                om[p] = n1 if ok else y1
+                cur[p] = n2 if ok else y2
+        costs = np.empty(n)
+        r = sig[n_steps, 0]
+        for p in range(n):
+            e = r - th[p]
+            total = ise[p] + 0.5 * dt * e * e
+            costs[p] = total if (alive[p] and math.isfinite(total)) else np.inf
+        return costs
 
     @njit(**_JIT)
     def kernel(g, x0, sig, dist, pm, dt, u_lim, w_tv, blowup):
@@ -751,28 +809,39 @@ def _dc_motor_lag_kernel(law):
             costs[p] = total if (alive[p] and math.isfinite(total)) else np.inf
         return costs
 
-    return kernel
+    return continuous_kernel if continuous else kernel
 
 
 def _dc_motor_lag_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
-    """The cost function of a sampled scenario on dc_motor_lag under hosm."""
+    """The cost function of a scenario on dc_motor_lag under hosm: continuous, or sampled
+    with sample_time = dt."""
     sim, ctl = doc["simulation"], doc["controller"]
-    if ctl["name"] != "hosm" or float(sim["sample_time"]) != dt:
-        raise ValueError("the dc_motor_lag kernel models hosm, sampled with sample_time = dt")
+    continuous = sim.get("mode", "continuous") == "continuous"
+    if ctl["name"] != "hosm" or not (continuous or float(sim["sample_time"]) == dt):
+        raise ValueError("the dc_motor_lag kernel models hosm, continuous or sampled at dt")
+    w_tv = float(doc["tuning"].get("weights", {}).get("chattering", 0.0))
+    if continuous and w_tv:
+        raise ValueError("the continuous kernels compute the nominal ISE only")
     p = {**DC_MOTOR_LAG_DEFAULTS, **dict(doc["plant"].get("params", {}))}
     J, b, K, R, L, mgl = (p[k] for k in ("J", "b", "K", "R", "L", "mgl"))
     pm = np.array([K / J, b / J, mgl / J, R / L, K / L, 1.0 / L, J / K, K / (J * L)])
-    kernel = _kernel(("dc_motor_lag", "hosm"), lambda: _dc_motor_lag_kernel(_hosm3))
+    kernel = _kernel(
+        ("dc_motor_lag", "hosm", continuous),
+        lambda: _dc_motor_lag_kernel(_hosm3, continuous),
+    )
     grid = np.arange(n_steps + 1) * dt
-    sig = np.ascontiguousarray(_reference(doc.get("reference", {}), grid, order=3))
+    reference = doc.get("reference", {})
+    sig = np.ascontiguousarray(_reference(reference, grid, order=3))
     stages = _stage_times(n_steps, dt)
+    stage_sig = np.ascontiguousarray(_reference(reference, stages[:, 1], order=3))
     dist = np.ascontiguousarray(_disturbance(doc.get("disturbance", {}), stages))
     x0 = np.asarray(sim["x0"], dtype=float)
     u_lim = float(ctl.get("u_limit", math.inf))
-    w_tv = float(doc["tuning"].get("weights", {}).get("chattering", 0.0))
 
     def cost(vectors):
         gains = np.ascontiguousarray(gains_matrix(vectors).T)
+        if continuous:
+            return kernel(gains, x0, sig, stage_sig, dist, pm, dt, u_lim, BLOWUP)
         return kernel(gains, x0, sig, dist, pm, dt, u_lim, w_tv, BLOWUP)
 
     return cost
@@ -833,12 +902,12 @@ def scenario_kernel(doc: dict, robust_vary: dict | None = None):
     extra = set(doc["tuning"].get("weights", {})) - {"chattering"}
     if doc["tuning"].get("objective", "ise") != "ise" or extra:
         raise ValueError("the kernels compute ISE + chattering weight only")
+    if doc["plant"]["name"] == "dc_motor_lag":
+        return _dc_motor_lag_cost(doc, gains_matrix, n_steps, dt)
     if sim.get("mode", "continuous") == "continuous":
         if robust_vary or doc["tuning"].get("weights"):
             raise ValueError("the continuous kernels compute the nominal ISE only")
         return _continuous_cost(doc, gains_matrix, n_steps, dt)
-    if doc["plant"]["name"] == "dc_motor_lag":
-        return _dc_motor_lag_cost(doc, gains_matrix, n_steps, dt)
     if float(sim["sample_time"]) != dt:
         raise ValueError("the kernels hold u for one step (sample_time = dt)")
     if ctl.get("switching", "sat") != "sat" or float(ctl.get("alpha", 0.5)) != 0.5:

@@ -52,7 +52,7 @@ def _refused(data: dict, match: str) -> str:
 
 def test_the_laws_load_with_their_defaults():
     """twisting and quasi_continuous on Van der Pol, hosm on the lagged motor (and on
-    Van der Pol, relative degree 2); each defaults to the exact law, sign."""
+    Van der Pol, relative degree 2); twisting defaults to the exact algorithm, sign."""
     assert scenario_from_dict(VDP).controller.switching == "sign"
     qc = scenario_from_dict({**VDP, "controller": {"name": "quasi_continuous", "gains": QC}})
     assert qc.controller.gains == {"k": 50.0}

@@ -396,7 +396,8 @@ CONTROLLERS: dict[str, ControllerInfo] = _table(
         gain_intervals=MappingProxyType({"gamma": (1.0, 2.0)}),
     ),
     # Higher-order sliding modes on the output error (docs/derivations.md, "Higher-order
-    # sliding modes"): each is the exact law, so sign where it has a switching function.
+    # sliding modes"): twisting is the exact algorithm with sign; the quasi-continuous laws
+    # have no switching function (theirs is not read).
     ControllerInfo(
         "twisting",
         "smcjax.control.twisting:Twisting",
@@ -406,19 +407,10 @@ CONTROLLERS: dict[str, ControllerInfo] = _table(
         check_gains=_twisting_gains,
     ),
     ControllerInfo(
-        "quasi_continuous",
-        "smcjax.control.quasi_continuous:QuasiContinuous",
-        ("k",),
-        ("k",),
-        switching="sign",
+        "quasi_continuous", "smcjax.control.quasi_continuous:QuasiContinuous", ("k",), ("k",)
     ),
     ControllerInfo(
-        "hosm",
-        "smcjax.control.hosm:HOSM",
-        ("k", "lam"),
-        ("k", "lam"),
-        (1, 2, 3, 4),
-        switching="sign",
+        "hosm", "smcjax.control.hosm:HOSM", ("k", "lam"), ("k", "lam"), (1, 2, 3, 4)
     ),
 )
 """The built-in controllers (one entry each)."""

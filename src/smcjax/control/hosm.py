@@ -20,7 +20,7 @@ class HOSM(AbstractController, entry="hosm"):
     """
 
     alpha: float = 0.5
-    switching: str = eqx.field(static=True, default="sign")
+    switching: str = eqx.field(static=True, default="sat")  # not read
     boundary: float = 0.05
 
     def surface(self, sig, state, gains):
