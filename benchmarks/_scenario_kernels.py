@@ -51,7 +51,7 @@ the super-twisting law. Cost: the trapezoidal ISE of e over the grid. Laws (docs
 - ``quasi_continuous``: y''* = r'' + k (e' + |e|^(1/2) sign e) / (|e'| + |e|^(1/2)) (0 at the
   origin).
 
-The DC motor with current lag (``dc_motor_lag``, relative degree 3: theta, omega, i) under
+The DC motor with current lag (``dc_motor_lag``, relative degree 3: theta, omega, a) under
 ``hosm``, y^(3)* = r^(3) + k Psi_(2,3)(e, e'/lam, e''/lam^2) with Levant's coefficients (1, 2),
 continuous (the law at every RK4 stage, as above) or sampled with sample_time = dt.
 """
@@ -687,36 +687,34 @@ def _hosm3(g, p, e0, e1, e2, rddd):
 
 
 def _dc_motor_lag_kernel(law, continuous: bool):
-    """The DC motor with current lag (theta, omega, i) integrated by RK4, the law reading
-    (theta, omega, omega'): at every RK4 stage from the stage's state and time
-    (``continuous``), or sampled with sample_time = dt, u = clip(u_raw) held over
-    [t_n, t_n + dt]. pm = (K/J, b/J, mgl/J, R/L, K/L, 1/L, J/K, K/(J L)), the ratios
-    ``DCMotorLag.prepare`` forms once per rollout."""
+    """The DC motor with current lag in its normal form (theta, omega, a = omega'), integrated
+    by RK4, the law reading (theta, omega, a): at every RK4 stage from the stage's state and
+    time (``continuous``), or sampled with sample_time = dt, u = clip(u_raw) held over
+    [t_n, t_n + dt]. theta^(3) = F + G u + d with F = -damping a - velocity omega
+    - tilt sin(theta) - gravity cos(theta) omega; pm = (K/J, b/J, mgl/J, R/L + b/J,
+    (R b + K^2)/(J L), R mgl/(L J), K/(J L)), the ratios ``DCMotorLag.prepare`` forms once
+    per rollout."""
 
     @njit(**_INLINE)
-    def acceleration(th, om, cur, pm):
-        return pm[0] * cur - pm[1] * om - pm[2] * math.sin(th)
+    def terms(th, om, acc, pm):
+        f = -pm[3] * acc - pm[4] * om - pm[5] * math.sin(th) - pm[2] * math.cos(th) * om
+        return f, pm[6]
 
     @njit(**_INLINE)
-    def current_rate(om, cur, u, d, pm):
-        return pm[5] * u - pm[3] * cur - pm[4] * om + pm[6] * d
-
-    @njit(**_INLINE)
-    def control(g, p, th, om, cur, r, rd, rdd, rddd, pm, u_lim):
-        acc = acceleration(th, om, cur, pm)
+    def control(g, p, th, om, acc, r, rd, rdd, rddd, pm, u_lim):
         e = r - th
         target = law(g, p, e, rd - om, rdd - acc, rddd)
-        f = -pm[0] * (pm[3] * cur + pm[4] * om) - pm[1] * acc - pm[2] * math.cos(th) * om
-        u_raw = (target - f) / pm[7]
+        f, gain = terms(th, om, acc, pm)
+        u_raw = (target - f) / gain
         u = -u_lim if u_raw < -u_lim else (u_lim if u_raw > u_lim else u_raw)
-        return u, e
+        return u, e, f + gain * u
 
     @njit(**_JIT)
     def continuous_kernel(g, x0, sig, stage_sig, dist, pm, dt, u_lim, blowup):
         n = g.shape[1]
         th = np.full(n, x0[0])
         om = np.full(n, x0[1])
-        cur = np.full(n, x0[2])
+        acc = np.full(n, x0[2])
         ise = np.zeros(n)
         alive = np.ones(n, dtype=np.bool_)
         half = 0.5 * dt
@@ -731,28 +729,24 @@ def _dc_motor_lag_kernel(law, continuous: bool):
             da, db, dc = dist[step, 0], dist[step, 1], dist[step, 2]
             weight = 0.5 * dt if step == 0 else dt
             for p in range(n):
-                y0, y1, y2 = th[p], om[p], cur[p]
-                u, e = control(g, p, y0, y1, y2, ra, rda, rdda, rddda, pm, u_lim)
-                a1, b1, c1 = y1, acceleration(y0, y1, y2, pm), current_rate(y1, y2, u, da, pm)
-                q0, q1, q2 = y0 + half * a1, y1 + half * b1, y2 + half * c1
-                u, _ = control(g, p, q0, q1, q2, rb, rdb, rddb, rdddb, pm, u_lim)
-                a2, b2, c2 = q1, acceleration(q0, q1, q2, pm), current_rate(q1, q2, u, db, pm)
-                q0, q1, q2 = y0 + half * a2, y1 + half * b2, y2 + half * c2
-                u, _ = control(g, p, q0, q1, q2, rb, rdb, rddb, rdddb, pm, u_lim)
-                a3, b3, c3 = q1, acceleration(q0, q1, q2, pm), current_rate(q1, q2, u, db, pm)
-                q0, q1, q2 = y0 + dt * a3, y1 + dt * b3, y2 + dt * c3
-                u, _ = control(g, p, q0, q1, q2, rc, rdc, rddc, rdddc, pm, u_lim)
-                a4, b4, c4 = q1, acceleration(q0, q1, q2, pm), current_rate(q1, q2, u, dc, pm)
-                n0 = y0 + dt6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-                n1 = y1 + dt6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                n2 = y2 + dt6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+                y0, y1, y2 = th[p], om[p], acc[p]
+                _, e, j1 = control(g, p, y0, y1, y2, ra, rda, rdda, rddda, pm, u_lim)
+                q0, q1, q2 = y0 + half * y1, y1 + half * y2, y2 + half * (j1 + da)
+                _, _, j2 = control(g, p, q0, q1, q2, rb, rdb, rddb, rdddb, pm, u_lim)
+                r0, r1, r2 = y0 + half * q1, y1 + half * q2, y2 + half * (j2 + db)
+                _, _, j3 = control(g, p, r0, r1, r2, rb, rdb, rddb, rdddb, pm, u_lim)
+                s0, s1, s2 = y0 + dt * r1, y1 + dt * r2, y2 + dt * (j3 + db)
+                _, _, j4 = control(g, p, s0, s1, s2, rc, rdc, rddc, rdddc, pm, u_lim)
+                n0 = y0 + dt6 * (y1 + 2.0 * q1 + 2.0 * r1 + s1)
+                n1 = y1 + dt6 * (y2 + 2.0 * q2 + 2.0 * r2 + s2)
+                n2 = y2 + dt6 * ((j1 + da) + 2.0 * (j2 + db) + 2.0 * (j3 + db) + (j4 + dc))
                 ok_before = alive[p]
                 ise[p] += weight * e * e if ok_before else 0.0
                 ok = ok_before & (abs(n0) <= blowup) & (abs(n1) <= blowup) & (abs(n2) <= blowup)
                 alive[p] = ok
                 th[p] = n0 if ok else y0
                 om[p] = n1 if ok else y1
-                cur[p] = n2 if ok else y2
+                acc[p] = n2 if ok else y2
         costs = np.empty(n)
         r = sig[n_steps, 0]
         for p in range(n):
@@ -766,7 +760,7 @@ def _dc_motor_lag_kernel(law, continuous: bool):
         n = g.shape[1]
         th = np.full(n, x0[0])
         om = np.full(n, x0[1])
-        cur = np.full(n, x0[2])
+        acc = np.full(n, x0[2])
         ise = np.zeros(n)
         tv = np.zeros(n)
         u_prev = np.zeros(n)
@@ -779,32 +773,34 @@ def _dc_motor_lag_kernel(law, continuous: bool):
             da, db, dc = dist[step, 0], dist[step, 1], dist[step, 2]
             weight = 0.5 * dt if step == 0 else dt
             for p in range(n):
-                y0, y1, y2 = th[p], om[p], cur[p]
-                u, e = control(g, p, y0, y1, y2, r, rd, rdd, rddd, pm, u_lim)
+                y0, y1, y2 = th[p], om[p], acc[p]
+                u, e, j1 = control(g, p, y0, y1, y2, r, rd, rdd, rddd, pm, u_lim)
                 ok_before = alive[p]
                 ise[p] += weight * e * e if ok_before else 0.0
                 change = abs(u - u_prev[p]) if step > 0 else 0.0
                 tv[p] += change if ok_before else 0.0
                 u_prev[p] = u
-                a1, b1, c1 = y1, acceleration(y0, y1, y2, pm), current_rate(y1, y2, u, da, pm)
-                q0, q1, q2 = y0 + half * a1, y1 + half * b1, y2 + half * c1
-                a2, b2, c2 = q1, acceleration(q0, q1, q2, pm), current_rate(q1, q2, u, db, pm)
-                q0, q1, q2 = y0 + half * a2, y1 + half * b2, y2 + half * c2
-                a3, b3, c3 = q1, acceleration(q0, q1, q2, pm), current_rate(q1, q2, u, db, pm)
-                q0, q1, q2 = y0 + dt * a3, y1 + dt * b3, y2 + dt * c3
-                a4, b4, c4 = q1, acceleration(q0, q1, q2, pm), current_rate(q1, q2, u, dc, pm)
-                n0 = y0 + dt6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-                n1 = y1 + dt6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                n2 = y2 + dt6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+                q0, q1, q2 = y0 + half * y1, y1 + half * y2, y2 + half * (j1 + da)
+                f, gain = terms(q0, q1, q2, pm)
+                j2 = f + gain * u
+                r0, r1, r2 = y0 + half * q1, y1 + half * q2, y2 + half * (j2 + db)
+                f, gain = terms(r0, r1, r2, pm)
+                j3 = f + gain * u
+                s0, s1, s2 = y0 + dt * r1, y1 + dt * r2, y2 + dt * (j3 + db)
+                f, gain = terms(s0, s1, s2, pm)
+                j4 = f + gain * u
+                n0 = y0 + dt6 * (y1 + 2.0 * q1 + 2.0 * r1 + s1)
+                n1 = y1 + dt6 * (y2 + 2.0 * q2 + 2.0 * r2 + s2)
+                n2 = y2 + dt6 * ((j1 + da) + 2.0 * (j2 + db) + 2.0 * (j3 + db) + (j4 + dc))
                 ok = ok_before & (abs(n0) <= blowup) & (abs(n1) <= blowup) & (abs(n2) <= blowup)
                 alive[p] = ok
                 th[p] = n0 if ok else y0
                 om[p] = n1 if ok else y1
-                cur[p] = n2 if ok else y2
+                acc[p] = n2 if ok else y2
         costs = np.empty(n)
         r, rd, rdd, rddd = sig[n_steps, 0], sig[n_steps, 1], sig[n_steps, 2], sig[n_steps, 3]
         for p in range(n):
-            u, e = control(g, p, th[p], om[p], cur[p], r, rd, rdd, rddd, pm, u_lim)
+            u, e, _ = control(g, p, th[p], om[p], acc[p], r, rd, rdd, rddd, pm, u_lim)
             total = ise[p] + 0.5 * dt * e * e + w_tv * (tv[p] + abs(u - u_prev[p]))
             costs[p] = total if (alive[p] and math.isfinite(total)) else np.inf
         return costs
@@ -824,7 +820,10 @@ def _dc_motor_lag_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
         raise ValueError("the continuous kernels compute the nominal ISE only")
     p = {**DC_MOTOR_LAG_DEFAULTS, **dict(doc["plant"].get("params", {}))}
     J, b, K, R, L, mgl = (p[k] for k in ("J", "b", "K", "R", "L", "mgl"))
-    pm = np.array([K / J, b / J, mgl / J, R / L, K / L, 1.0 / L, J / K, K / (J * L)])
+    pm = np.array(
+        [K / J, b / J, mgl / J, R / L + b / J, (R * b + K**2) / (J * L), R * mgl / (L * J)]
+        + [K / (J * L)]
+    )
     kernel = _kernel(
         ("dc_motor_lag", "hosm", continuous),
         lambda: _dc_motor_lag_kernel(_hosm3, continuous),
@@ -835,7 +834,10 @@ def _dc_motor_lag_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
     stages = _stage_times(n_steps, dt)
     stage_sig = np.ascontiguousarray(_reference(reference, stages[:, 1], order=3))
     dist = np.ascontiguousarray(_disturbance(doc.get("disturbance", {}), stages))
-    x0 = np.asarray(sim["x0"], dtype=float)
+    # x0 in display coordinates (theta, omega, i) to the normal form's a = omega'.
+    theta0, omega0, current0 = (float(v) for v in sim["x0"])
+    a0 = pm[0] * current0 - pm[1] * omega0 - pm[2] * math.sin(theta0)
+    x0 = np.array([theta0, omega0, a0])
     u_lim = float(ctl.get("u_limit", math.inf))
 
     def cost(vectors):

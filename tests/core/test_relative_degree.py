@@ -174,34 +174,47 @@ MOTOR_PARAMS = MOTOR.default_params()
     st.floats(-20.0, 20.0),
     st.floats(-50.0, 50.0),
 )
-def test_the_lagged_motor_is_of_relative_degree_3_in_its_affine_terms(x, u, d):
-    """Along the dynamics, theta' = omega, omega' = a (the third output derivative) and
-    a' = F + G u + d: the law's affine terms are the plant's, the disturbance in theta'''."""
-    x = jnp.asarray(x)
-    rate = MOTOR.dynamics(0.0, x, u, MOTOR_PARAMS, d)
-    chain = MOTOR.output_derivatives(x, MOTOR_PARAMS)
-    _, along = jax.jvp(
-        lambda z: jnp.stack(MOTOR.output_derivatives(z, MOTOR_PARAMS)), (x,), (rate,)
-    )
-    F, G = MOTOR.affine_terms(x, MOTOR_PARAMS)
-    np.testing.assert_allclose(along[:2], [chain[1], chain[2]], rtol=1e-13, atol=1e-12)
-    np.testing.assert_allclose(float(along[2]), float(F + G * u + d), rtol=1e-11, atol=1e-9)
+def test_the_lagged_motor_obeys_its_physical_equations(display, u, d):
+    """Integrated in its normal form (theta, omega, a), the motor's displayed state
+    (theta, omega, i) moves as the motor does: theta' = omega, J omega' = K i - b omega -
+    mgl sin(theta), L i' = u - R i - K omega + (J L / K) d, d being in theta^(3)."""
     p = MOTOR_PARAMS
+    x = MOTOR.to_state(jnp.asarray(display), p)
+    np.testing.assert_allclose(MOTOR.to_display(x, p), display, rtol=1e-13, atol=1e-13)
+    rate = MOTOR.dynamics(0.0, x, u, p, d)
+    _, along = jax.jvp(lambda z: MOTOR.to_display(z, p), (x,), (rate,))
+    theta, omega, current = display
+    expected = [
+        omega,
+        (p.K * current - p.b * omega - p.mgl * np.sin(theta)) / p.J,
+        (u - p.R * current - p.K * omega) / p.L + (p.J / p.K) * d,
+    ]
+    np.testing.assert_allclose(np.asarray(along), expected, rtol=1e-10, atol=1e-9)
+    assert MOTOR.output_derivatives(x, p) == (x[0], x[1], x[2])
+    F, G = MOTOR.affine_terms(x, p)
     assert float(G) == pytest.approx(p.K / (p.J * p.L), rel=1e-15)
+    np.testing.assert_allclose(float(rate[2]), float(F + G * u + d), rtol=1e-15, atol=1e-12)
 
 
 def test_the_lagged_motor_prepares_its_ratios_once():
     """``prepare`` gives the ratios its methods use; they compute the same from the plain
-    parameters (the bridge's and the identification's calls)."""
+    parameters (the bridge's and the identification's calls). A controller whose model has
+    other parameters turns the measured current into its own a."""
     prepared = MOTOR.prepare(MOTOR_PARAMS)
     assert MOTOR.prepare(prepared) is prepared
     x = jnp.asarray([0.4, -1.2, 0.7])
-    for method in (MOTOR.affine_terms, MOTOR.output_derivatives):
-        assert [float(v) for v in method(x, MOTOR_PARAMS)] == [
-            float(v) for v in method(x, prepared)
-        ]
+    for method in (MOTOR.affine_terms, MOTOR.to_state, MOTOR.to_display):
+        np.testing.assert_array_equal(
+            jnp.stack(method(x, MOTOR_PARAMS)), jnp.stack(method(x, prepared))
+        )
     np.testing.assert_array_equal(
         MOTOR.dynamics(0.0, x, 1.5, MOTOR_PARAMS, 2.0), MOTOR.dynamics(0.0, x, 1.5, prepared, 2.0)
     )
+    model = MOTOR_PARAMS._replace(J=0.012, mgl=0.06)
+    seen = MOTOR.observed_state(x, MOTOR_PARAMS, model)
+    current = MOTOR.to_display(x, MOTOR_PARAMS)[2]
+    np.testing.assert_array_equal(seen[:2], x[:2])
+    expected = (model.K * current - model.b * x[1] - model.mgl * np.sin(x[0])) / model.J
+    np.testing.assert_allclose(float(seen[2]), float(expected), rtol=1e-13)
     info = PLANTS["dc_motor_lag"]
     assert info.relative_degree == 3 and dict(info.derivatives) == {"omega": "theta"}

@@ -409,9 +409,7 @@ CONTROLLERS: dict[str, ControllerInfo] = _table(
     ControllerInfo(
         "quasi_continuous", "smcjax.control.quasi_continuous:QuasiContinuous", ("k",), ("k",)
     ),
-    ControllerInfo(
-        "hosm", "smcjax.control.hosm:HOSM", ("k", "lam"), ("k", "lam"), (1, 2, 3, 4)
-    ),
+    ControllerInfo("hosm", "smcjax.control.hosm:HOSM", ("k", "lam"), ("k", "lam"), (1, 2, 3, 4)),
 )
 """The built-in controllers (one entry each)."""
 
