@@ -377,6 +377,15 @@ NOTES = """Reading the table:
   (`ControlAffine(..., prepare=terms)`, docs/extending.md), which this table measures. Both
   evaluate 4 `sine` (the gravity torque, one per stage) and 4 `tanh` per step; XLA's f64
   `tanh` is a vectorised polynomial, the kernel's libm's.
+- The higher-order sliding modes (docs/derivations.md, "Higher-order sliding modes") have no
+  controller state. Twisting's law is two signs per stage, so its kernel is the cheapest loop
+  here (about 9e7 particle-steps/s, vectorised), and the JAX loop runs at its own fixed cost
+  per step, about that of the PID-SMC loop on the same plant; the quasi-continuous law adds a
+  square root and a divide per stage. The lagged motor (`dc_motor_lag`, relative degree 3,
+  `hosm`) evaluates a sine and a cosine per RK4 stage and Levant's ratio (a `power` and a
+  square root); without `keep_stages` XLA copied the stage's sine and cosine into each of
+  their consumers (19 vector sines and 19 cosines per step instead of 4 and 4) and its loop
+  ran 3.6 times slower, so the plant keeps its stages.
 """
 
 
