@@ -239,13 +239,13 @@ def test_twisting_sampled_holds_e_to_the_square_of_the_sample_time():
 
 def test_hosm_holds_the_lagged_motor_to_the_cube_of_the_sample_time():
     """examples/hosm_dc_motor_lag.toml (relative degree 3), sampled: e, e', e'' reach zero
-    within about 1 s, then |e| = O(T^3) in the sample time T (slope in [2.5, 3.5] over 1,
-    0.5 and 0.25 ms)."""
+    within about 1 s, then |e| = O(T^3) in the sample time T (slope in [2.5, 3.5] over 0.5,
+    0.25 and 0.125 ms; from 1 ms, where the order is still 2.1, the slope is 2.6)."""
     scenario = sj.load_scenario(EXAMPLES / "hosm_dc_motor_lag.toml")
-    dts = (1e-3, 5e-4, 2.5e-4)
+    dts = (5e-4, 2.5e-4, 1.25e-4)
     errors = []
     for dt in dts:
-        sampled = scenario.replace(t1=3.0, dt=dt, mode="sampled", sample_time=dt)
+        sampled = scenario.replace(t1=2.5, dt=dt, mode="sampled", sample_time=dt)
         system, params, x0, config = sj.build_closed_loop(sampled)
         sol = sj.simulate(system, sampled.controller.gains, params, x0, config)
         assert not bool(sol.diverged)
