@@ -168,17 +168,18 @@ def band_entry_times(system, gains, r, kappas, tolerances, t1):
 @pytest.mark.parametrize(
     ("law", "r", "gains", "t1"),
     [
-        (sj.control.Twisting(), 2, {"r1": 2.0, "r2": 1.0}, 10.0),
-        (sj.control.HOSM(), 3, {"k": 50.0, "lam": 1.0}, 8.0),
+        (sj.control.Twisting(), 2, {"r1": 2.0, "r2": 1.0}, 19.0),
+        (sj.control.QuasiContinuous(), 2, {"k": 5.0}, 8.0),
+        (sj.control.HOSM(), 3, {"k": 50.0, "lam": 1.0}, 14.0),
     ],
-    ids=["twisting", "hosm-3"],
+    ids=["twisting", "quasi-continuous", "hosm-3"],
 )
 def test_convergence_is_finite_time_with_the_homogeneous_scaling(law, r, gains, t1):
     """The closed loop e^(r) = -law(e, ..., e^(r-1)) is homogeneous: from kappa^r e0 it runs
     the same trajectory kappa times slower, so every band-entry time scales by kappa. Finite
     time: from each band to the next, a hundredfold narrower, the time shrinks by about
-    100^(-1/r) (0.1 for r = 2, 0.22 for r = 3; measured 0.10 and 0.34), so the times sum to a
-    finite limit; an exponential convergence would take the same time for each."""
+    100^(-1/r) (0.1 for r = 2, 0.22 for r = 3; measured 0.10, 0.10 and 0.34), so the times
+    sum to a finite limit; an exponential convergence would take the same time for each."""
     system = sj.ClosedLoop(
         plant=chain(r),
         controller=law,
@@ -186,13 +187,13 @@ def test_convergence_is_finite_time_with_the_homogeneous_scaling(law, r, gains, 
         disturbance=sj.signals.NoDisturbance(),
     )
     gains = {name: jnp.asarray(value) for name, value in gains.items()}
-    kappas = np.array([0.5, 1.0, 2.0])
+    kappas = np.array([1.0, 2.0, 4.0])
     tolerances = (1e-2, 1e-4, 1e-6)
     times = band_entry_times(system, gains, r, kappas, tolerances, t1)
-    # To 1 %: the step is not dilated with the trajectory (kappa = 1/2 sees it doubled).
-    expected = np.broadcast_to(times[1], times.shape)
+    # To 1 %: the step is not dilated with the trajectory.
+    expected = np.broadcast_to(times[0], times.shape)
     np.testing.assert_allclose(times / kappas[:, None], expected, rtol=1e-2)
-    first, second = np.diff(times[1])
+    first, second = np.diff(times[0])
     assert 0 < second < 0.5 * first
     if isinstance(law, sj.control.Twisting):
         # From (e0, 0) each half-turn takes sqrt(2 e0 / (r1 - r2)) (1 + q) and leaves the
@@ -201,7 +202,7 @@ def test_convergence_is_finite_time_with_the_homogeneous_scaling(law, r, gains, 
         r1, r2 = float(gains["r1"]), float(gains["r2"])
         q = (r1 - r2) / (r1 + r2)
         total = math.sqrt(2.0 / (r1 - r2)) * (1.0 + q) / (1.0 - math.sqrt(q))
-        assert total - 0.02 < times[1, -1] <= total
+        assert total - 0.02 < times[0, -1] <= total
 
 
 # --- accuracy in the sample step ------------------------------------------------------------

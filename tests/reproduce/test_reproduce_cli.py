@@ -193,14 +193,14 @@ def test_chattering_compares_the_switching_functions(results):
     sta = next(measures[k] for k in beyond if k.startswith("super-twisting"))
     switching = next(m for k, m in measures.items() if k.startswith("PID-SMC, sign, alpha = 0"))
     assert sta["largest_step"] < 0.1 * switching["largest_step"]
-    # The higher-order laws hold the angle error itself: at most the first-order sign law's
-    # steady error; hosm of order 2 is the quasi-continuous law.
+    # The higher-order laws hold the angle error itself, to O(T^2) at T = 1 ms (measured:
+    # 3.5e-5 and 2.2e-6 rad); hosm of order 2 is the quasi-continuous law.
     twisting, qc, hosm = (
         next(m for k, m in measures.items() if k.startswith(name))
         for name in ("twisting", "quasi-continuous 2-SMC", "quasi-continuous HOSM")
     )
     for law in (twisting, qc):
-        assert law["steady_state_error"] <= switching["steady_state_error"]
+        assert law["steady_state_error"] < 1e-4
     assert hosm == pytest.approx(qc, rel=1e-9)
 
 
