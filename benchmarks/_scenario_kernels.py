@@ -46,7 +46,10 @@ the super-twisting law. Cost: the trapezoidal ISE of e over the grid. Laws (docs
 - ``terminal``: q = e'^2 + eps^2, s = e + e' q^((gamma-1)/2) / beta,
   y''* = r'' + beta e' q^((3-gamma)/2) / (gamma e'^2 + eps^2) + k sw(s). Both powers come
   from one libm ``pow``, q^((3-gamma)/2) = q / q^((gamma-1)/2) (the same value to a few ulps),
-  where smcjax evaluates two.
+  where smcjax evaluates two;
+- ``twisting``: y''* = r'' + r1 sw(e) + r2 sw(e');
+- ``quasi_continuous``: y''* = r'' + k (e' + |e|^(1/2) sign e) / (|e'| + |e|^(1/2)) (0 at the
+  origin);
 - ``adaptive_smc``: s = e' + lam e, y''* = r'' + lam e' + K sw(s), the gain K the state,
   K' = kbar |s| sign(|s| - eps) while K > mu, mu otherwise, K(0) = mu, no anti-windup;
 - ``fixed_time``: y''* = r'' + lam e' + (k1 |s|^p + k2 |s|^q) sw(s);
@@ -72,6 +75,10 @@ substeps (the particle loop innermost), the ISE over the dt grid; no law state. 
 sign: ``smc`` with its switching term explicit (sign(s_k)) or implicit (sigma_k =
 sat((1 - k T) s_k / (eps T)), docs/derivations.md, "Implicit discretisation"), and
 ``discrete_smc``, y''* = r'' + (lam e' + q s + eps sigma_k) / (1 + lam T/2).
+
+The DC motor with current lag (``dc_motor_lag``, relative degree 3: theta, omega, a) under
+``hosm``, y^(3)* = r^(3) + k Psi_(2,3)(e, e'/lam, e''/lam^2) with Levant's coefficients (1, 2),
+continuous (the law at every RK4 stage, as above) or sampled with sample_time = dt.
 """
 
 from __future__ import annotations
@@ -94,6 +101,8 @@ PENDULUM_DEFAULTS = {"M": 1.0, "m": 0.1, "I": 0.006, "l": 0.3, "g": 9.8, "b": 0.
 VAN_DER_POL_DEFAULTS = {"a": 2.0, "mu": 3.0, "b": 1.0}
 # examples/dc_motor.py's MotorParams (the user plant's defaults; the scenario overrides none).
 DC_MOTOR_DEFAULTS = {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "mgl": 0.05}
+# The dc_motor_lag plant's registry defaults.
+DC_MOTOR_LAG_DEFAULTS = {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "L": 0.05, "mgl": 0.05}
 TANK_DEFAULTS = {
     "R": 17.5,
     "H": 70.0,
@@ -109,18 +118,20 @@ TANK_DEFAULTS = {
 # ---------------------------------------------------------------------------------------------
 
 
-def _reference(spec: dict, t: np.ndarray) -> np.ndarray:
-    """``(r, r', r'')`` at the times ``t``, shape (len(t), 3)."""
+def _reference(spec: dict, t: np.ndarray, order: int = 2) -> np.ndarray:
+    """``(r, r', ..., r^(order))`` at the times ``t``, shape (len(t), order + 1)."""
     kind = spec.get("kind", "constant")
     zero = np.zeros_like(t)
     if kind == "constant":
-        return np.stack([zero + float(spec.get("value", 0.0)), zero, zero], axis=1)
+        return np.stack([zero + float(spec.get("value", 0.0)), *[zero] * order], axis=1)
     if kind == "sine":
         a, w = float(spec.get("amplitude", 1.0)), float(spec.get("omega", 1.0))
         off = float(spec.get("offset", 0.0))
-        return np.stack(
-            [off + a * np.sin(w * t), a * w * np.cos(w * t), -a * w**2 * np.sin(w * t)], axis=1
-        )
+        columns = [off + a * np.sin(w * t), a * w * np.cos(w * t), -a * w**2 * np.sin(w * t)]
+        # r^(n) = a w^n sin(w t + n pi/2), as SineReference.derivatives writes it.
+        cycle = (np.sin, np.cos, lambda v: -np.sin(v), lambda v: -np.cos(v))
+        columns += [a * w**n * cycle[n % 4](w * t) for n in range(3, order + 1)]
+        return np.stack(columns[: order + 1], axis=1)
     raise ValueError(f"reference kind {kind!r} is not modelled")
 
 
@@ -335,6 +346,29 @@ def _integral_smc_law(sw):
     return law
 
 
+def _twisting_law(sw):
+    @njit(**_INLINE)
+    def law(g, p, e, de, integ, rdd, phi):
+        r1, r2 = g[0, p], g[1, p]
+        reach = -r1 * sw(e, phi) - r2 * sw(de, phi)
+        return rdd - reach, e, 1.0
+
+    return law
+
+
+def _quasi_continuous_law(sw):
+    @njit(**_INLINE)
+    def law(g, p, e, de, integ, rdd, phi):
+        k = g[0, p]
+        a = abs(e)
+        root = math.sqrt(a) if a > 0.0 else 0.0
+        size = abs(de) + root
+        ratio = (de + root * _sign(e)) / size if size > 0.0 else 0.0
+        return rdd - (-k * ratio), e, 1.0
+
+    return law
+
+
 _CONTINUOUS_LAWS = {
     "smc": _smc_law,
     "super_twisting": _super_twisting_law,
@@ -344,6 +378,8 @@ _CONTINUOUS_LAWS = {
     "predefined_time": _predefined_time_law,
     "fast_terminal": _fast_terminal_law,
     "integral_smc": _integral_smc_law,
+    "twisting": _twisting_law,
+    "quasi_continuous": _quasi_continuous_law,
 }
 
 
@@ -742,7 +778,8 @@ def _continuous_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
     two_states = ctl["name"] == "adaptive_super_twisting"
     if ctl["name"] not in _CONTINUOUS_LAWS and not two_states:
         raise ValueError(f"no continuous kernel for controller {ctl['name']!r}")
-    switching = ctl["switching"]  # resolved by the schema (to_dict), each law's default
+    # Every example of a law with a switching function names it (quasi_continuous has none).
+    switching = ctl.get("switching", "sign")
     if two_states:
         kernel = _kernel(
             ("continuous2", plant, ctl["name"], switching),
@@ -1014,6 +1051,185 @@ def _sampled_normal_form_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
     return cost
 
 
+@njit(**_INLINE)
+def _hosm3(g, p, e0, e1, e2, rddd):
+    """hosm on relative degree 3: e^(3)* = -k Psi_(2,3)(e, e'/lam, e''/lam^2), betas (1, 2)."""
+    k, lam = g[0, p], g[1, p]
+    s0, s1, s2 = e0 / 1.0, e1 / lam, e2 / (lam * lam)
+    size = abs(s0)
+    term = size ** (2.0 / 3.0) if size > 0.0 else 0.0
+    ratio = _sign(s0)
+    size = abs(s1) + term
+    ratio = (s1 + term * ratio) / size if size > 0.0 else 0.0
+    term = 2.0 * (math.sqrt(size) if size > 0.0 else 0.0)
+    size = abs(s2) + term
+    ratio = (s2 + term * ratio) / size if size > 0.0 else 0.0
+    return rddd - (-k * ratio)
+
+
+def _dc_motor_lag_kernel(law, continuous: bool):
+    """The DC motor with current lag in its normal form (theta, omega, a = omega'), integrated
+    by RK4, the law reading (theta, omega, a): at every RK4 stage from the stage's state and
+    time (``continuous``), or sampled with sample_time = dt, u = clip(u_raw) held over
+    [t_n, t_n + dt]. theta^(3) = F + G u + d with F = -damping a - velocity omega
+    - tilt sin(theta) - gravity cos(theta) omega; pm = (K/J, b/J, mgl/J, R/L + b/J,
+    (R b + K^2)/(J L), R mgl/(L J), K/(J L)), the ratios ``DCMotorLag.prepare`` forms once
+    per rollout."""
+
+    @njit(**_INLINE)
+    def terms(th, om, acc, pm):
+        f = -pm[3] * acc - pm[4] * om - pm[5] * math.sin(th) - pm[2] * math.cos(th) * om
+        return f, pm[6]
+
+    @njit(**_INLINE)
+    def control(g, p, th, om, acc, r, rd, rdd, rddd, pm, u_lim):
+        e = r - th
+        target = law(g, p, e, rd - om, rdd - acc, rddd)
+        f, gain = terms(th, om, acc, pm)
+        u_raw = (target - f) / gain
+        u = -u_lim if u_raw < -u_lim else (u_lim if u_raw > u_lim else u_raw)
+        return u, e, f + gain * u
+
+    @njit(**_JIT)
+    def continuous_kernel(g, x0, sig, stage_sig, dist, pm, dt, u_lim, blowup):
+        n = g.shape[1]
+        th = np.full(n, x0[0])
+        om = np.full(n, x0[1])
+        acc = np.full(n, x0[2])
+        ise = np.zeros(n)
+        alive = np.ones(n, dtype=np.bool_)
+        half = 0.5 * dt
+        dt6 = dt / 6.0
+        n_steps = dist.shape[0]
+        for step in range(n_steps):
+            ra, rda, rdda, rddda = sig[step, 0], sig[step, 1], sig[step, 2], sig[step, 3]
+            rb, rdb, rddb = stage_sig[step, 0], stage_sig[step, 1], stage_sig[step, 2]
+            rdddb = stage_sig[step, 3]
+            rc, rdc, rddc = sig[step + 1, 0], sig[step + 1, 1], sig[step + 1, 2]
+            rdddc = sig[step + 1, 3]
+            da, db, dc = dist[step, 0], dist[step, 1], dist[step, 2]
+            weight = 0.5 * dt if step == 0 else dt
+            for p in range(n):
+                y0, y1, y2 = th[p], om[p], acc[p]
+                _, e, j1 = control(g, p, y0, y1, y2, ra, rda, rdda, rddda, pm, u_lim)
+                q0, q1, q2 = y0 + half * y1, y1 + half * y2, y2 + half * (j1 + da)
+                _, _, j2 = control(g, p, q0, q1, q2, rb, rdb, rddb, rdddb, pm, u_lim)
+                r0, r1, r2 = y0 + half * q1, y1 + half * q2, y2 + half * (j2 + db)
+                _, _, j3 = control(g, p, r0, r1, r2, rb, rdb, rddb, rdddb, pm, u_lim)
+                s0, s1, s2 = y0 + dt * r1, y1 + dt * r2, y2 + dt * (j3 + db)
+                _, _, j4 = control(g, p, s0, s1, s2, rc, rdc, rddc, rdddc, pm, u_lim)
+                n0 = y0 + dt6 * (y1 + 2.0 * q1 + 2.0 * r1 + s1)
+                n1 = y1 + dt6 * (y2 + 2.0 * q2 + 2.0 * r2 + s2)
+                n2 = y2 + dt6 * ((j1 + da) + 2.0 * (j2 + db) + 2.0 * (j3 + db) + (j4 + dc))
+                ok_before = alive[p]
+                ise[p] += weight * e * e if ok_before else 0.0
+                ok = ok_before & (abs(n0) <= blowup) & (abs(n1) <= blowup) & (abs(n2) <= blowup)
+                alive[p] = ok
+                th[p] = n0 if ok else y0
+                om[p] = n1 if ok else y1
+                acc[p] = n2 if ok else y2
+        costs = np.empty(n)
+        r = sig[n_steps, 0]
+        for p in range(n):
+            e = r - th[p]
+            total = ise[p] + 0.5 * dt * e * e
+            costs[p] = total if (alive[p] and math.isfinite(total)) else np.inf
+        return costs
+
+    @njit(**_JIT)
+    def kernel(g, x0, sig, dist, pm, dt, u_lim, w_tv, blowup):
+        n = g.shape[1]
+        th = np.full(n, x0[0])
+        om = np.full(n, x0[1])
+        acc = np.full(n, x0[2])
+        ise = np.zeros(n)
+        tv = np.zeros(n)
+        u_prev = np.zeros(n)
+        alive = np.ones(n, dtype=np.bool_)
+        half = 0.5 * dt
+        dt6 = dt / 6.0
+        n_steps = dist.shape[0]
+        for step in range(n_steps):
+            r, rd, rdd, rddd = sig[step, 0], sig[step, 1], sig[step, 2], sig[step, 3]
+            da, db, dc = dist[step, 0], dist[step, 1], dist[step, 2]
+            weight = 0.5 * dt if step == 0 else dt
+            for p in range(n):
+                y0, y1, y2 = th[p], om[p], acc[p]
+                u, e, j1 = control(g, p, y0, y1, y2, r, rd, rdd, rddd, pm, u_lim)
+                ok_before = alive[p]
+                ise[p] += weight * e * e if ok_before else 0.0
+                change = abs(u - u_prev[p]) if step > 0 else 0.0
+                tv[p] += change if ok_before else 0.0
+                u_prev[p] = u
+                q0, q1, q2 = y0 + half * y1, y1 + half * y2, y2 + half * (j1 + da)
+                f, gain = terms(q0, q1, q2, pm)
+                j2 = f + gain * u
+                r0, r1, r2 = y0 + half * q1, y1 + half * q2, y2 + half * (j2 + db)
+                f, gain = terms(r0, r1, r2, pm)
+                j3 = f + gain * u
+                s0, s1, s2 = y0 + dt * r1, y1 + dt * r2, y2 + dt * (j3 + db)
+                f, gain = terms(s0, s1, s2, pm)
+                j4 = f + gain * u
+                n0 = y0 + dt6 * (y1 + 2.0 * q1 + 2.0 * r1 + s1)
+                n1 = y1 + dt6 * (y2 + 2.0 * q2 + 2.0 * r2 + s2)
+                n2 = y2 + dt6 * ((j1 + da) + 2.0 * (j2 + db) + 2.0 * (j3 + db) + (j4 + dc))
+                ok = ok_before & (abs(n0) <= blowup) & (abs(n1) <= blowup) & (abs(n2) <= blowup)
+                alive[p] = ok
+                th[p] = n0 if ok else y0
+                om[p] = n1 if ok else y1
+                acc[p] = n2 if ok else y2
+        costs = np.empty(n)
+        r, rd, rdd, rddd = sig[n_steps, 0], sig[n_steps, 1], sig[n_steps, 2], sig[n_steps, 3]
+        for p in range(n):
+            u, e, _ = control(g, p, th[p], om[p], acc[p], r, rd, rdd, rddd, pm, u_lim)
+            total = ise[p] + 0.5 * dt * e * e + w_tv * (tv[p] + abs(u - u_prev[p]))
+            costs[p] = total if (alive[p] and math.isfinite(total)) else np.inf
+        return costs
+
+    return continuous_kernel if continuous else kernel
+
+
+def _dc_motor_lag_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
+    """The cost function of a scenario on dc_motor_lag under hosm: continuous, or sampled
+    with sample_time = dt."""
+    sim, ctl = doc["simulation"], doc["controller"]
+    continuous = sim.get("mode", "continuous") == "continuous"
+    if ctl["name"] != "hosm" or not (continuous or float(sim["sample_time"]) == dt):
+        raise ValueError("the dc_motor_lag kernel models hosm, continuous or sampled at dt")
+    w_tv = float(doc["tuning"].get("weights", {}).get("chattering", 0.0))
+    if continuous and w_tv:
+        raise ValueError("the continuous kernels compute the nominal ISE only")
+    p = {**DC_MOTOR_LAG_DEFAULTS, **dict(doc["plant"].get("params", {}))}
+    J, b, K, R, L, mgl = (p[k] for k in ("J", "b", "K", "R", "L", "mgl"))
+    pm = np.array(
+        [K / J, b / J, mgl / J, R / L + b / J, (R * b + K**2) / (J * L), R * mgl / (L * J)]
+        + [K / (J * L)]
+    )
+    kernel = _kernel(
+        ("dc_motor_lag", "hosm", continuous),
+        lambda: _dc_motor_lag_kernel(_hosm3, continuous),
+    )
+    grid = np.arange(n_steps + 1) * dt
+    reference = doc.get("reference", {})
+    sig = np.ascontiguousarray(_reference(reference, grid, order=3))
+    stages = _stage_times(n_steps, dt)
+    stage_sig = np.ascontiguousarray(_reference(reference, stages[:, 1], order=3))
+    dist = np.ascontiguousarray(_disturbance(doc.get("disturbance", {}), stages))
+    # x0 in display coordinates (theta, omega, i) to the normal form's a = omega'.
+    theta0, omega0, current0 = (float(v) for v in sim["x0"])
+    a0 = pm[0] * current0 - pm[1] * omega0 - pm[2] * math.sin(theta0)
+    x0 = np.array([theta0, omega0, a0])
+    u_lim = float(ctl.get("u_limit", math.inf))
+
+    def cost(vectors):
+        gains = np.ascontiguousarray(gains_matrix(vectors).T)
+        if continuous:
+            return kernel(gains, x0, sig, stage_sig, dist, pm, dt, u_lim, BLOWUP)
+        return kernel(gains, x0, sig, dist, pm, dt, u_lim, w_tv, BLOWUP)
+
+    return cost
+
+
 # ---------------------------------------------------------------------------------------------
 # Scenario files to kernels.
 # ---------------------------------------------------------------------------------------------
@@ -1069,6 +1285,8 @@ def scenario_kernel(doc: dict, robust_vary: dict | None = None):
     extra = set(doc["tuning"].get("weights", {})) - {"chattering"}
     if doc["tuning"].get("objective", "ise") != "ise" or extra:
         raise ValueError("the kernels compute ISE + chattering weight only")
+    if doc["plant"]["name"] == "dc_motor_lag":
+        return _dc_motor_lag_cost(doc, gains_matrix, n_steps, dt)
     if sim.get("mode", "continuous") == "continuous":
         if robust_vary or doc["tuning"].get("weights"):
             raise ValueError("the continuous kernels compute the nominal ISE only")
@@ -1172,4 +1390,7 @@ def _law_gain_order(controller: str) -> tuple:
         "fast_terminal": ("beta", "gamma", "c", "rho", "k", "eps"),
         "integral_smc": ("Kp", "Kd", "k"),
         "discrete_smc": ("lam", "q", "eps"),
+        "twisting": ("r1", "r2"),
+        "quasi_continuous": ("k",),
+        "hosm": ("k", "lam"),
     }[controller]

@@ -46,6 +46,9 @@ LATER_EXAMPLES = {
     "integral_smc_van_der_pol",
     "discrete_smc_van_der_pol",
     "implicit_smc_van_der_pol",
+    "twisting_van_der_pol",
+    "quasi_continuous_van_der_pol",
+    "hosm_dc_motor_lag",
 }
 
 

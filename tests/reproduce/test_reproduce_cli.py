@@ -184,13 +184,13 @@ def test_robustness_and_lyapunov_cover_every_compared_loop(results):
 
 def test_chattering_compares_the_switching_functions(results):
     measures = results["cases"]["chattering"]["data"]["measures"]
-    assert len(measures) == 17
+    assert len(measures) == 20
     assert all(math.isfinite(m["chattering"]) and m["chattering"] >= 0 for m in measures.values())
     # The laws beyond the thesis are there and marked; super-twisting's u is continuous
     # (small steps) where the sign-switching PID-SMC's jumps, and so is the same PID-SMC's
     # with its sign discretised implicitly.
     beyond = [k for k in measures if "beyond the thesis" in k]
-    assert len(beyond) == 10
+    assert len(beyond) == 13
     sta = next(measures[k] for k in beyond if k.startswith("super-twisting"))
     switching = next(
         m
@@ -200,6 +200,15 @@ def test_chattering_compares_the_switching_functions(results):
     assert sta["largest_step"] < 0.1 * switching["largest_step"]
     implicit = next(measures[k] for k in beyond if "implicit" in k)
     assert implicit["sliding_chattering"] < 0.01 * switching["sliding_chattering"]
+    # The higher-order laws hold the angle error itself, to O(T^2) at T = 1 ms (measured:
+    # 3.5e-5 and 2.2e-6 rad); hosm of order 2 is the quasi-continuous law.
+    twisting, qc, hosm = (
+        next(m for k, m in measures.items() if k.startswith(name))
+        for name in ("twisting", "quasi-continuous 2-SMC", "quasi-continuous HOSM")
+    )
+    for law in (twisting, qc):
+        assert law["steady_state_error"] < 1e-4
+    assert hosm == pytest.approx(qc, rel=1e-9)
 
 
 def test_progress_counts_up_to_a_total_fixed_at_the_start(quick_run, results):

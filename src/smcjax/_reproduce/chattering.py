@@ -1,7 +1,9 @@
 """Case 8: chattering of the switching functions sign, sat and tanh against the second-order
 law, on the pendulum held upright against d = 10 sin t; beside them, marked as beyond the
 thesis, super-twisting, nonsingular (fast) terminal, adaptive, fixed- and predefined-time,
-integral and discrete-time SMC, and the sign's implicit discretisation (docs/derivations.md)."""
+integral and discrete-time SMC, the sign's implicit discretisation and the higher-order
+sliding modes twisting, quasi-continuous 2-SMC and quasi-continuous HOSM
+(docs/derivations.md)."""
 
 import math
 
@@ -15,12 +17,15 @@ from .laws import (
     DISCRETE_SMC,
     FAST_TERMINAL,
     FIXED_TIME,
+    HOSM,
     INTEGRAL_SMC,
     PI_2SMC,
     PID_SMC,
     PREDEFINED_TIME,
+    QUASI_CONTINUOUS,
     SUPER_TWISTING,
     TERMINAL,
+    TWISTING,
     gains_text,
     solver_text,
 )
@@ -32,10 +37,11 @@ SCENARIO = "pendulum_swing_up.toml"
 SECOND_ORDER_SCENARIO = "chapter4_swing_up.toml"
 SWITCHING = ("sign", "sat", "tanh")
 # The laws beyond the thesis, each with the switching function it is meant with: the exact
-# super-twisting algorithm (sign acts on v', u stays continuous) and the terminal law with sat.
-BEYOND_THESIS = (
-    (SUPER_TWISTING, "sign"),
-    (TERMINAL, "sat"),
+# super-twisting algorithm (sign acts on v', u stays continuous), the terminal law with sat,
+# the adaptive, convergence-time, integral and discrete laws, and the higher-order sliding
+# modes on the angle error, each the exact law (the quasi-continuous ones have no switching
+# function).
+FAMILIES = (
     (ADAPTIVE_SMC, "sign"),
     (ADAPTIVE_SUPER_TWISTING, "sign"),
     (FIXED_TIME, "sign"),
@@ -44,6 +50,8 @@ BEYOND_THESIS = (
     (INTEGRAL_SMC, "sat"),
     (DISCRETE_SMC, "sign"),
 )
+HIGHER_ORDER = ((TWISTING, "sign"), (QUASI_CONTINUOUS, None), (HOSM, None))
+BEYOND_THESIS = ((SUPER_TWISTING, "sign"), (TERMINAL, "sat"), *FAMILIES, *HIGHER_ORDER)
 # And the constant-rate PID-SMC with sign, its switching term discretised implicitly.
 IMPLICIT = "implicit"
 STEPS = len(SWITCHING) + 1 + len(BEYOND_THESIS) + 1
@@ -95,9 +103,11 @@ def run(ctx: Context) -> Section:
     ctx.progress.advance("chattering: second-order law")
     beyond = []
     for law, switching in BEYOND_THESIS:
-        scenario = variant(base, law.controller(switching=switching), law.bounds)
+        # None: a law without a switching function (its scenario default is left as it is).
+        settings = {} if switching is None else {"switching": switching}
+        scenario = variant(base, law.controller(**settings), law.bounds)
         batch = Batch(scenario, *closed_loop(scenario), ctx.settings.particles)
-        label = f"{law.label}, {switching}"
+        label = law.label if switching is None else f"{law.label}, {switching}"
         runs[label] = batch.run(law.gains, x0=X0)
         beyond.append(label)
         ctx.progress.advance(f"chattering: {law.name}")
@@ -124,12 +134,17 @@ def run(ctx: Context) -> Section:
         f"super-twisting with sign ({gains_text(SUPER_TWISTING.gains)}; "
         f"{SUPER_TWISTING.origin.removeprefix('beyond the thesis; ')}) and nonsingular "
         f"terminal SMC with sat ({gains_text(TERMINAL.gains)}; "
-        f"{TERMINAL.origin.removeprefix('beyond the thesis; ')}), and with the switching "
+        f"{TERMINAL.origin.removeprefix('beyond the thesis; ')}); with the switching "
         "function each is meant with, adaptive SMC, adaptive super-twisting, fixed-time, "
         "predefined-time, nonsingular fast terminal, integral and discrete-time (Gao) SMC, "
         "each with smcjax's gains (in the table's labels' order: "
-        + "; ".join(f"{law.name}: {gains_text(law.gains)}" for law, _ in BEYOND_THESIS[2:])
-        + f"), and the constant-rate PID-SMC with sign and ksc = {SWITCHING_GAIN:g} whose "
+        + "; ".join(f"{law.name}: {gains_text(law.gains)}" for law, _ in FAMILIES)
+        + "); the higher-order sliding modes on the angle error itself, of relative degree 2: "
+        f"twisting ({gains_text(TWISTING.gains)}; "
+        f"{TWISTING.origin.removeprefix('beyond the thesis; ')}), the quasi-continuous 2-SMC "
+        f"({gains_text(QUASI_CONTINUOUS.gains)}) and hosm of order 2 "
+        f"({gains_text(HOSM.gains)}: the same law, computed by the arbitrary-order recursion); "
+        f"and the constant-rate PID-SMC with sign and ksc = {SWITCHING_GAIN:g} whose "
         "switching term is discretised implicitly (the implicit Euler step of the "
         "set-valued sign at each 1 ms sample). Chattering index: the "
         "total variation of u, sum |u_n - u_(n-1)|, over the whole run and over the sliding "
@@ -220,7 +235,7 @@ def run(ctx: Context) -> Section:
     )
     explicit_label = next(k for k in thesis if k.startswith("PID-SMC, sign, alpha = 0"))
     explicit, implicit_run = results[explicit_label], results[implicit_label]
-    others = [label for label in beyond[2:] if label != implicit_label]
+    others = beyond[2 : 2 + len(FAMILIES)]
     section.text(
         "The other laws beyond the thesis, TV(u) in the sliding phase: "
         + "; ".join(f"{label} {results[label]['sliding_chattering']:.3g} N" for label in others)
@@ -234,6 +249,32 @@ def run(ctx: Context) -> Section:
         f"steady-state |e| = {implicit_run['steady_state_error']:.2g} rad against "
         f"{explicit['steady_state_error']:.2g} rad: the switching term lands s on zero at "
         "each sample instead of overshooting it.",
+    )
+    higher = beyond[2 + len(FAMILIES) : len(BEYOND_THESIS)]
+    twisting, qc, hosm = (results[label] for label in higher)
+    section.text(
+        "**Higher-order sliding modes.** "
+        + "; ".join(
+            f"{label}: steady-state |e| = {results[label]['steady_state_error']:.2g} rad, "
+            f"TV(u) = {results[label]['sliding_chattering']:.3g} N, largest step "
+            f"{results[label]['largest_step']:.3g} N"
+            for label in higher
+        )
+        + ". They hold e and e' themselves at zero, to O(T^2) and O(T) in the sample time "
+        "T, with no surface between. Neither is a continuous control on a sampled loop: "
+        "twisting switches u with the signs of e and e' at every sample, a jump of up to "
+        "2 (r1 + r2)/|G|; the quasi-continuous u, continuous except at e = e' = 0, is "
+        "evaluated within O(T^2) of that point, where its ratio changes sign from sample to "
+        f"sample. Their TV(u), {twisting['sliding_chattering']:.3g} N and "
+        f"{qc['sliding_chattering']:.3g} N, is of the order of the sign-switching PID-SMC's "
+        f"({thesis[jumps]['sliding_chattering']:.3g} N), against super-twisting's "
+        f"{sta['sliding_chattering']:.3g} N, whose discontinuity acts on v'. hosm of order 2 "
+        "is the quasi-continuous law computed by the arbitrary-order recursion: "
+        + (
+            "its row is that law's to rounding."
+            if all(math.isclose(hosm[k], qc[k], rel_tol=1e-9, abs_tol=1e-15) for k in qc)
+            else f"its TV(u) is {hosm['sliding_chattering']:.3g} N."
+        ),
     )
     plot_signals(
         list(runs.values()),

@@ -298,6 +298,18 @@ PLANTS: dict[str, PlantInfo] = _table(
         (1.0, 0.0),
         rules={"m": "positive"},
     ),
+    # Relative degree 3: the armature current lags the voltage (the higher-order laws' plant).
+    PlantInfo(
+        "dc_motor_lag",
+        "smcjax.plants.dc_motor_lag:DCMotorLag",
+        {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "L": 0.05, "mgl": 0.05},
+        ("theta", "omega", "i"),
+        3,
+        (0.0, 0.0, 0.0),
+        rules=dict.fromkeys(("J", "K", "R", "L"), "positive")
+        | dict.fromkeys(("b", "mgl"), "non-negative"),
+        derivatives=MappingProxyType({"omega": "theta"}),
+    ),
 )
 """The built-in plants (one entry each)."""
 
@@ -319,6 +331,17 @@ def _gao_intervals(sample_time: float) -> dict:
 # sign (docs/derivations.md, "Implicit discretisation").
 DISCRETISATIONS = ("explicit", "implicit")
 _SIGN_TYPE = MappingProxyType({"discretisation": Setting("explicit", choices=DISCRETISATIONS)})
+
+
+def _twisting_gains(gains: dict, relative_degree: int) -> None:
+    """The twisting algorithm needs r1 > r2 (> 0 by ``positive_gains``): the larger gain on
+    sign(e) is what makes the trajectory twist into the origin (docs/derivations.md)."""
+    if not gains["r1"] > gains["r2"]:
+        raise ConfigError(
+            f"twisting needs r1 > r2 > 0, got r1 = {gains['r1']:g}, r2 = {gains['r2']:g}"
+        )
+
+
 _PID_GAINS = {"Kp": 105.0, "Ki": 4.0, "Kd": 0.8}
 # Chapter 4's "Kp = 2, Ki = 125, K1 = 125, K2 = 95, eta = 5" (docs/derivations.md, "The laws").
 _CHAPTER4_GAINS = {"Kp": 2.0, "Ki": 125.0, "k1": 125.0, "k2": 95.0, "eps1": 5.0, "eps2": 5.0}
@@ -457,6 +480,21 @@ CONTROLLERS: dict[str, ControllerInfo] = _table(
         settings=_SIGN_TYPE,
         sampled_gain_intervals=_gao_intervals,
     ),
+    # Higher-order sliding modes on the output error (docs/derivations.md, "Higher-order
+    # sliding modes"): twisting is the exact algorithm with sign; the quasi-continuous laws
+    # have no switching function (theirs is not read).
+    ControllerInfo(
+        "twisting",
+        "smcjax.control.twisting:Twisting",
+        ("r1", "r2"),
+        ("r1", "r2"),
+        switching="sign",
+        check_gains=_twisting_gains,
+    ),
+    ControllerInfo(
+        "quasi_continuous", "smcjax.control.quasi_continuous:QuasiContinuous", ("k",), ("k",)
+    ),
+    ControllerInfo("hosm", "smcjax.control.hosm:HOSM", ("k", "lam"), ("k", "lam"), (1, 2, 3, 4)),
 )
 """The built-in controllers (one entry each)."""
 
