@@ -2,6 +2,8 @@
 term has an entry built from its validated [controller] table, the others are refused in one
 line, and a new law (twisting) plugs in by name."""
 
+import tomllib
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -33,8 +35,22 @@ GAINS = {
 }
 
 
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+def example_of(name):
+    """The example scenario of a law, if one names it (the laws whose gains have no
+    defaults, and those that need a sampled loop, are valid there)."""
+    for path in sorted(EXAMPLES.glob("*.toml")):
+        if tomllib.loads(path.read_text())["controller"]["name"] == name:
+            return path
+    return None
+
+
 def controller(name, switching="sat"):
     info = registry.CONTROLLERS[name]
+    if name not in GAINS and not info.default_gains and example_of(name) is not None:
+        return sj.load_scenario(example_of(name)).controller
     plant = "conical_tank" if info.relative_degrees == (1,) else "van_der_pol"
     scenario = sj.scenario_from_dict(
         {

@@ -87,7 +87,7 @@ def bad_scenarios():
             {"name": "none", "gains": {}},
             {"name": "terminal", "gains": {"beta": 2.0, "gamma": 1.5, "k": 5.0, "eps": 0.01}},
         ]
-    ).map(lambda law: (vdp_dict(law), "no switching term"))
+    ).map(lambda law: (vdp_dict(law), "no switching loop"))
     uncaused = st.sampled_from([None, {"rate_limit": 500.0}, {"deadband": 0.1}]).map(
         lambda actuator: (
             {**vdp_dict(lag=None), **({"actuator": actuator} if actuator else {})},

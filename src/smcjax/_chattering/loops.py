@@ -73,7 +73,7 @@ def switching_loop(spec) -> SwitchingLoop:
     if build is None:
         known = sorted(name for name in LOOPS if name in registry.CONTROLLERS)
         raise ConfigError(
-            f"controller {quoted(spec.name)} has no switching term whose chattering can be "
+            f"controller {quoted(spec.name)} has no switching loop whose chattering can be "
             f"predicted; laws with one: {', '.join(known)}"
         )
     return build(spec)
