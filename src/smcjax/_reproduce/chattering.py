@@ -276,14 +276,20 @@ def run(ctx: Context) -> Section:
             else f"its TV(u) is {hosm['sliding_chattering']:.3g} N."
         ),
     )
+    # The thesis's laws only: twenty overlaid traces hide each other (the others: the table).
+    plotted = [label for label in runs if label not in beyond]
     plot_signals(
-        list(runs.values()),
+        [runs[label] for label in plotted],
         base.plant.plant().state_names,
         ("control", "surface"),
         ctx.figure_path("chattering_zoom.png"),
-        labels=list(runs),
+        labels=plotted,
         title=f"Control input and sliding variable, zoom on t = {ZOOM[0]:g}-{ZOOM[1]:g} s",
         zoom=ZOOM,
     )
-    section.figure("chattering_zoom.png", "A zoom of u and s for each switching function.")
+    section.figure(
+        "chattering_zoom.png",
+        "A zoom of u and s for each switching function and the second-order law (the laws "
+        "beyond the thesis: the table above).",
+    )
     return section
