@@ -27,6 +27,8 @@ from .._sim.simulate import SimulationConfig, rollout
 from .._spec.errors import ConfigError
 from .._spec.schema import OBJECTIVES as OBJECTIVES
 from .._spec.schema import WEIGHTED_TERMS as WEIGHTED_TERMS
+from .._spec.schema import constraint_report
+from .constraints import rank_key, violations
 
 
 def check_objective(name: str) -> str:
@@ -67,6 +69,25 @@ def mean_over_noise(cost_of, system, keys):
     if keys is None:
         return cost_of(system)
     return jnp.mean(jax.vmap(lambda key: cost_of(with_key(system, key)))(keys))
+
+
+def worst_over_noise(measure_of, system, keys):
+    """``measure_of(system) -> (cost, values, violations)`` over the noise realisations ``keys``:
+    the mean cost (as :func:`mean_over_noise`) and the worst value and violation of each
+    constraint (a constraint holds in every realisation tuned on)."""
+    if keys is None:
+        return measure_of(system)
+    cost, values, amounts = jax.vmap(lambda key: measure_of(with_key(system, key)))(keys)
+    return jnp.mean(cost), jnp.max(values, axis=0), jnp.max(amounts, axis=0)
+
+
+def constraint_limits(tuning) -> tuple[tuple, jax.Array | None]:
+    """``(names, bounds)`` of ``[tuning] constraints``: static names, the bounds as data (None
+    without constraints)."""
+    names = tuple(tuning.constraints)
+    if not names:
+        return (), None
+    return names, jnp.asarray([tuning.constraints[n] for n in names], dtype=float)
 
 
 def gains_from_vector(vector, names: Sequence[str], fixed: dict) -> dict:
@@ -125,6 +146,15 @@ class AbstractCost(eqx.Module):
     def rollouts(self) -> int:
         """Rollouts per evaluation of one gain vector."""
 
+    def measure(self, vector):
+        """``(cost, values, violations)`` of a constrained cost (see :class:`ScenarioCost`)."""
+        raise NotImplementedError(f"{type(self).__name__} measures no [tuning] constraints")
+
+    @property
+    def constrained(self) -> bool:
+        """Whether the cost is the rank key of ``[tuning] constraints`` (it has ``measure``)."""
+        return bool(getattr(self, "constraints", ()))
+
 
 class ScenarioCost(AbstractCost):
     """The cost of one gain vector under one scenario: ``cost(vector, params=None)``.
@@ -144,6 +174,9 @@ class ScenarioCost(AbstractCost):
     objective: str = eqx.field(static=True)
     # The sensor's noise realisations (noise_keys), data; None without sensor noise.
     keys: jax.Array | None = None
+    # [tuning] constraints: the metrics' names (structure) and bounds (data, None without).
+    constraints: tuple = eqx.field(static=True, default=())
+    limits: jax.Array | None = None
 
     @property
     def rollouts(self) -> int:
@@ -152,6 +185,9 @@ class ScenarioCost(AbstractCost):
         return 1 if self.keys is None else int(self.keys.shape[0])
 
     def __call__(self, vector, params=None):
+        if self.constraints:  # Deb's rules as one fitness (smcjax._tuning.constraints)
+            cost, _, amounts = self.measure(vector, params)
+            return rank_key(cost, jnp.sum(amounts))
         params = self.params if params is None else params
         gains = gains_from_vector(vector, self.names, dict(self.fixed))
 
@@ -160,6 +196,21 @@ class ScenarioCost(AbstractCost):
             return objective_value(sol.metrics, self.objective, self.weights, self.config.t1)
 
         return mean_over_noise(cost_of, self.system, self.keys)
+
+    def measure(self, vector, params=None):
+        """``(cost, values, violations)``: the objective (without the constraints) and the
+        ``(C,)`` worst values and normalised violations of the constraints, from the same
+        rollouts."""
+        params = self.params if params is None else params
+        gains = gains_from_vector(vector, self.names, dict(self.fixed))
+        t1 = self.config.t1
+
+        def measure_of(system):
+            sol = rollout(system, gains, params, self.x0, self.config, save_trace=False)
+            cost = objective_value(sol.metrics, self.objective, self.weights, t1)
+            return (cost, *violations(sol.metrics, self.constraints, self.limits, t1))
+
+        return worst_over_noise(measure_of, self.system, self.keys)
 
 
 def make_cost(scenario, names: Sequence[str] | None = None, objective: str | None = None):
@@ -174,6 +225,7 @@ def make_cost(scenario, names: Sequence[str] | None = None, objective: str | Non
     system, params0, x0, config = build_closed_loop(scenario)
     tuning = scenario.tuning
     names = tuple(names if names is not None else tuning.names)
+    constraints, limits = constraint_limits(tuning)
     return ScenarioCost(
         params=as_data(params0),
         x0=jnp.asarray(x0, dtype=float),
@@ -184,7 +236,40 @@ def make_cost(scenario, names: Sequence[str] | None = None, objective: str | Non
         config=config,
         names=names,
         objective=check_objective(objective or tuning.objective),
+        constraints=constraints,
+        limits=limits,
     )
+
+
+class PenalisedCost(AbstractCost):
+    """``J + weight sum_i v_i^2``: a constrained cost's smooth exterior penalty, whose gradient
+    refinement follows (docs/derivations.md, "Constrained tuning"); ``weight = mu J_0``."""
+
+    cost: AbstractCost
+    weight: jax.Array
+
+    @property
+    def rollouts(self) -> int:
+        return self.cost.rollouts
+
+    def __call__(self, vector):
+        cost, _, amounts = self.cost.measure(vector)
+        return cost + self.weight * jnp.sum(amounts**2)
+
+
+@jax.jit
+def measure_cost(cost, vector):
+    """``cost.measure(vector)`` jitted: a constrained cost's objective, constraint values and
+    violations."""
+    return cost.measure(vector)
+
+
+def constrained_result(cost, vector, bounds: dict, t1: float) -> tuple[float, dict]:
+    """``(objective, report)`` of a constrained cost at ``vector``: the objective without the
+    constraints and :func:`smcjax._spec.schema.constraint_report` of their worst values."""
+    value, values, _ = measure_cost(cost, jnp.asarray(vector, dtype=float))
+    values = dict(zip(cost.constraints, map(float, values), strict=True))
+    return float(value), constraint_report(values, bounds, t1)
 
 
 @jax.jit

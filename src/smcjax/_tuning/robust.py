@@ -39,15 +39,18 @@ from .._sim.simulate import rollout
 from .._spec.errors import ConfigError
 from .._spec.schema import AGGREGATES as AGGREGATES
 from .._spec.schema import parse_robust as parse_robust
+from .constraints import rank_key, violations
 from .cost import (
     AbstractCost,
     as_data,
+    constraint_limits,
     evaluate_cost,
     gains_from_vector,
     mean_over_noise,
     noise_keys,
     objective_value,
     untuned_gains,
+    worst_over_noise,
 )
 from .resources import check_fits
 from .sharding import resolve_devices, shard_batch
@@ -191,6 +194,9 @@ class GridCosts(AbstractCost):
     devices: int = eqx.field(static=True)
     # The sensor's noise realisations (smcjax._tuning.cost.noise_keys), None without noise.
     keys: jax.Array | None = None
+    # [tuning] constraints: names (structure) and bounds (data), as in ScenarioCost.
+    constraints: tuple = eqx.field(static=True, default=())
+    limits: jax.Array | None = None
 
     @property
     def rollouts(self) -> int:
@@ -198,14 +204,17 @@ class GridCosts(AbstractCost):
         noise = 1 if self.keys is None else int(self.keys.shape[0])
         return noise * self.num_params * sum(len(indices) for indices in self.groups)
 
-    def _one(self, vector, params, disturbance):
-        gains = gains_from_vector(vector, self.names, dict(self.fixed))
-        loop = eqx.tree_at(
+    def _loop(self, disturbance):
+        return eqx.tree_at(
             lambda s: (s.disturbance, s.model),
             self.system,
             (disturbance, self.model),
             is_leaf=lambda node: node is None,
         )
+
+    def _one(self, vector, params, disturbance):
+        gains = gains_from_vector(vector, self.names, dict(self.fixed))
+        loop = self._loop(disturbance)
 
         def cost_of(system):
             sol = rollout(system, gains, params, self.x0, self.config, save_trace=False)
@@ -213,9 +222,29 @@ class GridCosts(AbstractCost):
 
         return mean_over_noise(cost_of, loop, self.keys)
 
+    def _measure_one(self, vector, params, disturbance):
+        gains = gains_from_vector(vector, self.names, dict(self.fixed))
+        t1 = self.config.t1
+
+        def measure_of(system):
+            sol = rollout(system, gains, params, self.x0, self.config, save_trace=False)
+            cost = objective_value(sol.metrics, self.objective, self.weights, t1)
+            return (cost, *violations(sol.metrics, self.constraints, self.limits, t1))
+
+        return worst_over_noise(measure_of, self._loop(disturbance), self.keys)
+
     def __call__(self, vector):
+        return self._over_grid(self._one, vector)
+
+    def measure(self, vector):
+        """``((D, V) costs, (D, V, C) values, (D, V, C) violations)`` on every scenario of the
+        grid (the constraints' worst over the noise realisations)."""
+        return self._over_grid(self._measure_one, vector)
+
+    def _over_grid(self, one, vector):
+        """``one(vector, params, disturbance)`` on every scenario, as (D, V, ...) arrays."""
         over_params = shard_batch(
-            jax.vmap(self._one, in_axes=(None, 0, None)),
+            jax.vmap(one, in_axes=(None, 0, None)),
             self.devices,
             self.num_params,
             "robust parameter variants",
@@ -228,7 +257,7 @@ class GridCosts(AbstractCost):
             for indices, stacked in zip(self.groups, self.disturbances, strict=True)
         ]
         order = np.argsort(np.concatenate(self.groups))
-        return jnp.concatenate(rows)[order]
+        return jax.tree.map(lambda *parts: jnp.concatenate(parts)[order], *rows)
 
 
 def grid_costs(scenario, names=None, *, devices: int | str = 1) -> GridCosts:
@@ -255,6 +284,7 @@ def grid_costs(scenario, names=None, *, devices: int | str = 1) -> GridCosts:
     num_params = len(grid.factors)
     rollouts = num_params * len(built)
     names = tuple(names if names is not None else tuning.names)
+    constraints, limits = constraint_limits(tuning)
     model = as_data(system.model)
     system = without_key(eqx.tree_at(lambda s: s.model, system, None))
     return GridCosts(
@@ -269,6 +299,8 @@ def grid_costs(scenario, names=None, *, devices: int | str = 1) -> GridCosts:
         names=names,
         objective=tuning.objective,
         keys=noise_keys(scenario),
+        constraints=constraints,
+        limits=limits,
         groups=tuple(tuple(ix) for ix in groups.values()),
         num_params=num_params,
         devices=resolve_devices(
@@ -291,8 +323,22 @@ class RobustCost(AbstractCost):
     def rollouts(self) -> int:
         return self.costs.rollouts
 
+    @property
+    def constraints(self) -> tuple:
+        return self.costs.constraints
+
     def __call__(self, vector):
+        if self.constraints:  # Deb's rules on the grid's worst violations
+            cost, _, amounts = self.measure(vector)
+            return rank_key(cost, jnp.sum(amounts))
         return aggregate_costs(self.costs(vector), self.aggregate, self.cvar_level)
+
+    def measure(self, vector):
+        """``(aggregate cost, (C,) values, (C,) violations)``: the constraints' worst case over
+        the grid (each must hold on every scenario)."""
+        costs, values, amounts = self.costs.measure(vector)
+        cost = aggregate_costs(costs, self.aggregate, self.cvar_level)
+        return cost, jnp.max(values, axis=(0, 1)), jnp.max(amounts, axis=(0, 1))
 
 
 def robust_cost(scenario, names=None, *, devices: int | str = 1) -> RobustCost:

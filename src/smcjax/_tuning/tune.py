@@ -49,7 +49,7 @@ from .._spec.schema import GAINS_SCHEMA as GAINS_SCHEMA
 from .._spec.schema import gains_document
 from .._version import __version__
 from ..optim import MPSO, PSO, Bounds, state_from_dict, state_to_dict
-from .cost import evaluate_cost, make_cost
+from .cost import constrained_result, evaluate_cost, make_cost
 from .distributed import agree, gather, input_path, output_path
 from .resources import check_compiled
 from .sharding import resolve_devices, shard_batch
@@ -69,7 +69,14 @@ class TuneResult:
         The objective of ``gains``, re-evaluated by a single rollout (what ``smcjax simulate
         --gains`` reports).
     history : list of float
-        Best cost after each iteration.
+        Best cost after each iteration; with ``[tuning] constraints`` the swarm's rank key
+        (the cost while feasible, ``1e150 (1 + violation)`` before,
+        :func:`smcjax._tuning.constraints.rank_key`).
+    constraints : dict or None
+        With ``[tuning] constraints``: which hold at ``gains`` and by how much
+        (:func:`smcjax._spec.schema.constraint_report`; ``cost`` is then the objective
+        without them). ``feasible`` False: no particle met them and ``gains`` are the least
+        violating.
     timing : dict
         ``compile_s`` (tracing, lowering and compiling, or loading from the persistent
         cache), ``compilations`` (programs XLA compiled), ``cache_hits`` (programs loaded
@@ -89,9 +96,21 @@ class TuneResult:
     subswarms: int
     iterations: int
     timing: dict
+    constraints: dict | None = None
+
+    @property
+    def feasible(self) -> bool:
+        """Whether ``gains`` meet every constraint (True without constraints)."""
+        return self.constraints is None or self.constraints["feasible"]
 
     def to_json(self) -> dict:
-        """The GAINS.json document (schema ``smcjax.gains/1``)."""
+        """The GAINS.json document (schema ``smcjax.gains/1``); with constraints it records
+        ``feasible`` and the ``constraints`` report after ``cost``."""
+        checked = (
+            {}
+            if self.constraints is None
+            else {"feasible": self.feasible, "constraints": self.constraints}
+        )
         return gains_document(
             self.scenario,
             self.gains,
@@ -99,6 +118,7 @@ class TuneResult:
             tuned=list(self.names),
             cost=self.cost,
             objective=self.scenario.tuning.objective,
+            **checked,
             history=list(self.history),
             algorithm=self.algorithm,
             seed=self.seed,
@@ -582,7 +602,13 @@ def tune(
             on_chunk=after_chunk,
         )
         best = np.asarray(state.best_position)
-        cost = float(evaluate_cost(cost_fn, jnp.asarray(best)))
+        report = None
+        if getattr(cost_fn, "constrained", False):
+            cost, report = constrained_result(
+                cost_fn, best, scenario.tuning.constraints, scenario.simulation.t1
+            )
+        else:
+            cost = float(evaluate_cost(cost_fn, jnp.asarray(best)))
     return TuneResult(
         scenario=scenario,
         names=names,
@@ -602,4 +628,5 @@ def tune(
             "steps_per_rollout": steps,
             "devices": devices,
         },
+        constraints=report,
     )

@@ -4,11 +4,17 @@ JAX-free (NumPy is not needed either): the core, the command line and the NumPy 
 documents through this package. Every problem is one :class:`ConfigError` line naming the key
 and, where there is a fixed set, the valid choices; quoted input is cut
 (:func:`smcjax._spec.text.quoted`). One module a document part: :mod:`.read` (files),
-:mod:`.values`, :mod:`.signals`, :mod:`.robust`, :mod:`.actuator`, :mod:`.sensor`,
-:mod:`.scenario`, :mod:`.gains`.
+:mod:`.values`, :mod:`.signals`, :mod:`.robust`, :mod:`.constraints`, :mod:`.actuator`,
+:mod:`.sensor`, :mod:`.scenario`, :mod:`.gains`.
 """
 
 from .actuator import ActuatorSpec as ActuatorSpec
+from .constraints import CONSTRAINT_METRICS as CONSTRAINT_METRICS
+from .constraints import constraint_report as constraint_report
+from .constraints import format_constraint_report as format_constraint_report
+from .constraints import infeasible_line as infeasible_line
+from .constraints import infeasible_note as infeasible_note
+from .constraints import parse_constraints as parse_constraints
 from .gains import GAINS_SCHEMA as GAINS_SCHEMA
 from .gains import check_gains_envelope as check_gains_envelope
 from .gains import document_gains as document_gains

@@ -8,6 +8,7 @@ from .. import registry
 from ..errors import ConfigError
 from ..text import cut, quoted
 from ..user_code import module_beside
+from .constraints import check_feasibility_fields
 from .read import read_json
 from .scenario import (
     ESTIMATOR_PREFIX,
@@ -72,6 +73,7 @@ def check_gains_envelope(document, source: str) -> dict:
     if schema != GAINS_SCHEMA:
         shown = "missing" if schema is None else quoted(schema)
         raise ConfigError(f"{source}: has schema {shown}; expected {GAINS_SCHEMA!r}")
+    check_feasibility_fields(document, source)
     return document
 
 

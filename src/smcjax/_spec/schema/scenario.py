@@ -17,6 +17,7 @@ from .. import registry
 from ..errors import ConfigError
 from ..text import cut, quoted
 from .actuator import ActuatorSpec, parse_actuator
+from .constraints import parse_constraints
 from .read import check_nesting, parse_toml, read_text
 from .robust import parse_robust
 from .sensor import EstimatorSpec, SensorSpec, parse_estimator, parse_sensor
@@ -140,6 +141,8 @@ class TuningSpec:
     objective: str = "ise"
     log_scale: tuple = ()
     weights: dict = dataclasses.field(default_factory=dict)
+    # Upper bounds on metrics (smcjax._spec.schema.constraints), in CONSTRAINT_METRICS order.
+    constraints: dict = dataclasses.field(default_factory=dict)
 
     @property
     def names(self) -> tuple:
@@ -210,6 +213,10 @@ class Scenario:
                 "log_scale": list(self.tuning.log_scale),
                 "weights": dict(self.tuning.weights),
             }
+            # Written only when there are some: the documents of unconstrained scenarios
+            # read as before constraints existed.
+            if self.tuning.constraints:
+                out["tuning"]["constraints"] = dict(self.tuning.constraints)
         if self.robust:
             out["robust"] = self.robust
         if self.actuator is not None:
@@ -551,7 +558,7 @@ def _check_gain_box(info: registry.ControllerInfo, controller, bounds: dict, deg
 def parse_tuning(
     table: dict, controller: ControllerSpec, estimator=None, degree: int | None = None
 ) -> TuningSpec:
-    check_keys(table, ("bounds", "objective", "log_scale", "weights"), "tuning")
+    check_keys(table, ("bounds", "objective", "log_scale", "weights", "constraints"), "tuning")
     bounds = table.get("bounds", {})
     if not isinstance(bounds, dict):
         raise ConfigError("[tuning] bounds must be a table of [lo, hi] pairs")
@@ -615,7 +622,8 @@ def parse_tuning(
             raise ConfigError(
                 f"tuning.weights.{k} must be >= 0 (a negative weight rewards {k}), got {v}"
             )
-    return TuningSpec(parsed, objective, tuple(log_scale), weights)
+    constraints = parse_constraints(table.get("constraints", {}))
+    return TuningSpec(parsed, objective, tuple(log_scale), weights, constraints)
 
 
 def scenario_from_dict(data: dict, source: str | None = None) -> Scenario:
