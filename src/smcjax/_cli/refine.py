@@ -62,13 +62,22 @@ def _check_distributed(args) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .._spec.errors import ConfigError
-    from .._spec.schema import read_gains_document, scenario_from_gains_document
+    from .._spec.schema import infeasible_note, read_gains_document, scenario_from_gains_document
     from .._tuning.refine import refine, surrogate_scenario
     from .._tuning.robust import format_robust_report, robust_cost, robust_report
     from .._tuning.sharding import device_mesh, parse_devices
     from .._tuning.tune import compile_counts, gains_at_bounds
-    from ._output import check_output_file, check_paths, dump_json, print_json, report_stream
-    from .tune import cost_is_ise, ise_beside, nominal_ise, objective_label, warn_at_bounds
+    from ._output import check_output_file, check_paths, dump_json, print_json, report_stream, warn
+    from .tune import (
+        INFEASIBLE_STATUS,
+        cost_is_ise,
+        ise_beside,
+        nominal_ise,
+        objective_label,
+        print_constraints,
+        say_infeasible,
+        warn_at_bounds,
+    )
 
     # First, before JAX computes anything: join the other processes (--distributed).
     processes = _distributed.start(args)
@@ -101,6 +110,8 @@ def run(args: argparse.Namespace) -> int:
         return document, cost_fn, surrogate_fn, smooth
 
     document, cost_fn, surrogate_fn, smooth = processes.checked(check)
+    if processes.main and (note := infeasible_note(document)) is not None:
+        warn(f"{note}; refinement starts from them")
     progress = None
     if not args.quiet and processes.main:
         from ._progress import ProgressLine
@@ -146,6 +157,12 @@ def run(args: argparse.Namespace) -> int:
         warn_at_bounds(at_bounds, "refined" if result.improved else "start")
     t = result.timing
     devices = cost_fn.costs.devices if cost_fn is not None else 1
+    status = 0 if result.feasible else INFEASIBLE_STATUS
+    checked = (
+        {}
+        if result.constraints is None
+        else {"feasible": result.feasible, "constraints": result.constraints}
+    )
     # The result first: a REFINED.json that cannot be written leaves the gains on screen.
     report = processes.stream(report_stream(out))
     if args.json:
@@ -169,12 +186,15 @@ def run(args: argparse.Namespace) -> int:
                 "surrogate": result.surrogate,
                 "timing": {**t, "devices": devices},
                 **({"robust": document_out["robust"]} if args.robust else {}),
+                **checked,
             },
             file=report,
         )
+        if processes.main:
+            say_infeasible(result.constraints, "the refined gains")
         if out is not None:
             dump_json(document_out, out)
-        return 0
+        return status
     print(
         f"refined {', '.join(result.names)} with {result.optimizer} ({result.steps} steps, "
         f"{result.gradient}-mode gradient)",
@@ -196,6 +216,8 @@ def run(args: argparse.Namespace) -> int:
     )
     if not result.improved:
         print("  no step improved on the start: the start gains are kept", file=report)
+    if result.constraints is not None:
+        print_constraints(result.constraints, report)
     print(
         f"  compile {t['compile_s']:.2f} s ({compile_counts(t)}), run {t['run_s']:.2f} s on "
         f"{devices} device{'s' if devices > 1 else ''}",
@@ -204,7 +226,9 @@ def run(args: argparse.Namespace) -> int:
     if args.robust:
         print(format_robust_report(document_out["robust"]), file=report)
     report.flush()
+    if processes.main:
+        say_infeasible(result.constraints, "the refined gains")
     if out is not None:
         dump_json(document_out, out)
         print(f"wrote {out}", file=report)
-    return 0
+    return status

@@ -4,7 +4,14 @@ import argparse
 from pathlib import Path
 
 from .._spec.errors import ConfigError
-from .._spec.schema import document_gains, load_scenario, read_gains_document
+from .._spec.schema import (
+    constraint_report,
+    document_gains,
+    format_constraint_report,
+    infeasible_note,
+    load_scenario,
+    read_gains_document,
+)
 from .._spec.text import cut
 
 
@@ -43,10 +50,12 @@ def run(args: argparse.Namespace) -> int:
         outputs={"--out": args.out, "--plot": args.plot, "--export-noise": args.export_noise},
     )
     scenario = load_scenario(args.scenario)
+    note = None
     if args.gains:
         document = read_gains_document(args.gains)
         gains = document_gains(document, scenario.controller.info, cut(str(args.gains)))
         scenario = scenario.replace(gains=gains)
+        note = infeasible_note(document)
     if args.mode:
         scenario = scenario.replace(mode=args.mode)
     if scenario.simulation.mode == "sampled" and scenario.simulation.sample_time is None:
@@ -83,14 +92,26 @@ def run(args: argparse.Namespace) -> int:
         objective_value(solution.metrics, tuning.objective, tuning.weights, config.t1)
     )
     metrics["objective"] = objective_text(tuning.objective, tuning.weights)
+    checked = None
+    if tuning.constraints:  # this rollout's metrics against [tuning] constraints
+        checked = constraint_report(metrics, tuning.constraints, config.t1)
     # The metrics first: a trace or figure that cannot be written leaves them on screen.
     report = report_stream(args.out, args.plot)
+    if note is not None:
+        warn(note)
     if metrics["diverged"]:
         warn(f"the rollout diverged at t = {metrics['divergence_time']:.6g} s")
     if args.json:
-        print_json(metrics, file=report)
+        print_json(
+            metrics if checked is None else {**metrics, "constraints": checked}, file=report
+        )
     else:
         print(format_metrics(metrics), file=report)
+        if checked is not None:
+            holding = sum(entry["holds"] for entry in checked["constraints"].values())
+            print(f"constraints: {holding} of {len(checked['constraints'])} hold", file=report)
+            for text in format_constraint_report(checked):
+                print(f"  {text}", file=report)
     report.flush()
     write_trace_csv(
         args.out,

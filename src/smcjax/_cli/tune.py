@@ -12,6 +12,9 @@ from ._output import MAX_SEED, bounded_int
 # --iterations 1000000000 is refused at once instead of running for days.
 MAX_PARTICLES = 1_000_000
 MAX_ITERATIONS = 1_000_000
+# The exit status of a tune or refine whose gains violate their [tuning] constraints (the
+# least-violating gains are still written, marked infeasible; docs/cli.md "Exit status").
+INFEASIBLE_STATUS = 4
 
 
 def register(sub) -> None:
@@ -123,6 +126,34 @@ def warn_at_bounds(at_bounds: list, verb: str) -> None:
         )
 
 
+def best_text(best: float) -> str:
+    """A swarm's best fitness as text: the cost, or the violation of an infeasible best (a
+    constrained swarm's rank key, smcjax._tuning.constraints)."""
+    from .._tuning.constraints import is_infeasible_key, key_violation
+
+    if is_infeasible_key(best):
+        return f"infeasible (violation {key_violation(best):.4g})"
+    return f"{best:.6g}"
+
+
+def print_constraints(report: dict, stream) -> None:
+    """The constraint lines of a summary: how many hold, then value, bound and margin each."""
+    from .._spec.schema import format_constraint_report
+
+    holding = sum(entry["holds"] for entry in report["constraints"].values())
+    print(f"  constraints: {holding} of {len(report['constraints'])} hold", file=stream)
+    for line in format_constraint_report(report):
+        print(f"    {line}", file=stream)
+
+
+def say_infeasible(report: dict | None, what: str) -> None:
+    """The one stderr line of a result that violates its constraints (nothing otherwise)."""
+    from .._spec.schema import infeasible_line
+
+    if report is not None and not report["feasible"]:
+        print(f"smcjax: {infeasible_line(report, what)}", file=sys.stderr)
+
+
 def progress_printer(quiet: bool, iterations: int):
     """``tune``'s ``progress`` callback drawing a :class:`ProgressLine` (None if quiet)."""
     if quiet:
@@ -132,7 +163,9 @@ def progress_printer(quiet: bool, iterations: int):
     line = ProgressLine()
 
     def progress(iteration, best, rate):
-        line.update(iteration, iterations, "iter", f"best {best:.6g}  {rate:,.0f} rollouts/s")
+        line.update(
+            iteration, iterations, "iter", f"best {best_text(best)}  {rate:,.0f} rollouts/s"
+        )
 
     return progress
 
@@ -221,6 +254,11 @@ def run(args: argparse.Namespace) -> int:
     rate = t["rollouts"] / max(t["run_s"], 1e-12)
     # The result first: an output that cannot be written leaves the gains on screen.
     report = processes.stream(report_stream(out, plot))
+    checked = (
+        {}
+        if result.constraints is None
+        else {"feasible": result.feasible, "constraints": result.constraints}
+    )
     if args.json:
         print_json(
             {
@@ -238,9 +276,11 @@ def run(args: argparse.Namespace) -> int:
                 "seed": result.seed,
                 "timing": {**t, "rollouts_per_s": rate},
                 **({"robust": document["robust"]} if args.robust else {}),
+                **checked,
             },
             file=report,
         )
+
     else:
         print(
             f"tuned {', '.join(result.names)} with {result.algorithm} ({result.particles} x "
@@ -251,6 +291,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {name:<6} {value:.8g}", file=report)
         beside = "" if plain else ise_beside(f"{ise:.8g}", args.robust)
         print(f"  cost ({objective}) {result.cost:.8g}{beside}", file=report)
+        if result.constraints is not None:
+            print_constraints(result.constraints, report)
         if args.robust:
             print(format_robust_report(document["robust"]), file=report)
         print(
@@ -259,13 +301,18 @@ def run(args: argparse.Namespace) -> int:
             file=report,
         )
     report.flush()
+    if processes.main:
+        say_infeasible(result.constraints, "no particle of the swarm")
     if out is not None:
         dump_json(document, out)
     if plot:
+        from .._tuning.constraints import is_infeasible_key
         from ..plot import plot_convergence
 
+        # An infeasible best (a rank key of 1e150 and more) is left out of the curve.
+        history = [float("nan") if is_infeasible_key(v) else v for v in result.history]
         plot_convergence(
-            [result.history],
+            [history],
             plot,
             labels=[result.algorithm.upper()],
             title=f"{result.algorithm.upper()} on {Path(args.scenario).stem}",
@@ -273,4 +320,4 @@ def run(args: argparse.Namespace) -> int:
         )
     if not args.json and out is not None:
         print(f"wrote {out}", file=report)
-    return 0
+    return 0 if result.feasible else INFEASIBLE_STATUS

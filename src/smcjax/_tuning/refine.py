@@ -31,6 +31,16 @@ Never worse
     is strictly below the start cost, the start gains are returned unchanged. A step that
     lands on a diverged rollout (or a non-finite gradient) is rejected: refinement goes back
     to the best point so far, halves its step and restarts the optimiser's moments.
+Constraints
+    With ``[tuning] constraints`` every iterate is judged by the swarm's rank key (Deb's rules,
+    :mod:`smcjax._tuning.constraints`): the returned gains are never less feasible than the
+    start, and never costlier where both are feasible. The gradient followed is that of the
+    smooth exterior penalty ``J + mu J_0 sum_i v_i^2`` of the normalised violations
+    (:class:`smcjax._tuning.cost.PenalisedCost`, ``mu`` = :data:`PENALTY_WEIGHT`, ``J_0`` the
+    start's objective), of the tanh surrogate where there is one. Times on the grid
+    (settling, rise, reaching) are piecewise constant in the gains: their gradient is zero, so
+    such a constraint is kept by the judge (a step that breaks it is never returned), not
+    steered towards.
 Scaling
     The optimiser sees the cost divided by its start value, so learning rates and the
     gradient clipping (``optax.clip_by_global_norm``, before every first-order optimiser;
@@ -63,7 +73,8 @@ from .._spec.schema import (
 )
 from .._spec.text import quoted
 from .._version import __version__
-from .cost import as_data, make_cost
+from .constraints import PENALTY_WEIGHT
+from .cost import PenalisedCost, as_data, constrained_result, make_cost
 from .resources import check_compiled
 from .tune import search_bounds
 
@@ -99,7 +110,10 @@ class RefineResult:
         All controller gains after refinement (the start gains if nothing improved).
     start_cost, final_cost : float
         The real cost (the sign law's, with a surrogate) of the start and returned gains,
-        each re-evaluated by a single forward evaluation; ``final_cost <= start_cost``.
+        each re-evaluated by a single forward evaluation; ``final_cost <= start_cost``
+        without constraints. With ``[tuning] constraints`` they are the objective without the
+        constraints, and the returned gains are the better by Deb's rules (a feasible result
+        may cost more than an infeasible start).
     history : list of float
         The real cost of every iterate: before step 1, ..., before step ``steps``, and the
         final iterate (``steps + 1`` values; ``inf`` where a rollout diverged).
@@ -114,6 +128,9 @@ class RefineResult:
         the real cost's.
     timing : dict
         ``compile_s`` and ``run_s`` (without compilation).
+    constraints, start_constraints : dict or None
+        With ``[tuning] constraints``: the constraint reports of the returned and the start
+        gains (:func:`smcjax._spec.schema.constraint_report`).
     """
 
     scenario: Scenario
@@ -133,10 +150,18 @@ class RefineResult:
     surrogate: dict | str | None
     timing: dict
     document: dict | None = None
+    constraints: dict | None = None
+    start_constraints: dict | None = None
 
     @property
     def improved(self) -> bool:
-        return self.final_cost < self.start_cost
+        """Whether an iterate beat the start (by cost, or by Deb's rules with constraints)."""
+        return self.best_step > 0
+
+    @property
+    def feasible(self) -> bool:
+        """Whether the returned gains meet every constraint (True without constraints)."""
+        return self.constraints is None or self.constraints["feasible"]
 
     def to_json(self) -> dict:
         """The REFINED.json document: the gains schema (``smcjax.gains/1``) plus
@@ -144,6 +169,13 @@ class RefineResult:
         provenance) are kept; a stale ``robust`` report is dropped."""
         doc = dict(self.document or {})
         doc.pop("robust", None)
+        for stale in ("feasible", "constraints"):
+            doc.pop(stale, None)
+        checked = (
+            {}
+            if self.constraints is None
+            else {"feasible": self.feasible, "constraints": self.constraints}
+        )
         doc.update(
             gains_document(
                 self.scenario,
@@ -152,6 +184,7 @@ class RefineResult:
                 tuned=list(self.names),
                 cost=self.final_cost,
                 objective=self.scenario.tuning.objective,
+                **checked,
                 refinement={
                     "start_cost": self.start_cost,
                     "final_cost": self.final_cost,
@@ -524,6 +557,16 @@ def refine(
         surrogate_fn = real_cost
 
     start_vector = jnp.asarray([start[n] for n in names])
+    constrained = getattr(real_cost, "constrained", False)
+    limits, t1 = scenario.tuning.constraints, scenario.simulation.t1
+    start_report = None
+    if constrained:
+        # The gradient of the smooth penalty, every iterate judged by the rank key.
+        start_objective, start_report = constrained_result(real_cost, start_vector, limits, t1)
+        scale = start_objective if math.isfinite(start_objective) and start_objective > 0 else 1.0
+        # A caller's own surrogate without constraints is followed as it is.
+        if surrogate_fn is real_cost or getattr(surrogate_fn, "constrained", False):
+            surrogate_fn = PenalisedCost(surrogate_fn, jnp.asarray(PENALTY_WEIGHT * scale))
     z_start = bounds.to_unconstrained(start_vector)
     # Plain functions become pytrees too (traced into a new program on every call).
     real_cost, surrogate_fn = (
@@ -553,6 +596,14 @@ def refine(
     refined = dict(start)
     if best_step > 0:
         refined.update({n: float(v) for n, v in zip(names, np.asarray(best_vector), strict=True)})
+    report = start_report
+    if constrained:  # the objectives without the constraints, and the reports
+        start_cost = start_objective
+        final_cost, report = (
+            constrained_result(real_cost, best_vector, limits, t1)
+            if best_step > 0
+            else (start_objective, start_report)
+        )
     return RefineResult(
         scenario=scenario,
         names=names,
@@ -571,4 +622,6 @@ def refine(
         surrogate=surrogate,
         timing={**events.summary(), "run_s": run_s},
         document=document,
+        constraints=report,
+        start_constraints=start_report,
     )

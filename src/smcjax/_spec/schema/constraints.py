@@ -130,8 +130,10 @@ def violated_names(report: dict) -> list:
     for name, entry in report["constraints"].items():
         if entry["holds"]:
             continue
-        shown = "never" if entry["value"] is None else f"{entry['value']:.6g}"
-        out.append(f"{name} {shown} > {entry['bound']:.6g}")
+        if entry["value"] is None:
+            out.append(f"{name} never within the horizon (bound {entry['bound']:.6g})")
+        else:
+            out.append(f"{name} {entry['value']:.6g} > {entry['bound']:.6g}")
     return out
 
 
