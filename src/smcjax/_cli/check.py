@@ -74,7 +74,7 @@ def report(scenario, gains_path=None) -> dict:
         The first problem found, in one line.
     """
     from .._sim.build import build_closed_loop
-    from .._spec.schema import document_gains, read_gains_document
+    from .._spec.schema import document_gains, infeasible_note, read_gains_document
     from .._spec.text import cut
     from .._tuning.tune import objective_text
 
@@ -85,6 +85,8 @@ def report(scenario, gains_path=None) -> dict:
         gains = document_gains(document, scenario.controller.info, cut(str(gains_path)))
         scenario = scenario.replace(gains=gains)
         gains_source = str(gains_path)
+        if (infeasible := infeasible_note(document)) is not None:
+            notes.append(infeasible)
         tuned_on = document.get("scenario")
         if isinstance(tuned_on, dict):
             here = scenario.to_dict()
@@ -119,7 +121,7 @@ def report(scenario, gains_path=None) -> dict:
         "switching": controller.switching,
         "boundary": controller.boundary,
         "alpha": controller.alpha,
-        **{key: getattr(controller, key) for key in controller.info.settings},
+        **{key: controller.settings[key] for key in controller.info.settings},
     }
     if controller.u_limit is not None:
         settings["u_limit"] = controller.u_limit
@@ -155,6 +157,8 @@ def report(scenario, gains_path=None) -> dict:
             "log_scale": list(tuning.log_scale),
             "objective": objective_text(tuning.objective, tuning.weights),
         }
+        if tuning.constraints:
+            out["tuning"]["constraints"] = dict(tuning.constraints)
     if scenario.robust:
         robust = scenario.robust
         out["robust"] = {
@@ -191,7 +195,11 @@ def format_report(out: dict) -> str:
             f"{n} in [{lo:g}, {hi:g}]{' (log)' if n in tuning['log_scale'] else ''}"
             for n, (lo, hi) in tuning["bounds"].items()
         )
-        lines.append(f"  tuning       {bounds}; objective {tuning['objective']}")
+        limits = ", ".join(f"{n} <= {b:g}" for n, b in tuning.get("constraints", {}).items())
+        lines.append(
+            f"  tuning       {bounds}; objective {tuning['objective']}"
+            + (f"; constraints {limits}" if limits else "")
+        )
     robust = out["robust"]
     if robust is None:
         lines.append("  robust       none (`--robust` needs a [robust] table)")
