@@ -60,6 +60,10 @@ def _check_distributed(args) -> None:
         )
 
 
+# How the infeasible line of a refinement starts (smcjax._spec.schema.infeasible_line).
+WHAT_INFEASIBLE = "the refined gains still violate the constraints; the least-violating iterate"
+
+
 def run(args: argparse.Namespace) -> int:
     from .._spec.errors import ConfigError
     from .._spec.schema import infeasible_note, read_gains_document, scenario_from_gains_document
@@ -191,7 +195,7 @@ def run(args: argparse.Namespace) -> int:
             file=report,
         )
         if processes.main:
-            say_infeasible(result.constraints, "the refined gains")
+            say_infeasible(result.constraints, WHAT_INFEASIBLE)
         if out is not None:
             dump_json(document_out, out)
         return status
@@ -227,7 +231,7 @@ def run(args: argparse.Namespace) -> int:
         print(format_robust_report(document_out["robust"]), file=report)
     report.flush()
     if processes.main:
-        say_infeasible(result.constraints, "the refined gains")
+        say_infeasible(result.constraints, WHAT_INFEASIBLE)
     if out is not None:
         dump_json(document_out, out)
         print(f"wrote {out}", file=report)

@@ -302,7 +302,10 @@ def run(args: argparse.Namespace) -> int:
         )
     report.flush()
     if processes.main:
-        say_infeasible(result.constraints, "no particle of the swarm")
+        say_infeasible(
+            result.constraints,
+            "no particle of the swarm met the constraints; the least-violating gains",
+        )
     if out is not None:
         dump_json(document, out)
     if plot:

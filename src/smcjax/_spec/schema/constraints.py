@@ -137,12 +137,15 @@ def violated_names(report: dict) -> list:
     return out
 
 
-def infeasible_line(report: dict, what: str = "no particle of the swarm") -> str:
+def infeasible_line(
+    report: dict,
+    what: str = "no particle of the swarm met the constraints; the least-violating gains",
+) -> str:
     """The one line that says the constraints were not met, naming the violated ones."""
     return (
-        f"infeasible: {what} met the constraints; the least-violating gains are written, "
-        f"marked infeasible (violated: {'; '.join(violated_names(report))}; total normalised "
-        f"violation {report['violation']:.6g})"
+        f"infeasible: {what} are written, marked infeasible (violated: "
+        f"{'; '.join(violated_names(report))}; total normalised violation "
+        f"{report['violation']:.6g})"
     )
 
 
