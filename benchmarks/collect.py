@@ -48,6 +48,11 @@ SECTIONS = (
         "`bench_output_feedback.py`, issue 23",
         "output_feedback.md",
     ),
+    (
+        "Design to specifications: constrained tuning",
+        "`bench_constraints.py`, issue 24",
+        "constraints.md",
+    ),
 )
 
 

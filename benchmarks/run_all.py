@@ -18,6 +18,7 @@ SCRIPTS = (
     "bench_time_to_result.py",
     "bench_bridge.py",
     "bench_output_feedback.py",
+    "bench_constraints.py",
 )
 
 if __name__ == "__main__":
