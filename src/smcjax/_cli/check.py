@@ -121,7 +121,12 @@ def report(scenario, gains_path=None) -> dict:
         "switching": controller.switching,
         "boundary": controller.boundary,
         "alpha": controller.alpha,
-        **{key: controller.settings[key] for key in controller.info.settings},
+        # A choice at its default is not shown, as Scenario.to_dict leaves it out.
+        **{
+            key: controller.settings[key]
+            for key, setting in controller.info.settings.items()
+            if not (setting.choices and controller.settings[key] == setting.default)
+        },
     }
     if controller.u_limit is not None:
         settings["u_limit"] = controller.u_limit
