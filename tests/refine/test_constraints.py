@@ -1,6 +1,6 @@
 """Refinement with ``[tuning] constraints``: the penalty's gradient leads an infeasible start
 into the feasible set, every iterate is judged by Deb's rank key, and the command line says
-which constraints hold (exit 4 when the refined gains still violate one)."""
+which constraints hold (exit 5 when the refined gains still violate one)."""
 
 import json
 import math
@@ -86,7 +86,7 @@ def test_refine_on_the_command_line_reports_the_constraints(
     cli, tmp_path, short_vdp, start_effort
 ):
     """From a document marked infeasible whose bound no step reaches: the warning on
-    reading it, the constraint lines, one infeasible line and exit 4; REFINED.json records
+    reading it, the constraint lines, one infeasible line and exit 5; REFINED.json records
     it (the program of the test above: one constraint on effort, the same steps)."""
     scenario = constrained(short_vdp, {"effort": 0.01 * start_effort})
     gains = tmp_path / "gains.json"
@@ -102,7 +102,7 @@ def test_refine_on_the_command_line_reports_the_constraints(
     )
     out = tmp_path / "refined.json"
     run = cli("refine", gains, "--steps", STEPS, "--out", out, "--quiet")
-    assert run.returncode == 4, run.stderr
+    assert run.returncode == 5, run.stderr
     assert "these gains are marked infeasible" in run.stderr
     lines = [line for line in run.stderr.splitlines() if line.startswith("smcjax: infeasible:")]
     assert len(lines) == 1 and "effort" in lines[0]

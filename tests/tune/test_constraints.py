@@ -157,9 +157,9 @@ def test_van_der_pol_meets_its_specification_in_simulate(cli, tmp_path):
     assert document["cost"] == metrics["cost"]
 
 
-def test_an_unreachable_bound_is_infeasible_exit_4_in_a_process(tmp_path):
+def test_an_unreachable_bound_is_infeasible_exit_5_in_a_process(tmp_path):
     """max_abs_u <= 0.1: one line naming the constraint, the least-violating gains written
-    marked infeasible, exit status 4 (one real process: the console entry point's status;
+    marked infeasible, exit status 5 (one real process: the console entry point's status;
     the swarm of the test above, so its program comes from the persistent cache)."""
     text = VDP.read_text().replace(
         "objective = ", "constraints = { settling_time = 2.0, max_abs_u = 0.1 }\nobjective = "
@@ -172,7 +172,7 @@ def test_an_unreachable_bound_is_infeasible_exit_4_in_a_process(tmp_path):
          "--subswarms", "2", "--iterations", "10", "--out", str(gains), "--quiet"],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
-    assert done.returncode == 4, done.stderr
+    assert done.returncode == 5, done.stderr
     lines = [line for line in done.stderr.splitlines() if "infeasible" in line]
     assert len(lines) == 1 and "max_abs_u" in lines[0] and "> 0.1" in lines[0]
     document = json.loads(gains.read_text())

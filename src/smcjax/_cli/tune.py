@@ -14,7 +14,7 @@ MAX_PARTICLES = 1_000_000
 MAX_ITERATIONS = 1_000_000
 # The exit status of a tune or refine whose gains violate their [tuning] constraints (the
 # least-violating gains are still written, marked infeasible; docs/cli.md "Exit status").
-INFEASIBLE_STATUS = 4
+INFEASIBLE_STATUS = 5
 
 
 def register(sub) -> None:
