@@ -1,4 +1,5 @@
-"""Swarm optimisers for offline gain tuning: standard PSO and the thesis's Modified PSO."""
+"""Swarm optimisers for offline gain tuning: standard PSO, the thesis's Modified PSO and the
+multi-objective MOPSO (Pareto fronts)."""
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
 from .base import SwarmOptimiser as SwarmOptimiser
@@ -12,3 +13,8 @@ from .mpso import mpso_inertia as mpso_inertia
 from .mpso import mpso_social as mpso_social
 from .pso import PSO as PSO
 from .pso import linear_inertia as linear_inertia
+from .mopso import MOPSO as MOPSO
+from .mopso import MOPSOState as MOPSOState
+from .mopso import crowding_distance as crowding_distance
+from .mopso import dominates as dominates
+from .mopso import non_dominated as non_dominated

@@ -5,7 +5,7 @@ documents through this package. Every problem is one :class:`ConfigError` line n
 and, where there is a fixed set, the valid choices; quoted input is cut
 (:func:`smcjax._spec.text.quoted`). One module a document part: :mod:`.read` (files),
 :mod:`.values`, :mod:`.signals`, :mod:`.robust`, :mod:`.constraints`, :mod:`.actuator`,
-:mod:`.sensor`, :mod:`.scenario`, :mod:`.gains`.
+:mod:`.sensor`, :mod:`.objectives`, :mod:`.scenario`, :mod:`.gains`, :mod:`.pareto`.
 """
 
 from .actuator import ActuatorSpec as ActuatorSpec
@@ -21,6 +21,16 @@ from .gains import document_gains as document_gains
 from .gains import gains_document as gains_document
 from .gains import read_gains_document as read_gains_document
 from .gains import scenario_from_gains_document as scenario_from_gains_document
+from .objectives import PARETO_OBJECTIVES as PARETO_OBJECTIVES
+from .objectives import parse_objective_list as parse_objective_list
+from .objectives import parse_objectives as parse_objectives
+from .pareto import PARETO_SCHEMA as PARETO_SCHEMA
+from .pareto import check_pareto_document as check_pareto_document
+from .pareto import pareto_document as pareto_document
+from .pareto import parse_weights as parse_weights
+from .pareto import pick_index as pick_index
+from .pareto import picked_gains_document as picked_gains_document
+from .pareto import read_pareto_document as read_pareto_document
 from .read import MAX_NESTING as MAX_NESTING
 from .read import parse_toml as parse_toml
 from .read import read_json as read_json

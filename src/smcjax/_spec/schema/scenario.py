@@ -18,6 +18,7 @@ from ..errors import ConfigError
 from ..text import cut, quoted
 from .actuator import ActuatorSpec, parse_actuator
 from .constraints import parse_constraints
+from .objectives import parse_objectives
 from .read import check_nesting, parse_toml, read_text
 from .robust import parse_robust
 from .sensor import EstimatorSpec, SensorSpec, parse_estimator, parse_sensor
@@ -143,6 +144,9 @@ class TuningSpec:
     weights: dict = dataclasses.field(default_factory=dict)
     # Upper bounds on metrics (smcjax._spec.schema.constraints), in CONSTRAINT_METRICS order.
     constraints: dict = dataclasses.field(default_factory=dict)
+    # Two or three metrics a multi-objective tune minimises (smcjax._spec.schema.objectives);
+    # empty: one objective.
+    objectives: tuple = ()
 
     @property
     def names(self) -> tuple:
@@ -217,6 +221,8 @@ class Scenario:
             # read as before constraints existed.
             if self.tuning.constraints:
                 out["tuning"]["constraints"] = dict(self.tuning.constraints)
+            if self.tuning.objectives:  # likewise
+                out["tuning"]["objectives"] = list(self.tuning.objectives)
         if self.robust:
             out["robust"] = self.robust
         if self.actuator is not None:
@@ -558,7 +564,11 @@ def _check_gain_box(info: registry.ControllerInfo, controller, bounds: dict, deg
 def parse_tuning(
     table: dict, controller: ControllerSpec, estimator=None, degree: int | None = None
 ) -> TuningSpec:
-    check_keys(table, ("bounds", "objective", "log_scale", "weights", "constraints"), "tuning")
+    check_keys(
+        table,
+        ("bounds", "objective", "log_scale", "weights", "constraints", "objectives"),
+        "tuning",
+    )
     bounds = table.get("bounds", {})
     if not isinstance(bounds, dict):
         raise ConfigError("[tuning] bounds must be a table of [lo, hi] pairs")
@@ -623,7 +633,8 @@ def parse_tuning(
                 f"tuning.weights.{k} must be >= 0 (a negative weight rewards {k}), got {v}"
             )
     constraints = parse_constraints(table.get("constraints", {}))
-    return TuningSpec(parsed, objective, tuple(log_scale), weights, constraints)
+    objectives = parse_objectives(table["objectives"]) if "objectives" in table else ()
+    return TuningSpec(parsed, objective, tuple(log_scale), weights, constraints, objectives)
 
 
 def scenario_from_dict(data: dict, source: str | None = None) -> Scenario:
