@@ -1,5 +1,5 @@
 """Matplotlib figures for responses, errors, control, sliding phase portraits, convergence
-curves, chattering (predicted beside simulated) and metric tables. Used by the CLI,
+curves, Pareto fronts, chattering (predicted beside simulated) and metric tables. Used by the CLI,
 ``smcjax reproduce`` and the notebooks.
 
 :func:`phase_portrait` is the one that simulates: it runs a scenario's closed loop from a
@@ -416,6 +416,45 @@ def plot_convergence(histories, path=None, *, labels=None, title=None, ylabel="b
     ax.grid(True, which="both", alpha=0.3)
     if any(labels):
         ax.legend()
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_pareto_front(points, objectives, path=None, *, marked=None, title=None):
+    """The Pareto front of a multi-objective tune (PARETO.json's ``points``): two objectives
+    as one panel (the front as a staircase through its points), three as the three pairwise
+    panels. ``marked``, optional: the objectives of the scenario's own gains, drawn as a star.
+    Axes are logarithmic where every value is positive and they span more than a decade."""
+    objectives = list(objectives)
+    values = np.asarray([[p["objectives"][k] for k in objectives] for p in points], dtype=float)
+    pairs = [(0, 1)] if len(objectives) == 2 else [(0, 1), (0, 2), (1, 2)]
+    fig, axes = plt.subplots(1, len(pairs), figsize=(6.5 * len(pairs), 4.8), squeeze=False)
+    for ax, (i, j) in zip(axes[0], pairs, strict=True):
+        order = np.argsort(values[:, i], kind="stable")
+        if len(objectives) == 2:
+            ax.step(values[order, i], values[order, j], where="post", alpha=0.4, color="C0")
+        ax.plot(values[:, i], values[:, j], "o", color="C0", label=f"front ({len(points)})")
+        if marked is not None:
+            ax.plot(
+                marked[objectives[i]],
+                marked[objectives[j]],
+                "*",
+                markersize=14,
+                color="C3",
+                label="scenario's gains",
+            )
+        for k, scale in ((i, ax.set_xscale), (j, ax.set_yscale)):
+            column = values[:, k]
+            if marked is not None:
+                column = np.append(column, marked[objectives[k]])
+            column = column[np.isfinite(column)]
+            if column.size and column.min() > 0 and column.max() > 10 * column.min():
+                scale("log")
+        ax.set_xlabel(objectives[i])
+        ax.set_ylabel(objectives[j])
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+    fig.suptitle(title or "Pareto front")
     fig.tight_layout()
     return _save(fig, path)
 

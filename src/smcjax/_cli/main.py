@@ -22,7 +22,18 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import chattering, check, demo, identify, refine, reproduce, simulate, tank, tune
+    from . import (
+        chattering,
+        check,
+        demo,
+        identify,
+        pareto,
+        refine,
+        reproduce,
+        simulate,
+        tank,
+        tune,
+    )
 
     parser = _Parser(
         prog="smcjax",
@@ -30,7 +41,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"smcjax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for module in (check, simulate, chattering, tune, refine, identify, demo, tank, reproduce):
+    for module in (
+        check,
+        simulate,
+        chattering,
+        tune,
+        pareto,
+        refine,
+        identify,
+        demo,
+        tank,
+        reproduce,
+    ):
         module.register(sub)
     return parser
 

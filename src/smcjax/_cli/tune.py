@@ -12,6 +12,8 @@ from ._output import MAX_SEED, bounded_int
 # --iterations 1000000000 is refused at once instead of running for days.
 MAX_PARTICLES = 1_000_000
 MAX_ITERATIONS = 1_000_000
+# The Pareto archive is compared with itself pairwise every iteration (quadratic in its size).
+MAX_ARCHIVE = 10_000
 # The exit status of a tune or refine whose gains violate their [tuning] constraints (the
 # least-violating gains are still written, marked infeasible; docs/cli.md "Exit status").
 INFEASIBLE_STATUS = 5
@@ -25,7 +27,22 @@ def register(sub) -> None:
         "rollouts run in one vmapped call per iteration.",
     )
     p.add_argument("scenario", help="scenario TOML file with a [tuning] table")
-    p.add_argument("--algorithm", default="mpso", help="mpso (2.33)-(2.35) or pso (2.31)")
+    p.add_argument(
+        "--algorithm",
+        help="mpso (2.33)-(2.35, the default) or pso (2.31); mopso (the only one) for a "
+        "Pareto front",
+    )
+    p.add_argument(
+        "--pareto",
+        metavar="OBJECTIVES",
+        help="tune for the Pareto front of 2 or 3 metrics, e.g. ise,chattering (or [tuning] "
+        "objectives): --out is then PARETO.json and --plot the front",
+    )
+    p.add_argument(
+        "--archive",
+        type=bounded_int(1, MAX_ARCHIVE),
+        help="Pareto tune: the most points the front keeps (default 100)",
+    )
     p.add_argument(
         "--particles",
         type=bounded_int(1, MAX_PARTICLES),
@@ -52,8 +69,8 @@ def register(sub) -> None:
         action="store_true",
         help="MPSO exactly as printed in (2.33), without r1, r2",
     )
-    p.add_argument("--out", required=True, help="GAINS.json to write")
-    p.add_argument("--plot", help="PNG of the convergence curve")
+    p.add_argument("--out", required=True, help="GAINS.json (PARETO.json with --pareto) to write")
+    p.add_argument("--plot", help="PNG of the convergence curve (of the front with --pareto)")
     p.add_argument("--checkpoint", help="checkpoint file, written every --checkpoint-every")
     p.add_argument(
         "--checkpoint-every",
@@ -170,6 +187,147 @@ def progress_printer(quiet: bool, iterations: int):
     return progress
 
 
+def pareto_objectives(args, scenario) -> tuple:
+    """The objectives of a Pareto tune: ``--pareto`` (before ``[tuning] objectives``), or ()."""
+    from .._spec.schema import parse_objective_list
+
+    if args.pareto is not None:
+        return parse_objective_list(args.pareto)
+    return scenario.tuning.objectives
+
+
+def check_pareto_options(args) -> None:
+    """Refuse the options a Pareto tune does not take, one line each."""
+    from .._spec.errors import ConfigError
+
+    if args.algorithm not in (None, "mopso"):
+        raise ConfigError(
+            f"a Pareto tune runs mopso, not {args.algorithm!r}; valid --algorithm: mopso"
+        )
+    refused = [
+        option
+        for option, given in (
+            ("--robust", args.robust),
+            ("--checkpoint", args.checkpoint),
+            ("--resume", args.resume),
+            ("--no-random-factors", args.no_random_factors),
+            ("--distributed", bool(getattr(args, "distributed", False))),
+        )
+        if given
+    ]
+    if refused:
+        raise ConfigError(
+            f"a Pareto tune (--pareto or [tuning] objectives) does not take {refused[0]}; "
+            "leave it out"
+        )
+
+
+def run_pareto(args, scenario, objectives, out, plot) -> int:
+    """``smcjax tune --pareto``: the front, its summary, PARETO.json and the front's plot."""
+    from .._tuning.pareto import tune_pareto
+    from .._tuning.tune import compile_counts
+    from ._output import dump_json, print_json, report_stream
+
+    line = None
+    if not args.quiet:
+        from ._progress import ProgressLine
+
+        line = ProgressLine()
+
+    def progress(iteration, size, rate):
+        line.update(
+            iteration, args.iterations, "iter", f"front {size} points  {rate:,.0f} rollouts/s"
+        )
+
+    result = tune_pareto(
+        scenario,
+        objectives,
+        particles=args.particles,
+        iterations=args.iterations,
+        seed=args.seed,
+        archive_size=args.archive or 100,
+        checkpoint_every=args.checkpoint_every,
+        progress=None if line is None else progress,
+        devices=args.devices,
+    )
+    document = result.to_json()
+    t = result.timing
+    rate = t["rollouts"] / max(t["run_s"], 1e-12)
+    own = result.scenario_point
+    better = [
+        i
+        for i, point in enumerate(result.points)
+        if all(point["objectives"][k] < own[k] for k in objectives)
+    ]
+    report = report_stream(out, plot)
+    if args.json:
+        print_json(
+            {
+                "out": str(out),
+                "tuned": list(result.names),
+                "objectives": list(objectives),
+                "points": len(result.points),
+                "better_than_scenario": better,
+                "scenario_point": own,
+                **({"feasible": result.feasible} if result.constrained else {}),
+                "algorithm": "mopso",
+                "particles": result.particles,
+                "iterations": result.iterations,
+                "seed": result.seed,
+                "timing": {**t, "rollouts_per_s": rate},
+            },
+            file=report,
+        )
+    else:
+        names = ", ".join(objectives)
+        print(
+            f"Pareto front of {names} over {', '.join(result.names)} with mopso "
+            f"({result.particles} x {result.iterations}, seed {result.seed}): "
+            f"{len(result.points)} non-dominated points",
+            file=report,
+        )
+        width = max(len(k) for k in objectives)
+        for name in objectives:
+            column = [p["objectives"][name] for p in result.points]
+            print(
+                f"  {name:<{width}}  {min(column):.6g} .. {max(column):.6g}  (the scenario's "
+                f"gains: {own[name]:.6g})",
+                file=report,
+            )
+        print(
+            f"  {len(better)} point{'s' if len(better) != 1 else ''} better than the scenario's "
+            "gains in every objective",
+            file=report,
+        )
+        print(
+            f"  compile {t['compile_s']:.2f} s ({compile_counts(t)}), run {t['run_s']:.2f} s, "
+            f"{rate:,.0f} rollouts/s",
+            file=report,
+        )
+    report.flush()
+    if result.constrained and not result.feasible:
+        print(
+            "smcjax: infeasible: no particle of the swarm met the constraints; the front of "
+            "the least-violating gains is written (each point's violation recorded)",
+            file=sys.stderr,
+        )
+    if out is not None:
+        dump_json(document, out)
+    if plot:
+        from ..plot import plot_pareto_front
+
+        plot_pareto_front(
+            result.points,
+            objectives,
+            plot,
+            marked=own,
+            title=f"Pareto front on {Path(args.scenario).stem}",
+        )
+    if not args.json and out is not None:
+        print(f"wrote {out}", file=report)
+    return 0 if result.feasible else INFEASIBLE_STATUS
+
+
 def run(args: argparse.Namespace) -> int:
     from .._spec.errors import ConfigError
     from .._spec.files import check_input, is_stdout
@@ -208,14 +366,25 @@ def run(args: argparse.Namespace) -> int:
         if args.resume:
             check_input(processes.input(args.checkpoint), "checkpoint")
         scenario = load_scenario(args.scenario)
+        if pareto_objectives(args, scenario):
+            check_pareto_options(args)
+            return scenario, None
+        if args.algorithm == "mopso" or args.archive is not None:
+            raise ConfigError(
+                f"{'--algorithm mopso' if args.algorithm == 'mopso' else '--archive'} is for a "
+                "Pareto tune: add --pareto ise,chattering or [tuning] objectives"
+            )
         # The robust grid runs whole on each of tune's devices.
         return scenario, robust_cost(scenario) if args.robust else None
 
     scenario, cost_fn = processes.checked(check)
+    objectives = pareto_objectives(args, scenario)
+    if objectives:
+        return run_pareto(args, scenario, objectives, out, plot)
     try:
         result = tune(
             scenario,
-            algorithm=args.algorithm,
+            algorithm=args.algorithm or "mpso",
             particles=args.particles,
             subswarms=args.subswarms,
             iterations=args.iterations,
