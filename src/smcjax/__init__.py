@@ -39,6 +39,11 @@ _LAZY = {
     "sensor_noise": "._sim.build",
     "tune": "._tuning.tune",
     "TuneResult": "._tuning.tune",
+    "tune_pareto": "._tuning.pareto",
+    "ParetoResult": "._tuning.pareto",
+    "read_pareto_document": "._spec.schema",
+    "pick_index": "._spec.schema",
+    "picked_gains_document": "._spec.schema",
     "refine": "._tuning.refine",
     "identify": "._identify",
     "IdentifyResult": "._identify",
@@ -90,12 +95,17 @@ if TYPE_CHECKING:
     from ._spec.registry import register_plant as register_plant
     from ._spec.schema import Scenario as Scenario
     from ._spec.schema import load_scenario as load_scenario
+    from ._spec.schema import pick_index as pick_index
+    from ._spec.schema import picked_gains_document as picked_gains_document
+    from ._spec.schema import read_pareto_document as read_pareto_document
     from ._spec.schema import scenario_from_dict as scenario_from_dict
     from ._tuning.cost import make_cost as make_cost
     from ._tuning.cost import objective_value as objective_value
     from ._tuning.cost import swarm_cost as swarm_cost
     from ._tuning.distributed import Cluster as Cluster
     from ._tuning.distributed import initialize_distributed as initialize_distributed
+    from ._tuning.pareto import ParetoResult as ParetoResult
+    from ._tuning.pareto import tune_pareto as tune_pareto
     from ._tuning.refine import RefineResult as RefineResult
     from ._tuning.refine import refine as refine
     from ._tuning.robust import robust_cost as robust_cost

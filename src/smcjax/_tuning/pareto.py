@@ -252,7 +252,7 @@ def tune_pareto(
     objectives = objectives if objectives is not None else scenario.tuning.objectives
     if not objectives:
         raise ConfigError(
-            "a Pareto tune needs objectives: [tuning] objectives = [\"ise\", \"chattering\"] "
+            'a Pareto tune needs objectives: [tuning] objectives = ["ise", "chattering"] '
             "or --pareto ise,chattering"
         )
     objectives = parse_objectives(list(objectives), "objectives")

@@ -374,9 +374,7 @@ class MOPSO(eqx.Module):
         dim = jnp.minimum((mutate_dim * d).astype(jnp.int32), d - 1)
         chosen = (jnp.arange(d)[None, :] == dim[:, None]) & (mutate_coin < chance)[:, None]
         reach = chance * (upper - lower)
-        redrawn = jnp.clip(
-            position + (2.0 * mutate_value[:, None] - 1.0) * reach, lower, upper
-        )
+        redrawn = jnp.clip(position + (2.0 * mutate_value[:, None] - 1.0) * reach, lower, upper)
         position = jnp.where(chosen, redrawn, position)
 
         return MOPSOState(

@@ -36,5 +36,3 @@ def parse_objectives(value, where: str = "tuning.objectives") -> tuple:
 def parse_objective_list(text: str, where: str = "--pareto") -> tuple:
     """``--pareto ise,chattering``: :func:`parse_objectives` of a comma-separated list."""
     return parse_objectives([part.strip() for part in str(text).split(",")], where)
-
-

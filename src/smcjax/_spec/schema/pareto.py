@@ -38,6 +38,8 @@ from .read import read_json
 from .scenario import Scenario, scenario_from_dict
 
 PARETO_SCHEMA = "smcjax.pareto/1"
+
+
 def pareto_document(scenario: Scenario, objectives, points: list, **fields) -> dict:
     """The PARETO.json document (module docstring) of ``points`` (each ``{"gains",
     "objectives"}``) found on ``scenario`` for ``objectives``; ``fields`` follow the points."""
