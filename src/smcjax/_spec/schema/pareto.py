@@ -28,12 +28,12 @@ from pathlib import Path
 
 from ..errors import ConfigError
 from ..text import cut, quoted
+from .gains import GAINS_SCHEMA, document_gains, gains_document
 from .objectives import MAX_OBJECTIVES as MAX_OBJECTIVES
 from .objectives import MIN_OBJECTIVES as MIN_OBJECTIVES
 from .objectives import PARETO_OBJECTIVES as PARETO_OBJECTIVES
 from .objectives import parse_objective_list as parse_objective_list
 from .objectives import parse_objectives
-from .gains import GAINS_SCHEMA, document_gains, gains_document
 from .read import read_json
 from .scenario import Scenario, scenario_from_dict
 
