@@ -87,13 +87,18 @@ def test_constrained_domination_keeps_the_front_feasible(short_vdp):
     assert result.to_json()["feasible"] is False
 
 
+BAD_NAMES = ["ise", "ise,ise", "ise,nope", "", ",", "ise,iae,itae,effort", "min_abs_g,ise"]
+REFUSED = [
+    ["--robust"],
+    ["--algorithm", "pso"],
+    ["--checkpoint", "c.npz"],
+    ["--no-random-factors"],
+]
 BAD_OPTIONS = st.one_of(
-    st.sampled_from(["ise", "ise,ise", "ise,nope", "", ",", "ise,iae,itae,effort", "min_abs_g,ise"])
-    .map(lambda names: ["--pareto", names]),
-    st.sampled_from([["--robust"], ["--algorithm", "pso"], ["--checkpoint", "c.npz"],
-                     ["--no-random-factors"]]).map(lambda extra: ["--pareto", "ise,effort", *extra]),
+    st.sampled_from(BAD_NAMES).map(lambda names: ["--pareto", names]),
+    st.sampled_from(REFUSED).map(lambda extra: ["--pareto", "ise,effort", *extra]),
     st.sampled_from([["--archive", "5"], ["--algorithm", "mopso"]]),
-)  # fmt: skip
+)
 
 
 @settings(max_examples=20, deadline=None, suppress_health_check=list(HealthCheck))
