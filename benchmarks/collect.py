@@ -53,6 +53,7 @@ SECTIONS = (
         "`bench_constraints.py`, issue 24",
         "constraints.md",
     ),
+    ("Design to specifications: Pareto fronts", "`bench_pareto.py`, issue 24", "pareto.md"),
 )
 
 

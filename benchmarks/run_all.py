@@ -19,6 +19,7 @@ SCRIPTS = (
     "bench_bridge.py",
     "bench_output_feedback.py",
     "bench_constraints.py",
+    "bench_pareto.py",
 )
 
 if __name__ == "__main__":

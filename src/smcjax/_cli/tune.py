@@ -228,16 +228,16 @@ def run_pareto(args, scenario, objectives, out, plot) -> int:
     from .._tuning.tune import compile_counts
     from ._output import dump_json, print_json, report_stream
 
-    line = None
+    progress = None
     if not args.quiet:
         from ._progress import ProgressLine
 
         line = ProgressLine()
 
-    def progress(iteration, size, rate):
-        line.update(
-            iteration, args.iterations, "iter", f"front {size} points  {rate:,.0f} rollouts/s"
-        )
+        def progress(iteration, size, rate):
+            line.update(
+                iteration, args.iterations, "iter", f"front {size} points  {rate:,.0f} rollouts/s"
+            )
 
     result = tune_pareto(
         scenario,
@@ -247,7 +247,7 @@ def run_pareto(args, scenario, objectives, out, plot) -> int:
         seed=args.seed,
         archive_size=args.archive or 100,
         checkpoint_every=args.checkpoint_every,
-        progress=None if line is None else progress,
+        progress=progress,
         devices=args.devices,
     )
     document = result.to_json()
