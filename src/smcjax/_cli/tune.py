@@ -228,13 +228,14 @@ def run_pareto(args, scenario, objectives, out, plot) -> int:
     from .._tuning.tune import compile_counts
     from ._output import dump_json, print_json, report_stream
 
-    progress = None
+    line = None
     if not args.quiet:
         from ._progress import ProgressLine
 
         line = ProgressLine()
 
-        def progress(iteration, size, rate):
+    def progress(iteration, size, rate):
+        if line is not None:
             line.update(
                 iteration, args.iterations, "iter", f"front {size} points  {rate:,.0f} rollouts/s"
             )
