@@ -460,6 +460,7 @@ COMMANDS = {
     "simulate": lambda out: ["simulate", str(VDP), "--out", out],
     "tune": lambda out: ["tune", str(VDP), "--out", out],
     "refine": lambda out: ["refine", "gains.json", "--out", out],
+    "pareto pick": lambda out: ["pareto", "pick", "front.json", "--index", "0", "--out", out],
 }
 BAD_KINDS = ("empty", "blank", "folder", "under_a_file", "proc")
 NAMES = st.from_regex(r"[a-z][a-z0-9_]{0,12}\.(json|csv)", fullmatch=True)
@@ -759,6 +760,7 @@ INPUTS = {
     "tune --resume --checkpoint": lambda i, t: [
         "tune", VDP, "--out", t / "g.json", "--checkpoint", i, "--resume",
     ],
+    "pareto pick": lambda i, t: ["pareto", "pick", i, "--index", "0", "--out", t / "g.json"],
 }  # fmt: skip
 SPECIAL_INPUTS = ("FIFO", "FIFO behind a symlink", "folder", "character device")
 
