@@ -159,3 +159,13 @@ def toml_of(data: dict) -> str:
         lines.append(f"[{table}]")
         lines += [f"{k} = {value(v)}" for k, v in entries.items() if v is not None]
     return "\n".join(lines) + "\n"
+
+
+def test_check_names_the_objectives(cli, tmp_path):
+    scenario = tmp_path / "vdp.toml"
+    scenario.write_text(VDP.read_text() + 'objectives = ["ise", "chattering"]\n')
+    done = cli("check", scenario)
+    assert done.returncode == 0, done.stderr
+    assert "Pareto front of ise, chattering" in done.stdout
+    report = json.loads(cli("check", scenario, "--json").stdout)
+    assert report["tuning"]["objectives"] == ["ise", "chattering"]

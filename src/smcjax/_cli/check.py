@@ -164,6 +164,8 @@ def report(scenario, gains_path=None) -> dict:
         }
         if tuning.constraints:
             out["tuning"]["constraints"] = dict(tuning.constraints)
+        if tuning.objectives:  # a Pareto tune (docs/scenario.md)
+            out["tuning"]["objectives"] = list(tuning.objectives)
     if scenario.robust:
         robust = scenario.robust
         out["robust"] = {
@@ -204,6 +206,11 @@ def format_report(out: dict) -> str:
         lines.append(
             f"  tuning       {bounds}; objective {tuning['objective']}"
             + (f"; constraints {limits}" if limits else "")
+            + (
+                f"; Pareto front of {', '.join(tuning['objectives'])}"
+                if tuning.get("objectives")
+                else ""
+            )
         )
     robust = out["robust"]
     if robust is None:
