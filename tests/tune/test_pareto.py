@@ -169,3 +169,21 @@ def test_check_names_the_objectives(cli, tmp_path):
     assert "Pareto front of ise, chattering" in done.stdout
     report = json.loads(cli("check", scenario, "--json").stdout)
     assert report["tuning"]["objectives"] == ["ise", "chattering"]
+
+
+def test_tune_pareto_json_summary(cli, tmp_path, short_vdp, front):
+    """``--json``: one object on stdout, the front's size and the points better than the
+    scenario's gains (the swarm of the fixture: the same front, its programs reused)."""
+    scenario = tmp_path / "vdp.toml"
+    scenario.write_text(toml_of(short_vdp.to_dict()))
+    done = cli("tune", scenario, "--pareto", "ise,chattering", "--particles", 10,
+               "--iterations", 6, "--checkpoint-every", 3, "--seed", 3,
+               "--out", tmp_path / "P.json", "--json", "--quiet")  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["points"] == len(front.points) and summary["algorithm"] == "mopso"
+    own = front.scenario_point
+    better = [i for i, p in enumerate(front.points)
+              if all(p["objectives"][k] < own[k] for k in OBJECTIVES)]  # fmt: skip
+    assert summary["better_than_scenario"] == better
+    assert json.loads((tmp_path / "P.json").read_text())["points"] == front.points
