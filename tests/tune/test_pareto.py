@@ -87,6 +87,29 @@ def test_constrained_domination_keeps_the_front_feasible(short_vdp):
     assert result.to_json()["feasible"] is False
 
 
+def test_a_robust_front_aggregates_each_objective_over_the_grid(short_vdp):
+    """With ``robust``, each point's objectives are the worst over the [robust] corners of
+    ``simulate`` (the true plant varied, the controller's model nominal)."""
+    data = short_vdp.to_dict()
+    data["robust"] = {"vary": {"mu": 0.2}, "aggregate": "worst"}
+    scenario = scenario_from_dict(data, source=short_vdp.source)
+    result = tune_pareto(scenario, OBJECTIVES, seed=3, robust=True, **SWARM)
+    assert result.points and result.to_json()["robust"] == "worst"
+    nominal = scenario.plant.parameters()
+    for point in result.points[:4]:
+        system, params, x0, config = sj.build_closed_loop(
+            scenario.replace(gains=point["gains"]), nominal_model=True
+        )
+        corners = [
+            sj.simulate(system, point["gains"], params._replace(mu=nominal.mu * f), x0, config,
+                        save_trace=False).metrics
+            for f in (0.8, 1.2)
+        ]  # fmt: skip
+        for name in OBJECTIVES:
+            worst = max(float(m[name]) for m in corners)
+            assert point["objectives"][name] == pytest.approx(worst, rel=1e-9)
+
+
 BAD_NAMES = ["ise", "ise,ise", "ise,nope", "", ",", "ise,iae,itae,effort", "min_abs_g,ise"]
 REFUSED = [
     ["--robust"],

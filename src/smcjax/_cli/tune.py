@@ -207,7 +207,6 @@ def check_pareto_options(args) -> None:
     refused = [
         option
         for option, given in (
-            ("--robust", args.robust),
             ("--checkpoint", args.checkpoint),
             ("--resume", args.resume),
             ("--no-random-factors", args.no_random_factors),
@@ -250,6 +249,7 @@ def run_pareto(args, scenario, objectives, out, plot) -> int:
         checkpoint_every=args.checkpoint_every,
         progress=progress,
         devices=args.devices,
+        robust=args.robust,
     )
     document = result.to_json()
     t = result.timing
@@ -271,6 +271,7 @@ def run_pareto(args, scenario, objectives, out, plot) -> int:
                 "better_than_scenario": better,
                 "scenario_point": own,
                 **({"feasible": result.feasible} if result.constrained else {}),
+                **({"robust": result.robust} if result.robust else {}),
                 "algorithm": "mopso",
                 "particles": result.particles,
                 "iterations": result.iterations,
@@ -281,6 +282,8 @@ def run_pareto(args, scenario, objectives, out, plot) -> int:
         )
     else:
         names = ", ".join(objectives)
+        if result.robust:
+            names = f"the [robust] {result.robust} of {names}"
         print(
             f"Pareto front of {names} over {', '.join(result.names)} with mopso "
             f"({result.particles} x {result.iterations}, seed {result.seed}): "

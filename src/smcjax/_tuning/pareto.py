@@ -11,7 +11,9 @@ tune's code) and the swarm compares by constrained domination (``smcjax.optim.mo
 
 The front written is the final archive, each point re-evaluated by a single rollout (what
 ``smcjax simulate`` reports for its gains) and filtered once more for non-domination on those
-values, sorted by the first objective.
+values, sorted by the first objective. With ``robust`` each objective is instead the
+``[robust]`` aggregate over the scenario's grid (:class:`GridObjectivesCost`), the grid's
+rollouts inside the same vmapped call.
 """
 
 import dataclasses
@@ -37,6 +39,7 @@ from ..optim import MOPSO
 from .constraints import violations
 from .cost import AbstractCost, ScenarioCost, gains_from_vector, make_cost
 from .resources import check_compiled
+from .robust import GridCosts, aggregate_costs, grid_costs, robust_grid
 from .sharding import resolve_devices, shard_batch
 from .tune import search_bounds, swarm_keys, swarm_search, tuned_gains
 
@@ -92,6 +95,65 @@ def make_objectives_cost(scenario, objectives, names=None) -> ObjectivesCost:
     """The :class:`ObjectivesCost` of ``objectives`` on ``scenario`` (its tuned gains)."""
     return ObjectivesCost(
         base=make_cost(scenario, names), objectives=parse_objectives(list(objectives))
+    )
+
+
+class GridObjectivesCost(AbstractCost):
+    """The ``[robust]`` aggregate of each objective over a robust grid:
+    ``cost(vector) -> (values (M,), violation ())``.
+
+    Every scenario of the grid (:class:`~smcjax._tuning.robust.GridCosts`, whose layout and
+    evaluation it reuses) gives its objectives and violations; each objective is aggregated
+    over the grid on its own (``worst``, ``mean`` or ``cvar``,
+    :func:`~smcjax._tuning.robust.aggregate_costs`), and each constraint takes its worst value
+    over the grid (it must hold on every scenario, as for a robust single-objective tune).
+    """
+
+    grid: GridCosts
+    objectives: tuple = eqx.field(static=True)
+    aggregate: str = eqx.field(static=True)
+    cvar_level: float = eqx.field(static=True)
+
+    @property
+    def rollouts(self) -> int:
+        return self.grid.rollouts
+
+    def _one(self, vector, params, disturbance):
+        grid = self.grid
+        gains = gains_from_vector(vector, grid.names, dict(grid.fixed))
+        t1 = grid.config.t1
+
+        def measure_of(system):
+            sol = rollout(system, gains, params, grid.x0, grid.config, save_trace=False)
+            _, amounts = violations(sol.metrics, grid.constraints, grid.limits, t1)
+            return objective_vector(sol.metrics, self.objectives), amounts
+
+        loop = grid._loop(disturbance)
+        if grid.keys is None:
+            return measure_of(loop)
+        values, amounts = jax.vmap(lambda key: measure_of(with_key(loop, key)))(grid.keys)
+        return jnp.mean(values, axis=0), jnp.max(amounts, axis=0)
+
+    def __call__(self, vector):
+        values, amounts = self.grid._over_grid(self._one, vector)  # (D, V, M), (D, V, C)
+        aggregated = jnp.stack(
+            [
+                aggregate_costs(values[..., k], self.aggregate, self.cvar_level)
+                for k in range(len(self.objectives))
+            ]
+        )
+        return aggregated, jnp.sum(jnp.max(amounts, axis=(0, 1)))
+
+
+def robust_objectives_cost(scenario, objectives, names=None) -> GridObjectivesCost:
+    """The :class:`GridObjectivesCost` of ``objectives`` over the scenario's ``[robust]``
+    grid."""
+    grid = robust_grid(scenario)
+    return GridObjectivesCost(
+        grid=grid_costs(scenario, names),
+        objectives=parse_objectives(list(objectives)),
+        aggregate=grid.aggregate,
+        cvar_level=grid.cvar_level,
     )
 
 
@@ -192,6 +254,7 @@ class ParetoResult:
     archive_size: int
     timing: dict
     constrained: bool = False
+    robust: str | None = None
 
     @property
     def feasible(self) -> bool:
@@ -201,6 +264,8 @@ class ParetoResult:
     def to_json(self) -> dict:
         """The PARETO.json document (schema ``smcjax.pareto/1``)."""
         checked = {"feasible": self.feasible} if self.constrained else {}
+        if self.robust is not None:
+            checked["robust"] = self.robust
         return pareto_document(
             self.scenario,
             self.objectives,
@@ -230,6 +295,7 @@ def tune_pareto(
     checkpoint_every: int = 10,
     progress: Callable[[int, int, float], None] | None = None,
     devices: int | str = "auto",
+    robust: bool = False,
 ) -> ParetoResult:
     """The Pareto front of ``objectives`` (default ``[tuning] objectives``) over the scenario's
     ``[tuning]`` gains, by :class:`smcjax.optim.MOPSO`.
@@ -247,7 +313,11 @@ def tune_pareto(
     progress : callable, optional
         ``progress(iteration, archive_size_now, rollouts_per_second)`` after each chunk.
     devices : int or "auto"
-        Shard the swarm's rollouts over this many JAX devices (as ``tune``).
+        Shard the swarm's rollouts over this many JAX devices (as ``tune``; ``"auto"`` keeps
+        a robust grid on one device, as ``tune`` does).
+    robust : bool
+        Each objective the ``[robust]`` aggregate over the scenario's grid
+        (:class:`GridObjectivesCost`) instead of its nominal value.
     """
     objectives = objectives if objectives is not None else scenario.tuning.objectives
     if not objectives:
@@ -266,7 +336,12 @@ def tune_pareto(
         num_objectives=len(objectives),
         archive_size=archive_size,
     )
-    cost = make_objectives_cost(scenario, objectives, names)
+    if robust:
+        cost = robust_objectives_cost(scenario, objectives, names)
+        if devices == "auto":  # as tune: a grid's sharded costs differ in the last bits
+            devices = 1
+    else:
+        cost = make_objectives_cost(scenario, objectives, names)
     steps = build_closed_loop(scenario)[3].num_steps
     devices = resolve_devices(devices, particles, cost.rollouts * steps, "particles")
     stepper = ParetoChunks(optimizer, cost, seed, devices, checkpoint_every)
@@ -321,4 +396,5 @@ def tune_pareto(
             "devices": devices,
         },
         constrained=constrained,
+        robust=scenario.robust["aggregate"] if robust else None,
     )
