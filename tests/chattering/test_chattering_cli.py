@@ -66,6 +66,19 @@ def test_the_sweep(cli, scenario_file, tmp_path):
     assert figure.stat().st_size > 10_000
 
 
+def test_a_scenario_without_a_lag_sweeps_the_lags_given(cli, tmp_path, scenario_file):
+    """No [actuator]: --sweep-lags still sweeps, and the single prediction is the first
+    swept lag's (said on stderr), the same as the scenario with that lag."""
+    path = tmp_path / "no_lag.toml"
+    path.write_text(tomli_w.dumps(vdp_dict(lag=None)))
+    run = cli("chattering", path, "--sweep-lags", "0.01,0.02", "--json", "--quiet")
+    assert run.returncode == 0, run.stderr
+    assert "no [actuator]; its prediction is at the first swept lag, 0.01 s" in run.stderr
+    lagged = cli("chattering", scenario_file, "--json", "--quiet")
+    assert json.loads(run.stdout)["predicted"] == json.loads(lagged.stdout)["predicted"]
+    assert json.loads(run.stdout)["sweep"]["lags"] == [0.01, 0.02]
+
+
 def test_a_relay_behind_a_single_lag_is_said_to_have_no_cycle(cli, tmp_path):
     path = tmp_path / "relay.toml"
     path.write_text(tomli_w.dumps(vdp_dict(RELAY)))

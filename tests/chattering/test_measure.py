@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from smcjax._chattering.measure import measure
+from smcjax._chattering.measure import measure, peak_frequency
 
 
 @given(
@@ -51,3 +51,19 @@ def test_windows_without_a_cycle_say_why(s, reason):
     result = measure(t, s, np.zeros_like(s))
     assert result.frequency is None and result.amplitude_s is None
     assert reason in result.reason
+
+
+@given(
+    samples=st.integers(8, 400),
+    seed=st.integers(0, 2**32 - 1),
+    slope=st.floats(-1e3, 1e3),
+    decay=st.floats(0.0, 50.0),
+)
+@settings(max_examples=80, deadline=None)
+def test_a_peak_frequency_is_positive_or_none(samples, seed, slope, decay):
+    """Whatever the window holds (noise, a ramp, a decaying slow motion), the measured
+    frequency is a positive number or None, never negative."""
+    t = np.linspace(0.0, 1.0, samples)
+    x = slope * t + np.exp(-decay * t) + np.random.default_rng(seed).normal(size=samples)
+    omega = peak_frequency(t, x)
+    assert omega is None or (math.isfinite(omega) and omega > 0)

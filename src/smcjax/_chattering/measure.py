@@ -54,11 +54,16 @@ def peak_frequency(t, x) -> float | None:
     if magnitude.size < MIN_CYCLES + 2 or not np.any(magnitude[MIN_CYCLES:-1] > 0):
         return None
     k = MIN_CYCLES + int(np.argmax(magnitude[MIN_CYCLES:-1]))
+    if magnitude[k - 1] > magnitude[k]:
+        # The largest counted bin is the lowest one, on the slope of the slow motion below
+        # it: nothing above the slow motion stands out.
+        return None
     with np.errstate(divide="ignore", invalid="ignore"):
         a, b, c = np.log(magnitude[k - 1 : k + 2])
         shift = 0.5 * (a - c) / (a - 2 * b + c)
-    if not np.isfinite(shift):
-        shift = 0.0
+    # The vertex of a parabola through a maximum and its neighbours lies within half a bin
+    # (a flat top could move it further, a negative frequency included).
+    shift = float(np.clip(shift, -0.5, 0.5)) if np.isfinite(shift) else 0.0
     dt = (t[-1] - t[0]) / (t.size - 1)
     return float(2.0 * np.pi * (k + shift) / (t.size * dt))
 

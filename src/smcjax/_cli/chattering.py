@@ -6,10 +6,10 @@ import argparse
 import math
 
 EPILOG = """\
-examples:
+examples (vdp_st_lag.toml: a scenario with an [actuator] lag, docs/cli.md):
   smcjax chattering vdp_st_lag.toml
   smcjax chattering vdp_st_lag.toml --json --plot chattering.png
-  smcjax chattering vdp_st_lag.toml --sweep-lags 0.002,0.005,0.01 \
+  smcjax chattering examples/super_twisting_van_der_pol.toml --sweep-lags 0.005,0.01,0.02 \
       --sweep-sample-times 0,0.001 --plot sweep.png
 """
 
@@ -156,6 +156,15 @@ def run(args: argparse.Namespace) -> int:
         gains = document_gains(document, scenario.controller.info, cut(str(args.gains)))
         scenario = scenario.replace(gains=gains)
     sweeping = args.sweep_lags is not None or args.sweep_sample_times is not None
+    lagged = None
+    if args.sweep_lags and scenario.actuator is None:
+        # A scenario without [actuator]: the single prediction is the sweep's first lag's
+        # (said in a note), so that any scenario can be swept over lags as it is.
+        from .._spec.schema import scenario_from_dict
+
+        data = scenario.to_dict()
+        data["actuator"] = {"lag": args.sweep_lags[0]}
+        lagged, scenario = args.sweep_lags[0], scenario_from_dict(data, scenario.source)
 
     from .._chattering.loops import switching_loop
     from .._chattering.predict import cycle_cause, steady_start
@@ -193,6 +202,11 @@ def run(args: argparse.Namespace) -> int:
         from .._chattering.sweep import chattering_sweep
 
         sweep = chattering_sweep(scenario, lags, sample_times, start=args.start)
+    if lagged is not None:
+        warn(
+            f"the scenario has no [actuator]; its prediction is at the first swept lag, "
+            f"{lagged:g} s"
+        )
     for note in result.notes:
         warn(note)
     if args.json:
