@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from observer_helpers import run_sampled, sampling_orders
+from observer_helpers import normal_floats, run_sampled, sampling_orders
 
 from smcjax._spec.errors import ConfigError
 from smcjax.estimators import EsoParams, eso_disturbance, eso_rate, eso_step, eso_zoh
@@ -36,15 +36,15 @@ def test_the_gains_are_gaos_bandwidth_parameterisation(r, omega_o, b0):
 @given(
     st.integers(1, 5),
     st.data(),
-    st.floats(-2.0, 2.0),
+    normal_floats(-2.0, 2.0),
     st.floats(1.0, 100.0),
-    st.floats(-3.0, 3.0),
+    normal_floats(-3.0, 3.0),
     st.floats(0.5, 3.0),
 )
 def test_exact_on_a_plant_with_a_constant_disturbance(r, data, t, omega_o, u, b0):
     """y a polynomial of degree <= r, so y^(r) = f + b0 u with f = y^(r) - b0 u constant for a
     constant u: started on (y, ..., y^(r-1), f) the ESO's rate is the truth's."""
-    coefficients = data.draw(st.lists(st.floats(-5, 5), min_size=1, max_size=r + 1))
+    coefficients = data.draw(st.lists(normal_floats(-5, 5), min_size=1, max_size=r + 1))
     p = np.polynomial.Polynomial(coefficients)
     derivatives = [p.deriv(i)(t) if i else p(t) for i in range(r + 1)]
     f = derivatives[r] - b0 * u

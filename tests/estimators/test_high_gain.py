@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from observer_helpers import sampling_orders
+from observer_helpers import normal_floats, sampling_orders
 
 from smcjax._spec.errors import ConfigError
 from smcjax.estimators import (
@@ -39,11 +39,11 @@ def test_the_gains_are_khalils_alpha_over_eps_powers(r, eps, omega):
 
 
 @HYPOTHESIS
-@given(st.integers(1, 5), st.data(), st.floats(-2.0, 2.0), st.floats(1e-3, 1.0))
+@given(st.integers(1, 5), st.data(), normal_floats(-2.0, 2.0), st.floats(1e-3, 1.0))
 def test_exact_on_a_trajectory_its_model_matches(r, data, t, eps):
     """y a polynomial of degree <= r and phi0 = y^(r): started on y, ..., y^(r-1), the
     observer's rate is the true derivatives' (e = 0)."""
-    coefficients = data.draw(st.lists(st.floats(-5, 5), min_size=1, max_size=r + 1))
+    coefficients = data.draw(st.lists(normal_floats(-5, 5), min_size=1, max_size=r + 1))
     p = np.polynomial.Polynomial(coefficients)
     truth = np.array([p.deriv(i)(t) if i else p(t) for i in range(r + 1)])
     got = rate(truth[:r], truth[0], HighGainParams(eps=eps), truth[r])

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from observer_helpers import normal_floats
 
 from smcjax._spec.errors import ConfigError
 from smcjax._spec.estimators import LEVANT_LAMBDAS, levant_gains
@@ -71,7 +72,7 @@ def test_the_non_recursive_rate_is_levants_recursive_form(order, values, error, 
 @given(
     ORDERS,
     st.data(),
-    st.floats(-3.0, 3.0),
+    normal_floats(-3.0, 3.0),
     st.floats(0.1, 1000.0),
 )
 def test_on_a_polynomial_of_degree_at_most_order_the_true_derivatives_are_a_solution(
@@ -80,9 +81,9 @@ def test_on_a_polynomial_of_degree_at_most_order_the_true_derivatives_are_a_solu
     """Started on y, y', ..., y^(n), e = 0: the rate is the true derivatives' rate (y^(n+1)
     = 0), so the continuous differentiator stays exact."""
     degree = data.draw(st.integers(0, order))
-    # No subnormal coefficients: XLA:CPU flushes subnormals to zero, NumPy's reference does not.
-    coefficient = st.floats(-5, 5, allow_subnormal=False)
-    coefficients = data.draw(st.lists(coefficient, min_size=degree + 1, max_size=degree + 1))
+    coefficients = data.draw(
+        st.lists(normal_floats(-5, 5), min_size=degree + 1, max_size=degree + 1)
+    )
     truth = _derivatives(coefficients, t, order + 2)
     got = rate(truth[:-1], truth[0], L, order=order)
     np.testing.assert_array_equal(got, truth[1:])
@@ -100,9 +101,9 @@ def test_the_sampled_step_is_exact_on_a_polynomial_of_degree_at_most_order(order
     """The Taylor terms: from the true derivatives at t_k the step gives those at t_k + tau,
     to rounding (the plain Euler step is exact only on lines)."""
     degree = data.draw(st.integers(0, order))
-    # No subnormal coefficients: XLA:CPU flushes subnormals to zero, NumPy's reference does not.
-    coefficient = st.floats(-5, 5, allow_subnormal=False)
-    coefficients = data.draw(st.lists(coefficient, min_size=degree + 1, max_size=degree + 1))
+    coefficients = data.draw(
+        st.lists(normal_floats(-5, 5), min_size=degree + 1, max_size=degree + 1)
+    )
     now = _derivatives(coefficients, t, order + 1)
     later = _derivatives(coefficients, t + tau, order + 1)
     got = np.asarray(step(now, now[0], L, order=order, tau=tau))
