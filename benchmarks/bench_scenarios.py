@@ -326,6 +326,19 @@ def bench_case(sj, label: str, path: Path, vary, repeats: int) -> dict:
 
 NOTES = """Reading the table:
 
+- This table was measured on another machine than the previous one (an AMD EPYC where the
+  previous was an Intel Xeon): the same programs give other ratios there (the PID-SMC and
+  DC motor loops higher, the tank and the continuous Van der Pol loops lower), so compare
+  ratios within one table. On this machine the commit before the closed loop's
+  restructuring (06273e6) measured, in the same session: terminal_van_der_pol 0.58 / 0.53 /
+  0.57 (best / median / CPU), against about 0.31 here. The stateless terminal law's loop
+  lost the integral column it did not use (fewer flops, 327 -> 220 per particle-step), and
+  XLA:CPU then fused each RK4 step into one concatenate whose branches, one per state
+  component, each evaluate the law's four stages (before, the integral's rate gave each
+  stage's command a second consumer, which kept it computed once): about twice the law's
+  arithmetic. The other earlier examples are within the run-to-run spread of the commit
+  before. Not fixed yet; the route to try is a scan carry of the state's components, whose
+  multi-output fusion shares the law between them.
 - The tank: its kernel (since this run) computes the level's cube root with s_cbrt.c's
   algorithm inline, keeps gains and parameters in contiguous (P,) rows and writes no
   integer power (Numba's `x ** 2` is a loop, which stopped LLVM's vectoriser), so its particle
