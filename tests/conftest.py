@@ -30,6 +30,11 @@ from pathlib import Path
 import filelock  # noqa: F401  (JAX's cache lock: a missing package fails here, not later)
 import pytest
 
+# The shared helper modules of the test packages (float_strategies.py), importable under any
+# import mode.
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+
 ROOT = Path(__file__).resolve().parents[1]
 XLA_CACHE = ROOT / ".cache" / "test-xla"
 # Past this size JAX deletes the least recently used entries (the whole suite writes ~30 MB).

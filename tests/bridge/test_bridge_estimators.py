@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from float_strategies import normal_floats
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -32,8 +33,8 @@ def _close(got, want, scale):
 @HYPOTHESIS
 @given(
     st.integers(1, 5),
-    st.lists(st.floats(-100.0, 100.0), min_size=6, max_size=6),
-    st.floats(-100.0, 100.0),
+    st.lists(normal_floats(-100.0, 100.0), min_size=6, max_size=6),
+    normal_floats(-100.0, 100.0),
     st.floats(0.01, 1e4),
     st.floats(1e-5, 0.1),
 )

@@ -19,6 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pytest
+from float_strategies import normal_floats
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from tank_helpers import assert_one_error_line, cli, gains_document
@@ -408,7 +409,7 @@ def test_the_loop_estimator_steps_as_the_jax_class_does(kind, data):
     name, (lo, hi) = LOOP_ESTIMATORS[kind][1:]
     parameters = {name: data.draw(st.floats(lo, hi))}
     twin_ = dataclasses.replace(twin_, parameters=parameters, _forms={})
-    values = st.floats(-50.0, 50.0)
+    values = normal_floats(-50.0, 50.0)
     y = np.array([data.draw(values)])
     u, known, tau = data.draw(values), data.draw(values), data.draw(st.floats(1e-4, 0.1))
     shape = np.shape(twin_.init_state(y))

@@ -8,14 +8,6 @@ from jax import lax
 from smcjax.estimators import zoh_step
 
 
-def normal_floats(lo: float, hi: float):
-    """Floats in [lo, hi], 0 or of magnitude above 1e-100: XLA:CPU flushes subnormal
-    results to zero (NumPy's references do not), and products of smaller numbers would be."""
-    from hypothesis import strategies as st
-
-    return st.floats(lo, hi).map(lambda x: 0.0 if abs(x) < 1e-100 else x)
-
-
 @jax.jit
 def run_sampled(form, y, w, z0):
     """Row k: the observer's state at t_k, fed the samples y_j, w_j (j < k) held."""

@@ -8,9 +8,10 @@ import math
 import jax
 import numpy as np
 import pytest
+from float_strategies import normal_floats
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from observer_helpers import normal_floats, run_sampled, sampling_orders
+from observer_helpers import run_sampled, sampling_orders
 
 from smcjax._spec.errors import ConfigError
 from smcjax.estimators import EsoParams, eso_disturbance, eso_rate, eso_step, eso_zoh

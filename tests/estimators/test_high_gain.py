@@ -7,9 +7,10 @@ import math
 import jax
 import numpy as np
 import pytest
+from float_strategies import normal_floats
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from observer_helpers import normal_floats, sampling_orders
+from observer_helpers import sampling_orders
 
 from smcjax._spec.errors import ConfigError
 from smcjax.estimators import (

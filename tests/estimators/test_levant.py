@@ -10,9 +10,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from float_strategies import normal_floats
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from observer_helpers import normal_floats
 
 from smcjax._spec.errors import ConfigError
 from smcjax._spec.estimators import LEVANT_LAMBDAS, levant_gains
