@@ -17,8 +17,6 @@ rollouts inside the same vmapped call.
 """
 
 import dataclasses
-import functools
-import time
 from collections.abc import Callable
 
 import equinox as eqx
@@ -38,10 +36,9 @@ from .._version import __version__
 from ..optim import MOPSO
 from .constraints import violations
 from .cost import AbstractCost, ScenarioCost, gains_from_vector, make_cost
-from .resources import check_compiled
 from .robust import GridCosts, aggregate_costs, grid_costs, robust_grid
-from .sharding import resolve_devices, shard_batch
-from .tune import search_bounds, swarm_keys, swarm_search, tuned_gains
+from .sharding import resolve_devices
+from .tune import CompiledChunks, search_bounds, swarm_search, tuned_gains
 
 #: The archive's capacity by default: the most points a front can have.
 ARCHIVE_SIZE = 100
@@ -163,45 +160,12 @@ def evaluate_objectives(cost, vector):
     return cost(vector)
 
 
-@functools.partial(jax.jit, static_argnames=("length", "devices"))
-def _run_chunk(optimizer, cost, key, state, *, length, devices):
-    batch = shard_batch(jax.vmap(cost), devices, optimizer.num_particles, "particles")
-    return optimizer.run(key, batch, length, state)
+class ParetoChunks(CompiledChunks):
+    """The :func:`~smcjax._tuning.tune.swarm_search` stepper of a MOPSO: the tune's compiled
+    chunks, whose "best" history is the archive's size."""
 
-
-class ParetoChunks:
-    """The :func:`~smcjax._tuning.tune.swarm_search` stepper of a MOPSO: compiled chunks (a
-    chunk of ``chunk`` iterations one program, a shorter remainder single iterations); its
-    "best" history is the archive's size."""
-
-    def __init__(self, optimizer, cost, seed: int, devices: int, chunk: int):
-        self.optimizer, self.cost, self.devices, self.chunk = optimizer, cost, devices, chunk
-        self.key_init = swarm_keys(seed)[0]
-        self.run_key = jax.random.PRNGKey(seed)
-        self.programs = {}
-
-    def start(self):
-        return self.optimizer.init(self.key_init)
-
-    def advance(self, state, length: int):
-        pieces = [length] if length == self.chunk else [1] * length
-        history, compile_s = [], 0.0
-        for piece in pieces:
-            if piece not in self.programs:
-                begin = time.perf_counter()
-                self.programs[piece] = _run_chunk.lower(
-                    self.optimizer,
-                    self.cost,
-                    self.run_key,
-                    state,
-                    length=piece,
-                    devices=self.devices,
-                ).compile()
-                check_compiled(self.programs[piece], "tuning", "use fewer --particles")
-                compile_s += time.perf_counter() - begin
-            state, sizes = self.programs[piece](self.optimizer, self.cost, self.run_key, state)
-            history.extend(int(v) for v in np.asarray(sizes))
-        return state, history, compile_s
+    too_large_hint = "use fewer --particles"
+    history_entry = int
 
 
 def dominated_mask(values: np.ndarray, violation: np.ndarray) -> np.ndarray:

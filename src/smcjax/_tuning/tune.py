@@ -340,6 +340,11 @@ class CompiledChunks:
     single iterations, so that any iteration count needs at most two programs.
     """
 
+    # What a program too large to compile should try, and one history entry from the value
+    # ``optimizer.run`` records per iteration (the best cost).
+    too_large_hint = "use fewer --particles or [robust] variants"
+    history_entry = float
+
     def __init__(self, optimizer, cost, seed: int, devices: int, chunk: int):
         self.optimizer, self.cost, self.devices, self.chunk = optimizer, cost, devices, chunk
         self.key_init = swarm_keys(seed)[0]
@@ -367,14 +372,12 @@ class CompiledChunks:
                     length=piece,
                     devices=self.devices,
                 ).compile()
-                check_compiled(
-                    self.programs[piece], "tuning", "use fewer --particles or [robust] variants"
-                )
+                check_compiled(self.programs[piece], "tuning", self.too_large_hint)
                 compile_s += time.perf_counter() - begin
             state, chunk_history = self.programs[piece](
                 self.optimizer, self.cost, self.run_key, state
             )
-            history.extend(float(v) for v in np.asarray(chunk_history))
+            history.extend(self.history_entry(v) for v in np.asarray(chunk_history))
         return state, history, compile_s
 
 
