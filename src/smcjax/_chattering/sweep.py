@@ -162,13 +162,13 @@ def _rollouts(system, gains, params, x0, lags, substeps, *, dt, steps, solver, m
             steps_to = []
             if "continuous" in modes:
                 k1 = loop.rate(t, z, control.u, control.rate, params)
-                steps_to.append(fused_step(solver, field, t, z, dt, k1, keep))
+                steps_to.append(jnp.stack(fused_step(solver, field, t, z, dt, k1, keep)))
             if "sampled" in modes:
 
                 def hold(tt, zz):
                     return loop.held_vector_field(tt, zz, held, params)
 
-                steps_to.append(fused_step(solver, hold, t, z, dt, hold(t, z), keep))
+                steps_to.append(jnp.stack(fused_step(solver, hold, t, z, dt, hold(t, z), keep)))
             z_new = steps_to[0] if len(steps_to) == 1 else jnp.where(sampled, *steps_to[::-1])
             bad = ~jnp.all(jnp.isfinite(z_new)) | jnp.any(jnp.abs(z_new) > DIVERGENCE)
             nan_if_dead = jnp.where(alive, 1.0, jnp.nan)

@@ -20,6 +20,7 @@ last finite state: ``Solution.diverged`` is set with the time it happened, the m
 what was measured until then, and the trace is NaN from that time on (never silently).
 """
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -33,7 +34,7 @@ from .._spec.schema import MODES as MODES
 from .._spec.schema import check_time_grid
 from .closed_loop import ClosedLoop
 from .metrics import MetricContext, StepRecord, finalize_metrics, init_metrics, update_metrics
-from .solvers import FUSED_SOLVERS, diffrax_solver, fused_step
+from .solvers import FUSED_SOLVERS, diffrax_solver, fused_step, split
 
 # Scans shorter than this run as one plain lax.scan; longer ones without a trace are cut
 # into checkpointed segments (see _scan).
@@ -128,7 +129,9 @@ class _Trace(NamedTuple):
 
 
 class _Carry(NamedTuple):
-    z: jax.Array
+    # The closed-loop state: one (n,) array, or the tuple of its n components where the law
+    # is kept (:func:`_apart`; :func:`_state` stacks them).
+    z: jax.Array | tuple
     metrics: object
     alive: jax.Array
     divergence_time: jax.Array
@@ -153,8 +156,39 @@ def _metric_context(system, params, z0, config):
     )
 
 
+def _apart(system, config) -> bool:
+    """Whether the scan carries the closed-loop state as the tuple of its components.
+
+    Stepped as one (n,) carry, a step's new state is one concatenate, and XLA:CPU fuses the
+    whole step into it: each of its n parts evaluates its own copy of every term it reads, the
+    law's output at every stage included. Carried apart, the components are n outputs and XLA
+    keeps a costly term that several of them read (it never copies an expensive operation
+    into several consumers), at the price of a fusion a term. The law's ``keep_control``
+    says which pays (benchmarks/README.md, "Every example scenario"). The arithmetic is the
+    same either way; where XLA contracts a multiply and an add into one rounding may not be,
+    so the values agree to rounding (tests/core/test_simulate.py).
+    """
+    return config.solver in FUSED_SOLVERS and system.controller.keep_control
+
+
+def _carried(z, apart: bool):
+    """``z`` as the carry holds it (:func:`_apart`)."""
+    return split(z) if apart else z
+
+
+def _state(carry):
+    """The carry's closed-loop state z as one (n,) array."""
+    return jnp.stack(carry.z) if isinstance(carry.z, tuple) else carry.z
+
+
 def _is_bad(z, threshold):
-    return ~jnp.all(jnp.isfinite(z)) | jnp.any(jnp.abs(z) > threshold)
+    """Whether z (an array or the tuple of its components) has a non-finite component or one
+    beyond ``threshold`` in magnitude."""
+    if not isinstance(z, tuple):
+        return ~jnp.all(jnp.isfinite(z)) | jnp.any(jnp.abs(z) > threshold)
+    return functools.reduce(
+        jnp.logical_or, [~jnp.isfinite(c) | (jnp.abs(c) > threshold) for c in z]
+    )
 
 
 def _select(flag, new, old):
@@ -166,7 +200,8 @@ def _trapezoid_weight(n, config):
 
 
 def _advance(carry, z_new, t_next, n, record, ctx, config):
-    """Fold the record at step n, accept z_new unless it diverged."""
+    """Fold the record at step n, accept z_new (held as the carry holds z) unless it
+    diverged."""
     metrics = _select(
         carry.alive,
         update_metrics(carry.metrics, record, _trapezoid_weight(n, config), ctx),
@@ -175,7 +210,7 @@ def _advance(carry, z_new, t_next, n, record, ctx, config):
     bad = _is_bad(z_new, config.divergence_threshold)
     newly_bad = carry.alive & bad
     return carry._replace(
-        z=jnp.where(carry.alive & ~bad, z_new, carry.z),
+        z=_select(carry.alive & ~bad, z_new, carry.z),
         metrics=metrics,
         alive=carry.alive & ~bad,
         divergence_time=jnp.where(newly_bad, t_next, carry.divergence_time),
@@ -185,10 +220,11 @@ def _advance(carry, z_new, t_next, n, record, ctx, config):
 def _trace_entry(system, carry, record, t, params):
     nan_if_dead = jnp.where(carry.alive, 1.0, jnp.nan)
     n = system.layout.plant_size
-    display = system.plant.to_display(carry.z[:n], params)
+    z = _state(carry)
+    display = system.plant.to_display(z[:n], params)
     record = jax.tree.map(lambda v: v * nan_if_dead, record)._replace(t=t)
     return _Trace(
-        state=jnp.concatenate([display, carry.z[n:]]) * nan_if_dead,
+        state=jnp.concatenate([display, z[n:]]) * nan_if_dead,
         record=record,
         reference=system.reference(t)[0] * nan_if_dead,
     )
@@ -235,7 +271,7 @@ def _sensor_inputs(system, carry, params, index):
     xi = sensor.draw(index)
     if sensor.delay == 0:
         return xi, None, None
-    held, buffer = sensor.delayed(carry.buffer, system.reading(carry.z, params, xi))
+    held, buffer = sensor.delayed(carry.buffer, system.reading(_state(carry), params, xi))
     return xi, held, buffer
 
 
@@ -246,10 +282,10 @@ def _first_buffer(system, z0, params):
     return sensor.init_buffer(system.reading(z0, params, sensor.draw(0)))
 
 
-def _start(system, z0, params, solver_state):
+def _start(system, z0, params, solver_state, apart):
     """The scan's first carry: z0, no metrics yet, alive, the sensor's delay line."""
     return _Carry(
-        z0,
+        _carried(z0, apart),
         init_metrics(),
         jnp.asarray(True),
         jnp.asarray(jnp.nan),
@@ -261,6 +297,7 @@ def _start(system, z0, params, solver_state):
 def _continuous_loop(system, gains, params, z0, config, ctx, save_trace):
     """``(body, carry, length)`` of the continuous rollout's scan over the N steps."""
     dt = config.dt
+    apart = _apart(system, config)
 
     def field(t, z, xi=None, held=None):
         return system.vector_field(t, z, gains, params, xi, held)
@@ -279,22 +316,22 @@ def _continuous_loop(system, gains, params, z0, config, ctx, save_trace):
     def body(carry, n):
         t = n * dt
         xi, held, buffer = _sensor_inputs(system, carry, params, n)
-        control = system.control(t, carry.z, gains, params, xi, held)
-        record = system.record(t, carry.z, control.u, control.rate, gains, params)
+        z = _state(carry)
+        control = system.control(t, z, gains, params, xi, held)
+        record = system.record(t, z, control.u, control.rate, gains, params)
         if solver is None:
-            k1 = system.rate(t, carry.z, control.u, control.rate, params)
+            k1 = system.rate(t, z, control.u, control.rate, params)
 
             def stage(tt, zz):
                 return field(tt, zz, xi, held)
 
             step_field = field if system.sensor is None else stage
-            z_new = fused_step(
-                config.solver, step_field, t, carry.z, dt, k1, system.plant.keep_stages
-            )
+            z_new = fused_step(config.solver, step_field, t, z, dt, k1, system.plant.keep_stages)
+            z_new = z_new if apart else jnp.stack(z_new)
             new_state = None
         else:
             z_new, _, _, new_state, _ = solver.step(
-                terms, t, t + dt, carry.z, (xi, held), carry.solver_state, False
+                terms, t, t + dt, z, (xi, held), carry.solver_state, False
             )
         out = _trace_entry(system, carry, record, t, params) if save_trace else None
         carry = _advance(carry, z_new, t + dt, n, record, ctx, config)
@@ -304,7 +341,7 @@ def _continuous_loop(system, gains, params, z0, config, ctx, save_trace):
             carry = carry._replace(buffer=buffer)
         return carry, out
 
-    return body, _start(system, z0, params, solver_state), config.num_steps
+    return body, _start(system, z0, params, solver_state, apart), config.num_steps
 
 
 def _sampled_loop(system, gains, params, z0, config, ctx, save_trace):
@@ -312,6 +349,7 @@ def _sampled_loop(system, gains, params, z0, config, ctx, save_trace):
     each step of it writes the m substeps' trace rows (:func:`_trace_rows`)."""
     dt, m = config.dt, config.substeps
     ts_sample = config.sample_time
+    apart = _apart(system, config)
 
     if config.solver in FUSED_SOLVERS:
         solver, terms = None, None
@@ -327,27 +365,31 @@ def _sampled_loop(system, gains, params, z0, config, ctx, save_trace):
         if system.sensor is not None and held is None:
             # The law reads the sample's reading, held over the sample: the same one the
             # estimator's update takes.
-            held = system.reading(carry.z, params, xi)
-        control = system.control(t_k, carry.z, gains, params, xi, held)
+            held = system.reading(_state(carry), params, xi)
+        control = system.control(t_k, _state(carry), gains, params, xi, held)
         u = control.u
-        solver_state = None if solver is None else solver.init(terms, t_k, t_k + dt, carry.z, u)
+        solver_state = (
+            None if solver is None else solver.init(terms, t_k, t_k + dt, _state(carry), u)
+        )
 
         def substep(inner, j):
             carry, solver_state = inner
             n = k * m + j
             t = n * dt
-            record = system.record(t, carry.z, u, control.rate, gains, params)
+            z = _state(carry)
+            record = system.record(t, z, u, control.rate, gains, params)
             if solver is None:
 
                 def held(tt, zz):
                     return system.held_vector_field(tt, zz, u, params)
 
                 z_new = fused_step(
-                    config.solver, held, t, carry.z, dt, held(t, carry.z), system.plant.keep_stages
+                    config.solver, held, t, z, dt, held(t, z), system.plant.keep_stages
                 )
+                z_new = z_new if apart else jnp.stack(z_new)
             else:
                 z_new, _, _, solver_state, _ = solver.step(
-                    terms, t, t + dt, carry.z, u, solver_state, False
+                    terms, t, t + dt, z, u, solver_state, False
                 )
             out = _trace_entry(system, carry, record, t, params) if save_trace else None
             carry = _advance(carry, z_new, t + dt, n, record, ctx, config)
@@ -362,13 +404,13 @@ def _sampled_loop(system, gains, params, z0, config, ctx, save_trace):
         else:
             (carry, _), out = jax.lax.scan(substep, (carry, solver_state), jnp.arange(m))
         # The controller's state update at the sample (gated by the anti-windup rule).
-        z = system.sample_update(carry.z, control, ts_sample, carry.alive, gains)
-        carry = carry._replace(z=z)
+        z = system.sample_update(_state(carry), control, ts_sample, carry.alive, gains)
+        carry = carry._replace(z=_carried(z, apart))
         if buffer is not None:
             carry = carry._replace(buffer=buffer)
         return carry, out
 
-    return sample_body, _start(system, z0, params, None), config.num_steps // m
+    return sample_body, _start(system, z0, params, None, apart), config.num_steps // m
 
 
 def _trace_rows(trace, config):
@@ -400,8 +442,9 @@ def _adaptive(system, gains, params, z0, config, ctx, save_trace):
     def body(carry, inputs):
         n, z_next = inputs
         t = n * config.dt
-        control = system.control(t, carry.z, gains, params)
-        record = system.record(t, carry.z, control.u, control.rate, gains, params)
+        z = _state(carry)
+        control = system.control(t, z, gains, params)
+        record = system.record(t, z, control.u, control.rate, gains, params)
         out = _trace_entry(system, carry, record, t, params) if save_trace else None
         return _advance(carry, z_next, t + config.dt, n, record, ctx, config), out
 
@@ -476,8 +519,8 @@ def _finish(system, gains, params, config, ctx, carry, trace, save_trace):
     # The last grid point t1 closes the trapezoid.
     per_sample = config.substeps if config.mode == "sampled" else 1
     xi, held, _ = _sensor_inputs(system, carry, params, config.num_steps // per_sample)
-    control = system.control(config.t1, carry.z, gains, params, xi, held)
-    record = system.record(config.t1, carry.z, control.u, control.rate, gains, params)
+    control = system.control(config.t1, _state(carry), gains, params, xi, held)
+    record = system.record(config.t1, _state(carry), control.u, control.rate, gains, params)
     metrics = _select(
         carry.alive, update_metrics(carry.metrics, record, 0.5 * config.dt, ctx), carry.metrics
     )

@@ -170,12 +170,12 @@ def erk_step(vector_field, t, z, dt, tableau, k1, keep=False):
 
 def fused_step(solver: str, vector_field, t, z, dt, k1, keep=False):
     """One step of a solver of :data:`FUSED_SOLVERS` on an (n,) state given its first stage
-    k1 = f(t, z), stepped component by component (:func:`componentwise`); ``keep``: the
-    plant's ``keep_stages``."""
+    k1 = f(t, z), stepped component by component (:func:`componentwise`): the tuple of the
+    new state's components; ``keep``: the plant's ``keep_stages``."""
     field = componentwise(vector_field)
     if solver == "rk4":
         new = rk4_step(field, t, split(z), dt, split(k1), keep)
     else:
         tableau = diffrax_solver(solver).tableau
         new = erk_step(field, t, split(z), dt, tableau, split(k1), keep)
-    return jnp.stack(new)
+    return new

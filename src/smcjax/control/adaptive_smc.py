@@ -26,6 +26,8 @@ class AdaptiveSMC(AbstractSignLaw, entry="adaptive_smc"):
     is not used.
     """
 
+    keep_control = True  # measured: benchmarks/README.md, "Every example scenario"
+
     state_names: ClassVar[tuple[str, ...]] = ("adaptive_gain",)
 
     alpha: float = 0.5

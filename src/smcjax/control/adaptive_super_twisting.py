@@ -22,6 +22,8 @@ class AdaptiveSuperTwisting(AbstractController, entry="adaptive_super_twisting")
     the trace's ``v`` and ``adaptive_gain``. ``alpha`` (the setting) is not used.
     """
 
+    keep_control = True  # measured: benchmarks/README.md, "Every example scenario"
+
     state_names: ClassVar[tuple[str, ...]] = ("v", "adaptive_gain")
 
     alpha: float = 0.5

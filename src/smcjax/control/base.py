@@ -88,6 +88,13 @@ class AbstractController(eqx.Module):
         The names of the law's state components, in the order of the flattened
         :meth:`init_state` (the trace's columns); ``()`` (the default) for a law without
         state.
+    keep_control : bool
+        Whether the rollout keeps the law's output once per evaluation rather than letting
+        XLA recompute it for each state component (the closed-loop state is then stepped
+        as the tuple of its components, ``smcjax._sim.simulate``): a speed hint, the values
+        agree to rounding. True where it was measured to pay, the laws of costly terms
+        (fractional powers, roots, logarithms); ``False`` (the default) otherwise
+        (benchmarks/README.md, "Every example scenario").
 
     Fields (declared by each concrete law)
     --------------------------------------
@@ -109,6 +116,8 @@ class AbstractController(eqx.Module):
     gain_intervals: ClassVar[dict[str, tuple[float, float]]] = {}
     # Optional: a law without state (a static feedback of the error) declares nothing.
     state_names: ClassVar[tuple[str, ...]] = ()
+    # Optional: a speed hint, measured per law.
+    keep_control: ClassVar[bool] = False
 
     alpha: eqx.AbstractVar[float]
     switching: eqx.AbstractVar[str]

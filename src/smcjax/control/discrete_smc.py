@@ -22,6 +22,8 @@ class DiscreteSMC(AbstractSignLaw, entry="discrete_smc"):
     Runs in mode ``sampled`` only (``sample_time`` is the loop's). ``alpha`` is not used.
     """
 
+    keep_control = True  # measured: benchmarks/README.md, "Every example scenario"
+
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sign")
     boundary: float = 0.05

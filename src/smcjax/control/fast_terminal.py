@@ -19,6 +19,8 @@ class FastTerminal(AbstractSignLaw, entry="fast_terminal"):
     surface, and for rho > gamma faster than linear far from it. ``alpha`` is not used.
     """
 
+    keep_control = True  # measured: benchmarks/README.md, "Every example scenario"
+
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05

@@ -17,6 +17,8 @@ class FixedTime(AbstractSignLaw, entry="fixed_time"):
     ``alpha`` is not used.
     """
 
+    keep_control = True  # measured: benchmarks/README.md, "Every example scenario"
+
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sign")
     boundary: float = 0.05

@@ -22,6 +22,8 @@ class IntegralSMC(AbstractSignLaw, entry="integral_smc"):
     law's state (the trace's column). ``alpha`` is not used.
     """
 
+    keep_control = True  # measured: benchmarks/README.md, "Every example scenario"
+
     state_names: ClassVar[tuple[str, ...]] = ("w",)
 
     alpha: float = 0.5

@@ -16,6 +16,8 @@ class PredefinedTime(AbstractSignLaw, entry="predefined_time"):
     gain Tc itself. ``alpha`` is not used.
     """
 
+    keep_control = True  # measured: benchmarks/README.md, "Every example scenario"
+
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sign")
     boundary: float = 0.05

@@ -20,6 +20,8 @@ class QuasiContinuous(AbstractController, entry="quasi_continuous"):
     exact one (``hosm`` of order 2 is the same law).
     """
 
+    keep_control = True  # measured: benchmarks/README.md, "Every example scenario"
+
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sat")  # not read
     boundary: float = 0.05

@@ -24,6 +24,8 @@ class SuperTwisting(AbstractController, entry="super_twisting"):
     ``alpha`` is not used: the exponent is the algorithm's 1/2.
     """
 
+    keep_control = True  # measured: benchmarks/README.md, "Every example scenario"
+
     state_names: ClassVar[tuple[str, ...]] = ("v",)
 
     alpha: float = 0.5

@@ -26,6 +26,8 @@ class Terminal(AbstractSignLaw, entry="terminal"):
     ``alpha`` is not used.
     """
 
+    keep_control = True  # measured: benchmarks/README.md, "Every example scenario"
+
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05

@@ -20,6 +20,8 @@ class Twisting(AbstractController, entry="twisting"):
     it a boundary-layer approximation. ``alpha`` is not used.
     """
 
+    keep_control = True  # measured: benchmarks/README.md, "Every example scenario"
+
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sign")
     boundary: float = 0.05
