@@ -329,16 +329,28 @@ NOTES = """Reading the table:
 - This table was measured on another machine than the previous one (an AMD EPYC where the
   previous was an Intel Xeon): the same programs give other ratios there (the PID-SMC and
   DC motor loops higher, the tank and the continuous Van der Pol loops lower), so compare
-  ratios within one table. On this machine the commit before the closed loop's
-  restructuring (06273e6) measured, in the same session: terminal_van_der_pol 0.58 / 0.53 /
-  0.57 (best / median / CPU), against about 0.31 here. The stateless terminal law's loop
-  lost the integral column it did not use (fewer flops, 327 -> 220 per particle-step), and
-  XLA:CPU then fused each RK4 step into one concatenate whose branches, one per state
-  component, each evaluate the law's four stages (before, the integral's rate gave each
-  stage's command a second consumer, which kept it computed once): about twice the law's
-  arithmetic. The other earlier examples are within the run-to-run spread of the commit
-  before. Not fixed yet; the route to try is a scan carry of the state's components, whose
-  multi-output fusion shares the law between them.
+  ratios within one table.
+- The laws of costly terms (terminal, fast terminal, fixed- and predefined-time, twisting,
+  quasi-continuous, super-twisting and adaptive super-twisting, adaptive, integral and
+  discrete SMC) declare `keep_control`: their rollouts carry the closed-loop state as the
+  tuple of its components. Carried as one (n,) array, a step's new state is one concatenate,
+  and XLA:CPU fused the whole RK4 step into it: each of its n parts, one per state component,
+  evaluated its own copy of the law's four stages. With n outputs XLA keeps a costly term
+  that several read (it copies no expensive operation into several consumers), at the price
+  of a fusion a kept term, which costs more than it saves where the law is cheap. Measured in
+  one session on the same code with the layout forced either way (load average 3 to 4, so
+  the CPU-time ratios), JAX / Numba apart against whole: terminal 0.53 / 0.31, fast
+  terminal 0.49 / 0.29, fixed time 0.72 / 0.41, predefined time 0.40 / 0.19, twisting
+  0.83 / 0.48, quasi-continuous 0.84 / 0.57, super-twisting 0.62 / 0.45, adaptive 0.56 /
+  0.48, adaptive super-twisting 0.51 / 0.44, integral 0.76 / 0.69, discrete 0.39 / 0.32.
+  The others stay whole: the DC motor's tanh law 0.72 / 1.08, chapter 4's PI-2SMC with PD
+  1.03 / 1.10 and 0.88 / 1.16, the PID-SMC loops mixed (pendulum 0.97 / 1.04, swing-up
+  0.97 / 0.86, cart-pole 0.61 / 0.64, Van der Pol 0.80 / 0.78), the tank's PI-SMC 0.78 /
+  0.72 but its robust grid 0.56 / 0.59, HOSM 0.83 / 0.79. The implicit example is the `smc`
+  law, whole for the DC motor's sake (0.35 / 0.27 apart). The terminal law had been at 0.58
+  before the closed loop's restructuring (06273e6), when the integral's rate gave each
+  stage's command a second consumer; the restructuring dropped that unused column and the
+  law fell to 0.31.
 - The tank: its kernel (since this run) computes the level's cube root with s_cbrt.c's
   algorithm inline, keeps gains and parameters in contiguous (P,) rows and writes no
   integer power (Numba's `x ** 2` is a loop, which stopped LLVM's vectoriser), so its particle
