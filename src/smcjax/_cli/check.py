@@ -43,6 +43,16 @@ def _numbers(values: dict) -> str:
     return ", ".join(f"{name} = {value:g}" for name, value in values.items()) or "(none)"
 
 
+def _distribution(distribution: dict) -> str:
+    """``m normal(std 5 %), l uniform(+-10 %)``: a ``[robust] distribution``."""
+    return ", ".join(
+        f"{n} normal(std {100 * d['std']:g} %)"
+        if d["kind"] == "normal"
+        else f"{n} uniform(+-{100 * d['rel']:g} %)"
+        for n, d in distribution.items()
+    )
+
+
 def _signal(spec) -> str:
     fields = spec.to_dict()
     kind = fields.pop("kind")
@@ -175,6 +185,8 @@ def report(scenario, gains_path=None) -> dict:
             "disturbances": len(robust.get("disturbances", [None])),
             "aggregate": robust["aggregate"],
         }
+        if "distribution" in robust:  # what validate and sensitivity sample
+            out["robust"]["distribution"] = dict(robust["distribution"])
     return out
 
 
@@ -221,6 +233,11 @@ def format_report(out: dict) -> str:
             f"  robust       {robust['scenarios']:,} scenarios ({robust['method']}"
             f"{' of ' + varied if varied else ''}; {robust['disturbances']} disturbance "
             f"variant{'s' if robust['disturbances'] > 1 else ''}), aggregate {robust['aggregate']}"
+            + (
+                f"; distribution {_distribution(robust['distribution'])}"
+                if "distribution" in robust
+                else ""
+            )
         )
     lines += [f"  note: {note}" for note in out["notes"]]
     return "\n".join(lines)

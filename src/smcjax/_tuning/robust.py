@@ -120,6 +120,11 @@ def robust_grid(scenario) -> RobustGrid:
             "the scenario has no [robust] table; add e.g. [robust] vary = { m = 0.1 } "
             "aggregate = 'worst'"
         )
+    if not robust["vary"] and "disturbances" not in robust:
+        raise ConfigError(
+            "the [robust] table has only a distribution, which validate and sensitivity "
+            "sample; a robust tune needs a grid: add vary = { m = 0.1 } or disturbances"
+        )
     count = (
         2 ** len(robust["vary"]) if robust["method"] == "corners" else robust["samples"]
     ) * len(robust.get("disturbances", [None]))

@@ -36,7 +36,9 @@ from .read import parse_toml as parse_toml
 from .read import read_json as read_json
 from .read import read_text as read_text
 from .robust import AGGREGATES as AGGREGATES
+from .robust import DISTRIBUTION_KINDS as DISTRIBUTION_KINDS
 from .robust import GRID_METHODS as GRID_METHODS
+from .robust import parse_distribution as parse_distribution
 from .robust import parse_robust as parse_robust
 from .scenario import DIFFRAX_STEP_SOLVERS as DIFFRAX_STEP_SOLVERS
 from .scenario import FUSED_SOLVERS as FUSED_SOLVERS
