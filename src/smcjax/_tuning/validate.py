@@ -101,9 +101,10 @@ def factors_from_unit(unit: np.ndarray, laws: dict[str, Marginal]) -> np.ndarray
     return np.stack(columns, axis=1)
 
 
-def unit_draws(n: int, k: int, seed: int) -> np.ndarray:
-    """``(n, k)`` uniform draws in (0, 1) from the validation stream of ``seed``."""
-    rng = np.random.default_rng([VALIDATION_STREAM, seed])
+def unit_draws(n: int, k: int, seed: int, stream: int = VALIDATION_STREAM) -> np.ndarray:
+    """``(n, k)`` uniform draws in (0, 1) from ``stream`` (the validation stream by default)
+    of ``seed``."""
+    rng = np.random.default_rng([stream, seed])
     # random() is in [0, 1): 1 - it is in (0, 1], and 0 < u < 1 keeps ndtri finite.
     return np.clip(1.0 - rng.random((n, k)), np.finfo(float).tiny, 1.0 - np.finfo(float).eps)
 
@@ -289,7 +290,7 @@ def percentiles(values: np.ndarray) -> dict:
     return out
 
 
-def _check_count(value, what: str, minimum: int = 1, maximum: int = MAX_SAMPLES) -> int:
+def check_count(value, what: str, minimum: int = 1, maximum: int = MAX_SAMPLES) -> int:
     if (
         isinstance(value, bool)
         or not isinstance(value, int | np.integer)
@@ -335,9 +336,9 @@ def validate(
     ConfigError
         Bad settings, or a scenario without a ``[robust]`` distribution or box.
     """
-    samples = _check_count(samples, "samples")
-    seed = _check_count(seed, "seed", 0, 2**63 - 1)
-    batch = _check_count(batch, "batch")
+    samples = check_count(samples, "samples")
+    seed = check_count(seed, "seed", 0, 2**63 - 1)
+    batch = check_count(batch, "batch")
     scenario = scenario_and_gains(scenario_or_gains_doc, "validate", source)
     if gains:
         scenario = scenario.replace(gains={**scenario.controller.gains, **gains})
