@@ -51,6 +51,12 @@ _LAZY = {
     "RefineResult": "._tuning.refine",
     "robust_cost": "._tuning.robust",
     "robust_report": "._tuning.robust",
+    "validate": "._tuning.validate",
+    "Validation": "._tuning.validate",
+    "sensitivity": "._tuning.sensitivity",
+    "Sensitivity": "._tuning.sensitivity",
+    "sobol_indices": "._tuning.sensitivity",
+    "SobolIndices": "._tuning.sensitivity",
     "initialize_distributed": "._tuning.distributed",
     "Cluster": "._tuning.distributed",
     "register_plant": "._spec.registry",
@@ -110,8 +116,14 @@ if TYPE_CHECKING:
     from ._tuning.refine import refine as refine
     from ._tuning.robust import robust_cost as robust_cost
     from ._tuning.robust import robust_report as robust_report
+    from ._tuning.sensitivity import Sensitivity as Sensitivity
+    from ._tuning.sensitivity import SobolIndices as SobolIndices
+    from ._tuning.sensitivity import sensitivity as sensitivity
+    from ._tuning.sensitivity import sobol_indices as sobol_indices
     from ._tuning.tune import TuneResult as TuneResult
     from ._tuning.tune import tune as tune
+    from ._tuning.validate import Validation as Validation
+    from ._tuning.validate import validate as validate
     from .estimators.differentiation import differentiate as differentiate
     from .interop.python_control import linearise as linearise
     from .interop.python_control import to_control as to_control

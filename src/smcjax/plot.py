@@ -1,6 +1,6 @@
 """Matplotlib figures for responses, errors, control, sliding phase portraits, convergence
-curves, Pareto fronts, chattering (predicted beside simulated) and metric tables. Used by the CLI,
-``smcjax reproduce`` and the notebooks.
+curves, Pareto fronts, Monte Carlo validation histograms, chattering (predicted beside
+simulated) and metric tables. Used by the CLI, ``smcjax reproduce`` and the notebooks.
 
 :func:`phase_portrait` is the one that simulates: it runs a scenario's closed loop from a
 grid of initial states (JAX is imported when it is called).
@@ -455,6 +455,43 @@ def plot_pareto_front(points, objectives, path=None, *, marked=None, title=None)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend()
     fig.suptitle(title or "Pareto front")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_validation(result, path=None, *, title=None, bins=40):
+    """Histograms of a Monte Carlo validation (:func:`smcjax.validate`): the cost, then each
+    constrained metric with its bound, the 95th percentile marked. Diverged samples (and an
+    event that never occurred: +inf) cannot be binned; each panel's legend counts them."""
+    panels = [("cost", np.asarray(result.cost, dtype=float), None)]
+    panels += [
+        (name, np.asarray(result.metrics[name], dtype=float), bound)
+        for name, bound in result.constraints.items()
+    ]
+    columns = min(len(panels), 3)
+    rows = -(-len(panels) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(5.0 * columns, 3.8 * rows), squeeze=False)
+    for ax in axes.ravel()[len(panels) :]:
+        ax.set_visible(False)
+    for ax, (name, values, bound) in zip(axes.ravel(), panels, strict=False):
+        finite = values[np.isfinite(values)]
+        left = values.size - finite.size
+        label = f"{finite.size:,} samples" + (f" ({left:,} infinite, not shown)" if left else "")
+        if finite.size:
+            ax.hist(finite, bins=bins, color="C0", alpha=0.8, label=label)
+            p95 = np.quantile(values, 0.95, method="inverted_cdf")
+            if np.isfinite(p95):
+                ax.axvline(p95, color="C1", linestyle="--", label=f"p95 {p95:.4g}")
+        else:
+            ax.text(0.5, 0.5, label, ha="center", va="center", transform=ax.transAxes)
+        if bound is not None:
+            ax.axvline(bound, color="C3", label=f"bound {bound:g}")
+        ax.set_xlabel(name)
+        ax.set_ylabel("samples")
+        ax.grid(True, alpha=0.3)
+        if finite.size or bound is not None:
+            ax.legend(fontsize="small")
+    fig.suptitle(title or f"Monte Carlo validation ({result.samples:,} samples)")
     fig.tight_layout()
     return _save(fig, path)
 

@@ -30,9 +30,11 @@ def build_parser() -> argparse.ArgumentParser:
         pareto,
         refine,
         reproduce,
+        sensitivity,
         simulate,
         tank,
         tune,
+        validate,
     )
 
     parser = _Parser(
@@ -48,6 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
         tune,
         pareto,
         refine,
+        validate,
+        sensitivity,
         identify,
         demo,
         tank,

@@ -167,7 +167,7 @@ class Sensitivity(NamedTuple):
     ----------
     gains : dict
     cost : float
-        The nominal cost.
+        The nominal cost (NaN without the local sensitivities).
     d_cost_d_params : dict of str to float
         ``dJ/dp`` for every plant parameter.
     elasticities : dict of str to float
@@ -239,6 +239,7 @@ def sensitivity(
     level: float = CONFIDENCE,
     batch: int = DEFAULT_BATCH,
     sobol: bool = True,
+    local: bool = True,
     metrics=None,
     source: str | None = None,
     progress: Callable[[int, int], None] | None = None,
@@ -264,6 +265,9 @@ def sensitivity(
     sobol : bool
         Compute the Sobol indices (needs a ``[robust]`` distribution or box; without one,
         or with ``sobol=False``, only the local sensitivities).
+    local : bool
+        Compute the local sensitivities (``local=False``: the Sobol indices only; the
+        derivatives are then None and empty).
     metrics : sequence of str, optional
         The metrics differentiated by the gains, ``"cost"`` and any of
         :data:`smcjax._tuning.validate.REPORTED_METRICS` (default: all of them). Each one
@@ -290,15 +294,20 @@ def sensitivity(
         )
     metrics = tuple(m for m in reported if m in metrics)
     measure, vector = sample_measure(scenario)
-    cost, d_params = jax.device_get(_d_cost_d_params(measure, vector))
-    d_gains = jax.device_get(_d_metrics_d_gains(measure, vector, metrics)) if metrics else {}
-    cost = float(cost)
     nominal = scenario.plant.parameters()
-    d_cost = {name: float(getattr(d_params, name)) for name in nominal._fields}
-    elasticities = {
-        name: float(getattr(nominal, name) * d / cost) if cost != 0.0 else float("nan")
-        for name, d in d_cost.items()
-    }
+    cost, d_cost, elasticities, d_gains = float("nan"), {}, {}, {}
+    if local:
+        cost, d_params = jax.device_get(_d_cost_d_params(measure, vector))
+        cost = float(cost)
+        d_cost = {name: float(getattr(d_params, name)) for name in nominal._fields}
+        elasticities = {
+            name: float(getattr(nominal, name) * d / cost) if cost != 0.0 else float("nan")
+            for name, d in d_cost.items()
+        }
+        if metrics:
+            d_gains = jax.device_get(_d_metrics_d_gains(measure, vector, metrics))
+    else:
+        metrics = ()
     per_gain = {
         metric: {name: float(d_gains[metric][i]) for i, name in enumerate(measure.names)}
         for metric in metrics
@@ -338,10 +347,12 @@ def sensitivity(
 
 def format_sensitivity(summary: dict) -> str:
     """The summary as text: the local sensitivities, then the Sobol indices."""
-    lines = [f"cost {summary['cost']:.8g} at the nominal parameters"]
-    lines.append("  d cost / d parameter (elasticity: % cost per % parameter)")
-    for name, value in summary["d_cost_d_params"].items():
-        lines.append(f"    {name:<8} {value:>14.6g}  ({summary['elasticities'][name]:.4g})")
+    lines = []
+    if summary["d_cost_d_params"]:
+        lines.append(f"cost {summary['cost']:.8g} at the nominal parameters")
+        lines.append("  d cost / d parameter (elasticity: % cost per % parameter)")
+        for name, value in summary["d_cost_d_params"].items():
+            lines.append(f"    {name:<8} {value:>14.6g}  ({summary['elasticities'][name]:.4g})")
     if summary["d_metrics_d_gains"]:
         gains = list(next(iter(summary["d_metrics_d_gains"].values())))
         lines.append("  d metric / d gain")
