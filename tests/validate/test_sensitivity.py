@@ -92,6 +92,7 @@ def test_sobol_indices_of_a_cost_that_depends_on_one_parameter_only():
     }
     result = sj.sensitivity(scenario_from_dict(data), samples=32, local=False)
     indices = result.sobol
+    assert indices is not None
     assert indices.names == ("m", "g_min")
     assert indices.total[0] > 0.95 and indices.total[1] < 0.05
     assert indices.first[0] > 0.95 and abs(indices.first[1]) < 0.05

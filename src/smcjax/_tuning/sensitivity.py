@@ -7,9 +7,8 @@ Local, exact
     keeps its nominal value, as on the robust grid), with the elasticity ``(p / J) dJ/dp``
     (the percent change of the cost per percent change of p); and ``d metric / d gain`` for
     the cost and every reported metric, by ``jax.jacfwd`` (one tangent lane per tuned gain).
-    An event time (settling, rise, reaching) is piecewise smooth in the gains: its
-    derivative is that of the interpolated crossing, and +inf or NaN where the event does
-    not occur.
+    An event time (settling, rise, reaching) is a grid time, piecewise constant in the
+    gains: its derivative is 0 where it is defined (NaN where the event does not occur).
 Global, variance-based
     Sobol first-order and total indices of the cost over the ``[robust]`` distribution (or
     uniform over its box; :mod:`smcjax._tuning.validate` draws them from their own seed
