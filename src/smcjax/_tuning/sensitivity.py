@@ -25,8 +25,8 @@ Global, variance-based
     Var(J) like the sample variance, but one that needs no mean and makes the estimators
     exact in the two cases that can be known in advance: a parameter the cost does not
     depend on has f_ABi = f_A, hence S_Ti = 0 exactly (and S_i = 0 to rounding); the one
-    parameter a cost depends on alone has f_ABi = f_B, hence S_i = S_Ti = 1 to rounding. Rows with a non-finite cost (a
-    diverged rollout) are left out, and counted. The confidence intervals are bootstrap
+    parameter a cost depends on alone has f_ABi = f_B, hence S_i = S_Ti = 1 to rounding.
+    Rows with a non-finite cost (a diverged rollout) are left out, and counted. The confidence intervals are bootstrap
     percentile intervals: the N rows resampled with replacement ``resamples`` times.
 """
 
