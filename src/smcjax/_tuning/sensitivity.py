@@ -26,8 +26,9 @@ Global, variance-based
     exact in the two cases that can be known in advance: a parameter the cost does not
     depend on has f_ABi = f_A, hence S_Ti = 0 exactly (and S_i = 0 to rounding); the one
     parameter a cost depends on alone has f_ABi = f_B, hence S_i = S_Ti = 1 to rounding.
-    Rows with a non-finite cost (a diverged rollout) are left out, and counted. The confidence intervals are bootstrap
-    percentile intervals: the N rows resampled with replacement ``resamples`` times.
+    Rows with a non-finite cost (a diverged rollout) are left out, and counted. The
+    confidence intervals are bootstrap percentile intervals: the N rows resampled with
+    replacement ``resamples`` times.
 """
 
 import functools
