@@ -3,6 +3,7 @@ bad input (names, kinds, widths) refused in one line naming the valid choices (h
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from pathlib import Path
@@ -135,3 +136,25 @@ def test_a_bad_distribution_is_exit_2_on_the_command_line(cli, tmp_path):
         run = cli("check", path)
         assert run.returncode == 2 and run.stdout == ""
         assert run.stderr.count("\n") == 1 and expected in run.stderr
+
+
+def test_check_reports_the_distribution_and_a_table_without_a_grid(cli, tmp_path):
+    text = (ROOT / "examples" / "pendulum_stabilisation.toml").read_text()
+    path = tmp_path / "d.toml"
+    path.write_text(text + "\n[robust]\ndistribution = { m = { kind = 'normal', std = 0.05 } }\n")
+    run = cli("check", path)
+    assert run.returncode == 0, run.stderr
+    assert "robust       no tuning grid; distribution m normal(std 5 %)" in run.stdout
+    run = cli("check", path, "--json")
+    robust = json.loads(run.stdout)["robust"]
+    assert robust["scenarios"] == 0
+    assert robust["distribution"] == {"m": {"kind": "normal", "std": 0.05}}
+
+
+def test_a_robust_tune_needs_a_grid_not_only_a_distribution(cli, tmp_path):
+    text = (ROOT / "examples" / "pendulum_stabilisation.toml").read_text()
+    path = tmp_path / "d.toml"
+    path.write_text(text + "\n[robust]\ndistribution = { m = { kind = 'uniform', rel = 0.1 } }\n")
+    run = cli("tune", path, "--robust", "--out", tmp_path / "g.json", "--quiet")
+    assert run.returncode == 2 and run.stderr.count("\n") == 1
+    assert "a robust tune needs a grid: add vary" in run.stderr

@@ -34,7 +34,10 @@ def register(sub) -> None:
 
 def robust_grid_size(robust: dict) -> int:
     """Scenarios of a resolved ``[robust]`` table: parameter variants (2^k corners or the
-    Latin-hypercube samples) times disturbance variants (the scenario's own if none)."""
+    Latin-hypercube samples) times disturbance variants (the scenario's own if none); 0 for
+    a table with only a ``distribution`` (no tuning grid)."""
+    if not robust["vary"] and "disturbances" not in robust:
+        return 0
     variants = 2 ** len(robust["vary"]) if robust["method"] == "corners" else robust["samples"]
     return variants * len(robust.get("disturbances", [None]))
 
@@ -229,16 +232,20 @@ def format_report(out: dict) -> str:
         lines.append("  robust       none (`--robust` needs a [robust] table)")
     else:
         varied = ", ".join(f"{n} +-{100 * f:g} %" for n, f in robust["vary"].items())
-        lines.append(
-            f"  robust       {robust['scenarios']:,} scenarios ({robust['method']}"
-            f"{' of ' + varied if varied else ''}; {robust['disturbances']} disturbance "
-            f"variant{'s' if robust['disturbances'] > 1 else ''}), aggregate {robust['aggregate']}"
-            + (
-                f"; distribution {_distribution(robust['distribution'])}"
-                if "distribution" in robust
-                else ""
-            )
+        sampled = (
+            f"distribution {_distribution(robust['distribution'])}"
+            if "distribution" in robust
+            else ""
         )
+        if robust["scenarios"] == 0:
+            lines.append(f"  robust       no tuning grid; {sampled} (validate, sensitivity)")
+        else:
+            lines.append(
+                f"  robust       {robust['scenarios']:,} scenarios ({robust['method']}"
+                f"{' of ' + varied if varied else ''}; {robust['disturbances']} disturbance "
+                f"variant{'s' if robust['disturbances'] > 1 else ''}), aggregate "
+                f"{robust['aggregate']}" + (f"; {sampled}" if sampled else "")
+            )
     lines += [f"  note: {note}" for note in out["notes"]]
     return "\n".join(lines)
 
