@@ -9,15 +9,18 @@ both sit at the bottom of their basins and the comparison is less one of the swa
 Every gain vector is validated by ``smcjax.validate`` on the same 1000 held-out draws,
 uniform in the same box (the validation seed stream, apart from the grid's and the swarm's
 seeds), and the 95th percentiles of their costs compared; the draws being the same, the
-fraction of draws on which the CVaR gains cost less is reported too. Repeated for several
-swarm seeds.
+fraction of draws on which the CVaR gains cost less is reported too. A third comparison
+takes the swarm's luck out: the nominal tune's gains refined on the CVaR ("same start")
+against the same gains refined nominally. Repeated for several swarm seeds.
 
-Writes benchmarks/results/validate.json and validate.md.
+Writes benchmarks/results/validate.json and validate.md (``--report``: validate.md again
+from validate.json).
 """
 
 import json
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -35,6 +38,7 @@ SWARM = dict(particles=50, subswarms=5, iterations=90)  # the default MPSO swarm
 SEEDS = (0, 1, 2, 3)
 SAMPLES = 1000
 REFINE_STEPS = 100
+STAGES = ("tuned", "refined", "same start")
 
 
 def main() -> None:
@@ -45,13 +49,16 @@ def main() -> None:
     rows = []
     for seed in SEEDS:
         row = {"seed": seed}
-        for stage in ("tuned", "refined"):
+        for stage in STAGES:
             row[stage] = {}
-        costs = {"tuned": {}, "refined": {}}
-        for label, cost_fn in (("nominal", None), ("cvar", sj.robust_cost(scenario))):
+        costs = {stage: {} for stage in STAGES}
+        robust = sj.robust_cost(scenario)
+        tuned_nominal = None
+        for label, cost_fn in (("nominal", None), ("cvar", robust)):
             start = time.perf_counter()
             tuned = sj.tune(scenario, seed=seed, cost_fn=cost_fn, devices=1, **SWARM)
             tune_s = time.perf_counter() - start
+            tuned_nominal = tuned_nominal or tuned.gains
             start = time.perf_counter()
             refined = sj.refine(
                 scenario.replace(gains=tuned.gains), steps=REFINE_STEPS, cost_fn=cost_fn
@@ -71,7 +78,24 @@ def main() -> None:
                     "cost": summary["cost"],
                     "diverged": summary["diverged"],
                 }
-        for stage in ("tuned", "refined"):
+        # The swarm's luck taken out: the CVaR refined from the nominal tune's gains, against
+        # the nominal refinement of the same gains.
+        start = time.perf_counter()
+        same = sj.refine(scenario.replace(gains=tuned_nominal), steps=REFINE_STEPS, cost_fn=robust)
+        seconds = time.perf_counter() - start
+        check = sj.validate(scenario.replace(gains=same.gains), samples=SAMPLES, seed=0)
+        costs["same start"] = {"nominal": costs["refined"]["nominal"], "cvar": check.cost}
+        row["same start"] = {
+            "nominal": row["refined"]["nominal"],
+            "cvar": {
+                "gains": same.gains,
+                "objective": same.final_cost,
+                "seconds": seconds,
+                "cost": check.summary()["cost"],
+                "diverged": check.summary()["diverged"],
+            },
+        }
+        for stage in STAGES:
             # The same draws (one seed): the comparison is paired, draw by draw.
             c = costs[stage]
             row[stage]["cvar_better_fraction"] = float(np.mean(c["cvar"] < c["nominal"]))
@@ -86,8 +110,13 @@ def main() -> None:
         "samples": SAMPLES,
         "rows": rows,
     }
-    results = ROOT / "results"
-    (results / "validate.json").write_text(json.dumps(out, indent=2) + "\n")
+    (ROOT / "results" / "validate.json").write_text(json.dumps(out, indent=2) + "\n")
+    write_report(out)
+
+
+def write_report(out: dict) -> None:
+    """results/validate.md from the measurements (``--report``: from validate.json)."""
+    rows = out["rows"]
     lines = [
         f"Device: {out['device']}; 1-minute load average {out['load']:.1f} on {out['cores']} "
         "cores. Pendulum stabilisation (examples/pendulum_stabilisation.toml, 3000 sampled RK4 "
@@ -96,14 +125,15 @@ def main() -> None:
         f"same objective; the robust objective is the CVaR at 0.8 of {ROBUST['samples']} "
         f"Latin-hypercube masses. Every gain vector validated on the same {SAMPLES} held-out "
         "draws of m uniform in the box (`smcjax.validate`, seed 0); costs are ISE + 1e-6 x "
-        "chattering.",
+        "chattering. Stage `same start`: the nominal tune's gains refined on each objective "
+        "(its nominal row is the `refined` nominal row).",
         "",
         "| swarm seed | stage | tuned on | objective | p5 | p50 | p95 | max | diverged | "
         "time [s] | draws where cvar is cheaper |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
-        for stage in ("tuned", "refined"):
+        for stage in STAGES:
             for label in ("nominal", "cvar"):
                 r = row[stage][label]
                 c = r["cost"]
@@ -115,17 +145,41 @@ def main() -> None:
                     + (f"{100 * better:.1f} % |" if label == "cvar" else " |")
                 )
     lines.append("")
-    for stage in ("tuned", "refined"):
+    met = True
+    for stage in STAGES:
         lower = sum(
             row[stage]["cvar"]["cost"]["p95"] < row[stage]["nominal"]["cost"]["p95"]
             for row in rows
         )
+        met = met and lower == len(rows)
+        gaps = [
+            100 * (1 - row[stage]["cvar"]["cost"]["p95"] / row[stage]["nominal"]["cost"]["p95"])
+            for row in rows
+        ]
         lines.append(
-            f"{stage}: the CVaR gains have the lower p95 for {lower} of {len(rows)} seeds."
+            f"- {stage}: the CVaR gains have the lower p95 for {lower} of {len(rows)} seeds "
+            f"(p95 lower by {', '.join(f'{g:+.3f}' for g in gaps)} %)."
         )
-    (results / "validate.md").write_text("\n".join(lines) + "\n")
+    spread = [
+        100 * (row["tuned"][label]["cost"]["max"] / row["tuned"][label]["cost"]["p5"] - 1)
+        for row in rows
+        for label in ("nominal", "cvar")
+    ]
+    lines += [
+        "",
+        'Done-when (issue 24: gains tuned with `aggregate = "cvar"` have a lower '
+        "95th-percentile cost on 1000 held-out `validate` samples than nominally tuned gains): "
+        f"**{'met' if met else 'NOT met for every seed'}**. The mass moves every gain "
+        f"vector's cost by about the same {min(spread):.1f} to {max(spread):.1f} % "
+        "(p5 to max), so the nominal and the CVaR optima nearly coincide on this scenario, and "
+        "the p95 differences are of the order of the differences between swarm seeds.",
+    ]
+    (ROOT / "results" / "validate.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
 if __name__ == "__main__":
-    main()
+    if "--report" in sys.argv[1:]:
+        write_report(json.loads((ROOT / "results" / "validate.json").read_text()))
+    else:
+        main()

@@ -54,6 +54,11 @@ SECTIONS = (
         "constraints.md",
     ),
     ("Design to specifications: Pareto fronts", "`bench_pareto.py`, issue 24", "pareto.md"),
+    (
+        "Design to specifications: Monte Carlo validation of robust tuning",
+        "`bench_validate.py`, issue 24",
+        "validate.md",
+    ),
 )
 
 

@@ -20,6 +20,7 @@ SCRIPTS = (
     "bench_output_feedback.py",
     "bench_constraints.py",
     "bench_pareto.py",
+    "bench_validate.py",
 )
 
 if __name__ == "__main__":
