@@ -2,13 +2,13 @@
 distribution asked for), each sample's cost equal to its own rollout's, the batching, the
 constraints' fractions and divergent samples counted as data."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import smcjax as sj
 from smcjax._sim.build import build_closed_loop
-from smcjax._sim.simulate import rollout
 from smcjax._spec.schema import scenario_from_dict
 from smcjax._tuning.cost import objective_value
 from smcjax._tuning.validate import (
@@ -62,7 +62,7 @@ def test_each_sample_is_its_own_rollout_and_batches_do_not_matter(vdp):
     gains = scenario.controller.gains
     for j in (0, 9):
         drawn = params._replace(**{k: v[j] for k, v in result.parameters.items()})
-        sol = rollout(system, gains, drawn, jnp.asarray(x0), config, save_trace=False)
+        sol = sj.simulate(system, gains, drawn, jnp.asarray(x0), config, save_trace=False)
         cost = float(objective_value(sol.metrics, "ise", {}, config.t1))
         assert result.cost[j] == pytest.approx(cost, rel=1e-12)
         assert result.metrics["ise"][j] == pytest.approx(float(sol.metrics["ise"]), rel=1e-12)
@@ -108,3 +108,20 @@ def test_percentiles_are_sample_values():
     values = np.array([3.0, 1.0, np.inf, 2.0])
     p = percentiles(values)
     assert p["p5"] == 1.0 and p["p50"] == 2.0 and p["p95"] == np.inf and p["max"] == np.inf
+
+
+def test_at_the_nominal_parameters_a_sample_costs_what_tuning_charges(vdp):
+    # With sensor noise: the cost is the mean over the same realisations as the tuning
+    # cost's, each constrained metric the worst of them.
+    from smcjax._tuning.cost import make_cost, measure_cost
+    from smcjax._tuning.validate import measure_batch, sample_measure
+
+    vdp["sensor"] = {"noise": {"x1": 1e-3}, "seed": 3, "noise_seeds": 3}
+    vdp["tuning"]["constraints"] = {"max_abs_u": 150.0}
+    scenario = scenario_from_dict(vdp)
+    measure, vector = sample_measure(scenario)
+    nominal = jax.tree.map(lambda v: jnp.asarray([v, v]), measure.params)
+    out = measure_batch(measure, vector, nominal)
+    cost, values, _ = measure_cost(make_cost(scenario), vector)
+    assert float(out["cost"][0]) == float(cost)
+    assert float(out["max_abs_u"][1]) == float(values[0])
