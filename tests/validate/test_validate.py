@@ -48,9 +48,12 @@ def test_draws_are_held_out_from_the_tuning_seeds():
 def test_a_box_without_a_distribution_is_sampled_uniformly(vdp):
     vdp["robust"] = {"vary": {"mu": 0.1}}
     assert marginals(scenario_from_dict(vdp)) == {"mu": Marginal("uniform", 0.1)}
+    # Neither: every parameter of the plant within +-10 % (the thesis's variations).
     vdp["robust"] = {"disturbances": [{"kind": "none"}]}
-    with pytest.raises(sj.ConfigError, match=r"validate samples the \[robust\] distribution"):
-        sj.validate(scenario_from_dict(vdp), samples=2)
+    expected = {name: Marginal("uniform", 0.1) for name in ("a", "mu", "b")}
+    assert marginals(scenario_from_dict(vdp)) == expected
+    result = sj.validate(scenario_from_dict(vdp), samples=2)
+    assert set(result.parameters) == set(expected)
 
 
 def test_each_sample_is_its_own_rollout_and_batches_do_not_matter(vdp):

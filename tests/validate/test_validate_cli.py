@@ -48,9 +48,12 @@ def test_validate_prints_the_library_summary_and_plots(tmp_path, cli, vdp):
 def test_validate_on_another_scenario(tmp_path, cli, vdp):
     robust = vdp.pop("robust")
     path, _ = _gains_file(tmp_path, vdp)
-    run = cli("validate", path, "--samples", "3", "--quiet")
-    assert run.returncode == 2 and run.stdout == "" and run.stderr.count("\n") == 1
-    assert "validate samples the [robust] distribution or box" in run.stderr
+    run = cli("validate", path, "--samples", "3", "--quiet", "--json")
+    assert run.returncode == 0 and run.stderr.count("\n") == 1
+    # Without a distribution or box: every parameter of the plant within +-10 %.
+    assert "drawing a, mu, b uniform within +-10 %" in run.stderr
+    drawn = json.loads(run.stdout)["distribution"]
+    assert drawn == {name: {"kind": "uniform", "rel": 0.1} for name in ("a", "mu", "b")}
     toml = tmp_path / "with_distribution.toml"
     toml.write_text(tomli_w.dumps({**vdp, "robust": robust}))
     run = cli("validate", path, "--scenario", toml, "--samples", "12", "--batch", "12", "--json")

@@ -44,8 +44,8 @@ def register(sub) -> None:
     )
     p.add_argument(
         "--metrics",
-        help="comma-separated metrics to differentiate by the gains (default: cost and every "
-        "metric; 'none' for none)",
+        help="comma-separated metrics to differentiate by the gains, 'all' or 'none' "
+        "(default: the cost and the scenario's constrained metrics)",
     )
     p.add_argument("--no-sobol", action="store_true", help="the local sensitivities only")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
@@ -60,11 +60,20 @@ def run(args: argparse.Namespace) -> int:
     metrics = None
     if args.metrics is not None:
         metrics = (
-            () if args.metrics == "none" else tuple(m.strip() for m in args.metrics.split(","))
+            ()
+            if args.metrics == "none"
+            else "all"
+            if args.metrics == "all"
+            else tuple(m.strip() for m in args.metrics.split(","))
         )
     scenario, note = load_gains_scenario(args)
 
     from .._tuning.sensitivity import format_sensitivity, sensitivity
+    from .._tuning.validate import describe_marginals
+
+    drawn = None if args.no_sobol else describe_marginals(scenario)
+    if drawn is not None:
+        warn(drawn)
 
     progress = None
     if not args.quiet:

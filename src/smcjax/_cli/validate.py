@@ -80,9 +80,11 @@ def run(args: argparse.Namespace) -> int:
     )
     scenario, note = load_gains_scenario(args)
 
-    from .._tuning.validate import format_validation, marginals, validate
+    from .._tuning.validate import describe_marginals, format_validation, validate
 
-    marginals(scenario)  # a scenario without a distribution or box: one line, before JAX works
+    drawn = describe_marginals(scenario)
+    if drawn is not None:
+        warn(drawn)
     progress = None
     if not args.quiet:
         from ._progress import ProgressLine

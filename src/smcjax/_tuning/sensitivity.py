@@ -175,7 +175,7 @@ class Sensitivity(NamedTuple):
     d_metrics_d_gains : dict of str to dict of str to float
         ``{metric: {gain: d metric / d gain}}``, the cost first, for the tuned gains.
     sobol : SobolIndices or None
-        None for a scenario without a ``[robust]`` distribution or box.
+        None with ``sobol=False``.
     """
 
     gains: dict
@@ -263,16 +263,18 @@ def sensitivity(
     batch : int
         Rollouts per vmapped call (memory; the result does not depend on it).
     sobol : bool
-        Compute the Sobol indices (needs a ``[robust]`` distribution or box; without one,
-        or with ``sobol=False``, only the local sensitivities).
+        Compute the Sobol indices, over the ``[robust]`` distribution, else its box
+        ``vary`` uniformly, else every plant parameter uniform within +-10 %
+        (:func:`smcjax._tuning.validate.default_marginals`).
     local : bool
         Compute the local sensitivities (``local=False``: the Sobol indices only; the
         derivatives are then None and empty).
     metrics : sequence of str, optional
         The metrics differentiated by the gains, ``"cost"`` and any of
-        :data:`smcjax._tuning.validate.REPORTED_METRICS` (default: all of them). Each one
-        adds its tangents to the forward-mode program, which XLA compiles once (tens of
-        seconds for all of them on the pendulum's sampled loop); ``()`` skips them.
+        :data:`smcjax._tuning.validate.REPORTED_METRICS`, or ``"all"`` (default: the cost
+        and the scenario's constrained metrics). Each one adds its tangents to the
+        forward-mode program, which XLA compiles once (tens of seconds for all of them on
+        the pendulum's sampled loop); ``()`` skips them.
     source : str, optional
         The file the gains document was read from.
     progress : callable, optional
@@ -285,7 +287,11 @@ def sensitivity(
     if gains:
         scenario = scenario.replace(gains={**scenario.controller.gains, **gains})
     reported = ("cost", *REPORTED_METRICS)
-    metrics = reported if metrics is None else tuple(metrics)
+    if metrics is None:
+        metrics = ("cost", *scenario.tuning.constraints)
+    elif metrics == "all":
+        metrics = reported
+    metrics = tuple(metrics)
     unknown = sorted(set(metrics) - set(reported))
     if unknown:
         raise ConfigError(
@@ -313,9 +319,8 @@ def sensitivity(
         for metric in metrics
     }
     indices = None
-    robust = scenario.robust or {}
-    if sobol and ("distribution" in robust or robust.get("vary")):
-        laws = marginals(scenario, "sensitivity")
+    if sobol:
+        laws = marginals(scenario)
         names = list(laws)
         k = len(names)
         unit = unit_draws(2 * samples, k, seed, SOBOL_STREAM)
@@ -361,7 +366,7 @@ def format_sensitivity(summary: dict) -> str:
             lines.append("    " + f"{metric:<20}" + "".join(f"{row[g]:>13.5g}" for g in gains))
     sobol = summary["sobol"]
     if sobol is None:
-        lines.append("  Sobol indices: none (no [robust] distribution or box)")
+        lines.append("  Sobol indices: not computed (--no-sobol)")
         return "\n".join(lines)
     percent = f"{100 * sobol['level']:g} %"
     lines.append(

@@ -48,6 +48,9 @@ VALIDATION_STREAM = 0x76616C
 REPORTED_METRICS = CONSTRAINT_METRICS
 PERCENTILES = (5, 50, 95)
 DEFAULT_BATCH = 256
+# The relative half-width of every parameter's uniform draw where the scenario gives no
+# distribution: the thesis's +-10 % variations.
+DEFAULT_SPREAD = 0.1
 MAX_SAMPLES = 10**7
 
 
@@ -72,9 +75,9 @@ class Marginal(NamedTuple):
     width: float  # normal: the relative std; uniform: the relative half-width
 
 
-def marginals(scenario, what: str = "validate") -> dict[str, Marginal]:
+def marginals(scenario) -> dict[str, Marginal]:
     """``{parameter: Marginal}``: the ``[robust] distribution``, else the box ``vary`` as
-    uniform factors."""
+    uniform factors, else :func:`default_marginals`."""
     robust = scenario.robust or {}
     if "distribution" in robust:
         return {
@@ -83,9 +86,32 @@ def marginals(scenario, what: str = "validate") -> dict[str, Marginal]:
         }
     if robust.get("vary"):
         return {name: Marginal("uniform", rel) for name, rel in robust["vary"].items()}
-    raise ConfigError(
-        f"{what} samples the [robust] distribution or box; add e.g. [robust] distribution = "
-        "{ m = { kind = 'normal', std = 0.05 } } or vary = { m = 0.1 }"
+    return default_marginals(scenario)
+
+
+def default_marginals(scenario) -> dict[str, Marginal]:
+    """Without a ``[robust]`` distribution or box: every plant parameter of a non-zero
+    nominal value (but the singularity floor ``g_min``, a setting of the law's division
+    rather than physics) uniform within +-:data:`DEFAULT_SPREAD`, the thesis's parameter
+    variations (docs/derivations.md, "Robustness")."""
+    nominal = scenario.plant.parameters()
+    return {
+        name: Marginal("uniform", DEFAULT_SPREAD)
+        for name in nominal._fields
+        if name != "g_min" and float(getattr(nominal, name)) != 0.0
+    }
+
+
+def describe_marginals(scenario) -> str | None:
+    """One line saying what is drawn where the scenario does not say it (None where it
+    does)."""
+    robust = scenario.robust or {}
+    if "distribution" in robust or robust.get("vary"):
+        return None
+    names = ", ".join(default_marginals(scenario))
+    return (
+        f"no [robust] distribution or box: drawing {names} uniform within "
+        f"+-{100 * DEFAULT_SPREAD:g} % (add [robust] distribution = {{ ... }} to choose)"
     )
 
 
@@ -317,7 +343,9 @@ def validate(
     Parameters
     ----------
     scenario_or_gains_doc : Scenario or dict
-        A scenario (with a ``[robust]`` distribution or box), or a GAINS.json document.
+        A scenario, or a GAINS.json document. Its ``[robust]`` distribution is drawn, else
+        its box ``vary`` uniformly, else every plant parameter uniform within +-10 %
+        (:func:`default_marginals`).
     gains : dict, optional
         Gains to validate (any subset; the rest from the document or scenario).
     samples : int
@@ -334,7 +362,7 @@ def validate(
     Raises
     ------
     ConfigError
-        Bad settings, or a scenario without a ``[robust]`` distribution or box.
+        Bad settings.
     """
     samples = check_count(samples, "samples")
     seed = check_count(seed, "seed", 0, 2**63 - 1)
