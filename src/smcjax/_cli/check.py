@@ -34,13 +34,26 @@ def register(sub) -> None:
 
 def robust_grid_size(robust: dict) -> int:
     """Scenarios of a resolved ``[robust]`` table: parameter variants (2^k corners or the
-    Latin-hypercube samples) times disturbance variants (the scenario's own if none)."""
+    Latin-hypercube samples) times disturbance variants (the scenario's own if none); 0 for
+    a table with only a ``distribution`` (no tuning grid)."""
+    if not robust["vary"] and "disturbances" not in robust:
+        return 0
     variants = 2 ** len(robust["vary"]) if robust["method"] == "corners" else robust["samples"]
     return variants * len(robust.get("disturbances", [None]))
 
 
 def _numbers(values: dict) -> str:
     return ", ".join(f"{name} = {value:g}" for name, value in values.items()) or "(none)"
+
+
+def _distribution(distribution: dict) -> str:
+    """``m normal(std 5 %), l uniform(+-10 %)``: a ``[robust] distribution``."""
+    return ", ".join(
+        f"{n} normal(std {100 * d['std']:g} %)"
+        if d["kind"] == "normal"
+        else f"{n} uniform(+-{100 * d['rel']:g} %)"
+        for n, d in distribution.items()
+    )
 
 
 def _signal(spec) -> str:
@@ -175,6 +188,8 @@ def report(scenario, gains_path=None) -> dict:
             "disturbances": len(robust.get("disturbances", [None])),
             "aggregate": robust["aggregate"],
         }
+        if "distribution" in robust:  # what validate and sensitivity sample
+            out["robust"]["distribution"] = dict(robust["distribution"])
     return out
 
 
@@ -217,11 +232,20 @@ def format_report(out: dict) -> str:
         lines.append("  robust       none (`--robust` needs a [robust] table)")
     else:
         varied = ", ".join(f"{n} +-{100 * f:g} %" for n, f in robust["vary"].items())
-        lines.append(
-            f"  robust       {robust['scenarios']:,} scenarios ({robust['method']}"
-            f"{' of ' + varied if varied else ''}; {robust['disturbances']} disturbance "
-            f"variant{'s' if robust['disturbances'] > 1 else ''}), aggregate {robust['aggregate']}"
+        sampled = (
+            f"distribution {_distribution(robust['distribution'])}"
+            if "distribution" in robust
+            else ""
         )
+        if robust["scenarios"] == 0:
+            lines.append(f"  robust       no tuning grid; {sampled} (validate, sensitivity)")
+        else:
+            lines.append(
+                f"  robust       {robust['scenarios']:,} scenarios ({robust['method']}"
+                f"{' of ' + varied if varied else ''}; {robust['disturbances']} disturbance "
+                f"variant{'s' if robust['disturbances'] > 1 else ''}), aggregate "
+                f"{robust['aggregate']}" + (f"; {sampled}" if sampled else "")
+            )
     lines += [f"  note: {note}" for note in out["notes"]]
     return "\n".join(lines)
 
