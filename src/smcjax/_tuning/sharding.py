@@ -11,14 +11,16 @@ padded: the batch size must be a multiple of the device count (a one-line
 
 Each device computes exactly what a single device computes for the same elements, so the
 sharded result equals the single-device one (``tests/sharding`` checks it bit for bit on
-forced host devices). ``docs/scaling.md`` describes multi-host runs and GPUs.
+forced host devices, the robust grids too). That needs one compiler setting: a program over
+several devices is compiled with :data:`SHARDED_COMPILER_OPTIONS` (:func:`compiler_options`),
+see there. ``docs/scaling.md`` describes multi-host runs and GPUs.
 
 ``devices="auto"`` (:func:`auto_devices`) picks how many: ``import smcjax`` shows one CPU
 device per core (``smcjax._xla_flags``), and a batch is spread over as many of them as keep
-at least :data:`MIN_STEPS_PER_DEVICE` rollout steps per device and call, so that the
-per-call cost of several devices (starting their threads, gathering the costs, about a
-millisecond per tuner iteration on CPU) stays small against the work; a small swarm stays on
-one device.
+at least :data:`MIN_ROLLOUTS_PER_DEVICE` rollouts or :data:`MIN_STEPS_PER_DEVICE` rollout
+steps per device and call, so that the per-call cost of several devices (starting their
+threads, gathering the costs, about a millisecond per tuner iteration on CPU) stays small
+against the work; a small swarm stays on one device.
 
 Several processes
     After :func:`smcjax.initialize_distributed`, ``jax.devices()`` lists every process's
@@ -43,6 +45,21 @@ BATCH_AXIS = "batch"
 # about 20 ms of rollouts on one CPU core: below it the measured gain varied from run to run
 # (benchmarks/results/sharding.md), so a batch shards from 1 M steps per device on.
 MIN_STEPS_PER_DEVICE = 1_000_000
+# Rollouts per device and call from which a batch shards whatever their length: a swarm of
+# 256 particles on 2 devices, a robust tune of 64 particles x 16 scenarios (512 rollouts a
+# device), which ran 1.3-1.9x faster on 2 idle cores (benchmarks/results/sharding.md).
+MIN_ROLLOUTS_PER_DEVICE = 128
+
+# XLA's options for a program over several devices. Its SPMD partitioner ends with a cleanup
+# pipeline that runs common-subexpression elimination *before* the algebraic simplifier has
+# seen the module, while the one-device pipeline runs it only after simplification (XLA's
+# pass dumps of both). The simplifier then met another graph and rewrote other divisions into
+# products with a reciprocal (7 vector divides in the Van der Pol grid's loop against 4), so
+# the partitioned program rounded some costs differently (docs/scaling.md, "Same result").
+# Without CSE the program on each device goes through the simplifier as the one-device
+# program does, and the grids measured (Van der Pol's, the tank's) gave the one-device
+# costs, gains and histories bit for bit (tests/sharding).
+SHARDED_COMPILER_OPTIONS = {"xla_disable_hlo_passes": "cse"}
 
 
 def parse_devices(value) -> int | str:
@@ -62,15 +79,26 @@ def parse_devices(value) -> int | str:
     return value
 
 
-def auto_devices(size: int, steps_per_element: int) -> int:
-    """How many devices pay off for a batch of ``size`` elements of ``steps_per_element``.
+def compiler_options(devices: int) -> dict | None:
+    """XLA's compiler options for a program over ``devices`` devices: None for one (the
+    one-device program as it always was), :data:`SHARDED_COMPILER_OPTIONS` for several."""
+    return dict(SHARDED_COMPILER_OPTIONS) if devices > 1 else None
+
+
+def auto_devices(size: int, steps_per_element: int, rollouts_per_element: int = 1) -> int:
+    """How many devices pay off for a batch of ``size`` elements of ``steps_per_element``
+    rollout steps (``rollouts_per_element`` rollouts: a robust grid's size).
 
     The largest count up to ``jax.device_count()`` that divides ``size`` and leaves every
-    device at least :data:`MIN_STEPS_PER_DEVICE` rollout steps per call; 1 if none does.
+    device at least :data:`MIN_ROLLOUTS_PER_DEVICE` rollouts or
+    :data:`MIN_STEPS_PER_DEVICE` rollout steps per call; 1 if none does.
     """
     work = size * steps_per_element
+    rollouts = size * rollouts_per_element
     for count in range(jax.device_count(), 1, -1):
-        if size % count == 0 and work >= count * MIN_STEPS_PER_DEVICE:
+        if size % count == 0 and (
+            work >= count * MIN_STEPS_PER_DEVICE or rollouts >= count * MIN_ROLLOUTS_PER_DEVICE
+        ):
             return count
     return 1
 
@@ -103,7 +131,9 @@ def _devices_by_process() -> list[list]:
     return [groups[index] for index in sorted(groups)]
 
 
-def resolve_devices(devices, size: int, steps_per_element: int, what: str = "batch") -> int:
+def resolve_devices(
+    devices, size: int, steps_per_element: int, what: str = "batch", rollouts_per_element: int = 1
+) -> int:
     """The device count for ``devices`` (``"auto"`` or a number), checked against the batch.
 
     With several processes, ``"auto"`` is :func:`spanning_devices` and a number must be a
@@ -118,7 +148,7 @@ def resolve_devices(devices, size: int, steps_per_element: int, what: str = "bat
     if devices == "auto" and jax.process_count() > 1:
         return spanning_devices(size, what)
     if devices == "auto":
-        return auto_devices(size, steps_per_element)
+        return auto_devices(size, steps_per_element, rollouts_per_element)
     device_mesh(devices)
     if size % devices:
         raise ConfigError(

@@ -52,7 +52,7 @@ from ..optim import MPSO, PSO, Bounds, state_from_dict, state_to_dict
 from .cost import constrained_result, evaluate_cost, make_cost
 from .distributed import agree, gather, input_path, output_path
 from .resources import check_compiled
-from .sharding import resolve_devices, shard_batch
+from .sharding import compiler_options, resolve_devices, shard_batch
 
 ALGORITHMS = ("mpso", "pso")
 
@@ -371,7 +371,7 @@ class CompiledChunks:
                     state,
                     length=piece,
                     devices=self.devices,
-                ).compile()
+                ).compile(compiler_options(self.devices))
                 check_compiled(self.programs[piece], "tuning", self.too_large_hint)
                 compile_s += time.perf_counter() - begin
             state, chunk_history = self.programs[piece](
@@ -527,9 +527,9 @@ def tune(
         Shard the swarm's rollouts over this many JAX devices (``particles`` must be a
         multiple of it); the result equals the single-device one (``smcjax._tuning.sharding``).
         ``"auto"`` (default) uses as many as pay off for the batch
-        (:func:`smcjax._tuning.sharding.auto_devices`): one for a small swarm, and one for a
-        cost of several rollouts per particle (a robust grid), whose sharded costs differ from the
-        one-device ones in the last bits (docs/scaling.md). After
+        (:func:`smcjax._tuning.sharding.auto_devices`): one for a small swarm, every core
+        from 256 particles or a robust grid of as many rollouts, with the one-device gains,
+        cost and history (docs/scaling.md). After
         :func:`smcjax.initialize_distributed` with several processes, ``"auto"`` is every
         process's devices (:func:`smcjax._tuning.sharding.spanning_devices`), robust or not.
 
@@ -546,15 +546,10 @@ def tune(
     steps = build_closed_loop(scenario)[3].num_steps
     rollouts = _rollouts_per_evaluation(cost_fn)
     distributed = jax.process_count() > 1
-    # A grid of several rollouts per particle (a robust cost) stays on one device by default:
-    # its sharded program computes the grid's costs to other last bits than the one-device
-    # program, and a tune amplified that to gains 3.5e-3 (relative) apart
-    # (benchmarks/results/sharding.md), while "auto" promises the one-device result. An
-    # explicit device count still shards it (1.81x on 2 devices there); so does a run over
-    # several processes, which were started to share the work (docs/scaling.md).
-    if devices == "auto" and rollouts > 1 and not distributed:
-        devices = 1
-    devices = resolve_devices(devices, particles, rollouts * steps, "particles")
+    # A robust cost shards too: each device compiles the one-device program of its block
+    # (smcjax._tuning.sharding.SHARDED_COMPILER_OPTIONS), so the gains, cost and history are
+    # the one-device ones bit for bit (docs/scaling.md, "Same result").
+    devices = resolve_devices(devices, particles, rollouts * steps, "particles", rollouts)
     stepper = CompiledChunks(optimizer, cost_fn, seed, devices, checkpoint_every)
     fingerprint = _fingerprint(
         scenario, algorithm, particles, subswarms, iterations, seed, random_factors
