@@ -120,10 +120,11 @@ def cost_is_ise(scenario, robust: bool = False) -> bool:
 def nominal_ise(scenario, gains: dict) -> float:
     """The nominal scenario's ISE of ``gains`` (one rollout, what ``simulate`` reports)."""
     from .._sim.build import build_closed_loop
-    from .._sim.simulate import simulate
+    from .._tuning.programs import nominal_ise as ise_of
 
+    # simulate's program, kept across processes (a second `smcjax tune` does not trace it).
     system, params, x0, config = build_closed_loop(scenario)
-    return float(simulate(system, gains, params, x0, config, save_trace=False).metrics["ise"])
+    return ise_of(system, gains, params, x0, config)
 
 
 def ise_beside(ise: str, robust: bool) -> str:

@@ -44,7 +44,6 @@ from .cost import (
     AbstractCost,
     as_data,
     constraint_limits,
-    evaluate_cost,
     gains_from_vector,
     mean_over_noise,
     noise_keys,
@@ -52,6 +51,7 @@ from .cost import (
     untuned_gains,
     worst_over_noise,
 )
+from .programs import evaluate
 from .resources import check_fits
 from .sharding import resolve_devices, shard_batch
 
@@ -358,7 +358,7 @@ def robust_report(scenario, gains: dict) -> dict:
     grid = robust_grid(scenario)
     names = scenario.tuning.names
     vector = jnp.asarray([scenario.controller.gains[n] for n in names])
-    costs = np.asarray(evaluate_cost(grid_costs(scenario, names), vector))
+    costs = np.asarray(evaluate(grid_costs(scenario, names), vector))
     nominal = scenario.plant.parameters()
     entries = [
         {

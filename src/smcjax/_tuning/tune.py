@@ -49,8 +49,9 @@ from .._spec.schema import GAINS_SCHEMA as GAINS_SCHEMA
 from .._spec.schema import gains_document
 from .._version import __version__
 from ..optim import MPSO, PSO, Bounds, state_from_dict, state_to_dict
-from .cost import constrained_result, evaluate_cost, make_cost
+from .cost import constrained_result, make_cost
 from .distributed import agree, gather, input_path, output_path
+from .programs import cached_program, evaluate
 from .resources import check_compiled
 from .sharding import compiler_options, resolve_devices, shard_batch
 
@@ -364,14 +365,17 @@ class CompiledChunks:
         for piece in pieces:
             if piece not in self.programs:
                 begin = time.perf_counter()
-                self.programs[piece] = _run_chunk.lower(
-                    self.optimizer,
-                    self.cost,
-                    self.run_key,
-                    state,
-                    length=piece,
+                # Saved with jax.export beside the compilation cache: a second process
+                # loads the traced program instead of tracing the closed loop again.
+                self.programs[piece] = cached_program(
+                    "tune-chunk",
+                    functools.partial(_run_chunk, length=piece, devices=self.devices),
+                    (self.optimizer, self.cost, self.run_key, state),
+                    out_structure=jax.tree.structure((state, 0)),
                     devices=self.devices,
-                ).compile(compiler_options(self.devices))
+                    statics=(piece, self.devices),
+                    compiler_options=compiler_options(self.devices),
+                )
                 check_compiled(self.programs[piece], "tuning", self.too_large_hint)
                 compile_s += time.perf_counter() - begin
             state, chunk_history = self.programs[piece](
@@ -606,7 +610,7 @@ def tune(
                 cost_fn, best, scenario.tuning.constraints, scenario.simulation.t1
             )
         else:
-            cost = float(evaluate_cost(cost_fn, jnp.asarray(best)))
+            cost = float(evaluate(cost_fn, jnp.asarray(best)))
     return TuneResult(
         scenario=scenario,
         names=names,
