@@ -92,9 +92,9 @@ def register(sub) -> None:
         "--devices",
         default="auto",
         help="shard the swarm over N JAX devices; auto (default): as many as pay off for the "
-        "batch (one per CPU core for a large swarm; one for a --robust grid, whose sharded "
-        "costs differ in the last bits), 1: one device; with --distributed, auto is every "
-        "process's devices",
+        "batch (one per CPU core from 128 rollouts a core: 256 particles, or a --robust "
+        "grid of as many; the one-device result bit for bit), 1: one device; with "
+        "--distributed, auto is every process's devices",
     )
     _distributed.add_options(p)
     p.set_defaults(func=run)

@@ -77,6 +77,14 @@ def _sources() -> str:
     return _source_digest
 
 
+def _jaxlib_version() -> str:
+    try:
+        from jaxlib import version
+    except ImportError:
+        return ""
+    return str(getattr(version, "__version__", ""))
+
+
 class _Aval:
     """A leaf in the structure's text: its dtype and shape (``~`` for a weak type)."""
 
@@ -118,7 +126,7 @@ def program_key(name: str, args, statics=(), filter: bool = False) -> str | None
         __version__,
         _sources(),
         jax.__version__,
-        jax.lib.__version__ if hasattr(jax.lib, "__version__") else "",
+        _jaxlib_version(),
         str(jax.config.jax_enable_x64),
         devices[0].platform,
         devices[0].device_kind,
@@ -149,7 +157,10 @@ def _read(path: Path, leaves, devices: int):
 
 
 def _write(path: Path, exported) -> None:
-    payload = bytes(exported.serialize())
+    try:
+        payload = bytes(exported.serialize())
+    except ImportError:  # jax.export's serialisation needs flatbuffers
+        return
     try:
         with atomic_write(path, "wb") as handle:
             handle.write(FORMAT + hashlib.sha256(payload).hexdigest().encode() + b"\n")
@@ -248,7 +259,7 @@ def cached_program(
 
     folder = program_dir()
     key = program_key(name, args, statics, filter) if folder is not None else None
-    if key is None or jax.process_count() > 1:
+    if folder is None or key is None or jax.process_count() > 1:
         compiled = jax.jit(flat).lower(*leaves).compile(compiler_options)
         program = Program(compiled, out_structure, "jit", filter)
     else:
