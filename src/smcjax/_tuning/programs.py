@@ -246,7 +246,11 @@ def cached_program(
         devices,
         tuple(sorted((compiler_options or {}).items())),
     )
-    if memo in _programs:
+    try:
+        hash(memo)
+    except TypeError:  # an unhashable constant: compiled per call, as a plain jit would fail
+        memo = None
+    if memo is not None and memo in _programs:
         return _programs[memo]
 
     def flat(*flat_leaves):
@@ -289,7 +293,8 @@ def cached_program(
             call = jax.jit(call)
         compiled = call.lower(*leaves).compile(compiler_options)
         program = Program(compiled, out_structure, source, filter)
-    _programs[memo] = program
+    if memo is not None:
+        _programs[memo] = program
     return program
 
 
