@@ -2,6 +2,7 @@
 jitted function's bits, a later process loads it instead of tracing, and a damaged or
 foreign file is ignored and written again, never trusted."""
 
+import hashlib
 from pathlib import Path
 
 import jax
@@ -144,3 +145,19 @@ def test_a_tune_in_a_second_process_loads_its_programs(folder, monkeypatch):
     simulated = sj.simulate(system, first.gains, params, x0, config, save_trace=False)
     ise = programs.nominal_ise(system, first.gains, params, x0, config)
     assert ise == float(simulated.metrics["ise"])
+
+
+class OwnPlant:
+    """A class of this file: outside the versioned packages, keyed by its source file."""
+
+
+def test_a_class_of_the_user_s_own_file_is_keyed_by_its_source():
+    """The printed structure names a class, not its equations: a class from outside smcjax,
+    JAX, NumPy and equinox adds its source file's SHA-256 to the key, and one without a
+    readable source is never saved."""
+    text = programs.code_text((OwnPlant(), VECTOR))
+    digest = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+    assert f"{OwnPlant.__module__}.OwnPlant {digest}" in text.splitlines()
+    made = type("Made", (), {"__module__": "nowhere"})
+    assert programs.code_text((made(), VECTOR)) is None
+    assert programs.program_key("evaluate-cost", (made(), VECTOR)) is None

@@ -14,7 +14,9 @@ The key
     structure (every module's fields, the arrays as dtype and shape, ``wadler_lindig``'s
     full print, no default hidden) and of the environment: smcjax's version and a digest of
     its source files (a changed checkout never loads an older program), JAX's and jaxlib's
-    versions, float64 or not, the device kind and count. Arguments whose structure has no
+    versions, float64 or not, the device kind and count; every class in the arguments by
+    module and name, and a class from outside smcjax, JAX, NumPy and equinox (a plant of the
+    user's own file) by the SHA-256 of its source file too. Arguments whose structure has no
     faithful text (a function, an object printed by address, an array too large to print
     whole) are never saved: such a program is traced in every process, as before.
 
@@ -31,7 +33,9 @@ Same numbers
     (``tests/tune/test_programs.py`` compares them).
 """
 
+import dataclasses
 import hashlib
+import inspect
 import os
 import re
 from collections.abc import Callable
@@ -111,10 +115,56 @@ def structure_text(args, filter: bool = False) -> str | None:
     return None if _UNFAITHFUL.search(text) else text
 
 
+# Packages whose code the key covers by their versions (smcjax's by its sources' digest).
+_VERSIONED = ("smcjax", "builtins", "jax", "jaxlib", "numpy", "equinox", "diffrax")
+
+
+def _types(obj, seen: set, found: set) -> None:
+    """Every type in ``obj``: its dataclass fields (a module's static ones included), tuples,
+    lists and dicts, recursively."""
+    if id(obj) in seen:
+        return
+    seen.add(id(obj))
+    found.add(type(obj))
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        for field in dataclasses.fields(obj):
+            _types(getattr(obj, field.name, None), seen, found)
+    elif isinstance(obj, list | tuple):
+        for item in obj:
+            _types(item, seen, found)
+    elif isinstance(obj, dict):
+        for key, value in obj.items():
+            _types(key, seen, found)
+            _types(value, seen, found)
+
+
+def code_text(args) -> str | None:
+    """Every class in ``args`` by module and name, and for a class from outside the versioned
+    packages (a plant of the user's own file) the SHA-256 of its source file: the printed
+    structure names a class, not its equations. None if such a source cannot be read."""
+    found: set = set()
+    _types(args, set(), found)
+    lines = []
+    for kind in sorted(found, key=lambda k: (k.__module__, k.__qualname__)):
+        line = f"{kind.__module__}.{kind.__qualname__}"
+        if kind.__module__.split(".")[0] not in _VERSIONED:
+            try:
+                source = inspect.getsourcefile(kind)
+                content = Path(source).read_bytes() if source else None
+            except (TypeError, OSError):
+                content = None
+            if content is None:
+                return None
+            line += " " + hashlib.sha256(content).hexdigest()
+        lines.append(line)
+    return "\n".join(lines)
+
+
 def program_key(name: str, args, statics=(), filter: bool = False) -> str | None:
     """The file name (a SHA-256) of ``name``'s program for ``args``; None: never saved."""
     text = structure_text(args, filter)
-    if text is None:
+    code = code_text(args)
+    if text is None or code is None:
         return None
     devices = jax.devices()
     parts = [
@@ -123,7 +173,9 @@ def program_key(name: str, args, statics=(), filter: bool = False) -> str | None
         repr(tuple(statics)),
         str(filter),
         text,
+        code,
         __version__,
+        eqx.__version__,
         _sources(),
         jax.__version__,
         _jaxlib_version(),
