@@ -105,7 +105,7 @@ def structure_text(args, filter: bool = False) -> str | None:
     Every leaf is written as its dtype and shape; with ``filter`` (``eqx.filter_jit``'s
     view) only the arrays, the other leaves by their values (constants of the program).
     """
-    keep = eqx.is_array if filter else (lambda _: True)
+    keep = eqx.is_array if filter else eqx.is_array_like  # another leaf prints itself
     text = wl.pformat(
         jax.tree.map(lambda leaf: _Aval(leaf) if keep(leaf) else leaf, args),
         width=10**9,
