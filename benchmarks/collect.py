@@ -42,6 +42,11 @@ SECTIONS = (
     ("Every core: speed-up against devices", "`bench_sharding.py`", "sharding.md"),
     ("Several processes: a robust tune over two", "`bench_distributed.py`", "distributed.md"),
     ("Time to result: compile once", "`bench_time_to_result.py`", "time_to_result.md"),
+    (
+        "Time to result: the robust tank tune",
+        "`bench_time_to_result.py --robust`",
+        "time_to_result_robust.md",
+    ),
     ("The NumPy bridge and the real-time loop", "`bench_bridge.py`", "bridge.md"),
     (
         "Output feedback: tuning with noise in the loop",

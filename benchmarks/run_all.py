@@ -16,6 +16,7 @@ SCRIPTS = (
     "bench_sharding.py",
     "bench_distributed.py",
     "bench_time_to_result.py",
+    "bench_time_to_result.py --robust",
     "bench_bridge.py",
     "bench_output_feedback.py",
     "bench_constraints.py",
@@ -25,5 +26,6 @@ SCRIPTS = (
 if __name__ == "__main__":
     for script in SCRIPTS:
         print(f"== {script}", flush=True)
-        subprocess.run([sys.executable, str(HERE / script)], check=True)
+        name, *options = script.split()
+        subprocess.run([sys.executable, str(HERE / name), *options], check=True)
     subprocess.run([sys.executable, str(HERE / "collect.py")], check=True)
