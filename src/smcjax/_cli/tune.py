@@ -92,9 +92,9 @@ def register(sub) -> None:
         "--devices",
         default="auto",
         help="shard the swarm over N JAX devices; auto (default): as many as pay off for the "
-        "batch (one per CPU core for a large swarm; one for a --robust grid, whose sharded "
-        "costs differ in the last bits), 1: one device; with --distributed, auto is every "
-        "process's devices",
+        "batch (one per CPU core from 128 rollouts a core: 256 particles, or a --robust "
+        "grid of as many; the one-device result bit for bit), 1: one device; with "
+        "--distributed, auto is every process's devices",
     )
     _distributed.add_options(p)
     p.set_defaults(func=run)
@@ -120,10 +120,11 @@ def cost_is_ise(scenario, robust: bool = False) -> bool:
 def nominal_ise(scenario, gains: dict) -> float:
     """The nominal scenario's ISE of ``gains`` (one rollout, what ``simulate`` reports)."""
     from .._sim.build import build_closed_loop
-    from .._sim.simulate import simulate
+    from .._tuning.programs import nominal_ise as ise_of
 
+    # simulate's program, kept across processes (a second `smcjax tune` does not trace it).
     system, params, x0, config = build_closed_loop(scenario)
-    return float(simulate(system, gains, params, x0, config, save_trace=False).metrics["ise"])
+    return ise_of(system, gains, params, x0, config)
 
 
 def ise_beside(ise: str, robust: bool) -> str:
