@@ -102,6 +102,7 @@ VAN_DER_POL_DEFAULTS = {"a": 2.0, "mu": 3.0, "b": 1.0}
 # examples/dc_motor.py's MotorParams (the user plant's defaults; the scenario overrides none).
 DC_MOTOR_DEFAULTS = {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "mgl": 0.05}
 # The dc_motor_lag plant's registry defaults.
+LEVITATION_DEFAULTS = {"m": 0.05, "c": 1e-4, "a": 0.0, "b": 0.0, "g": 9.81}
 DC_MOTOR_LAG_DEFAULTS = {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "L": 0.05, "mgl": 0.05}
 TANK_DEFAULTS = {
     "R": 17.5,
@@ -415,6 +416,19 @@ def _van_der_pol_terms(x1, x2, pm):
 
 
 @njit(**_INLINE)
+def _double_integrator_terms(x1, x2, pm):
+    # pm = (1/m, g_min = 0): y'' = u / m.
+    return 0.0, pm[0]
+
+
+@njit(**_INLINE)
+def _levitation_terms(x1, x2, pm):
+    # pm = (c/m, a, b/m, g, g_min = 0): x'' = g - (b/m) v - (c/m) u / (a + x)^2.
+    gap = pm[1] + x1
+    return pm[3] - pm[2] * x2, -pm[0] / (gap * gap)
+
+
+@njit(**_INLINE)
 def _dc_motor_terms(x1, x2, pm):
     # pm = (b/J + K^2/(J R), mgl/J, K/(J R)), formed once as examples/dc_motor.py forms them.
     return -pm[0] * x2 - pm[1] * math.sin(x1), pm[2]
@@ -687,9 +701,11 @@ def _pi_smc_rows(g, p, e, de, integ, rd, rdd, phi):
     return rd + (ki * e - law) / kp
 
 
-def _continuous_kernel(law, terms):
+def _continuous_kernel(law, terms, floor=False):
     """A normal-form plant x1' = x2, x2' = F + G u + d, ``terms(x1, x2, pm) -> (F, G)``, under
     a law evaluated at every RK4 stage; ``pm[-1]`` is the plant's g_min (0: G never vanishes).
+    With ``floor`` the plant's input is u >= 0 (the levitation coil's i^2) besides |u| <=
+    u_limit.
     """
 
     @njit(**_INLINE)
@@ -702,6 +718,8 @@ def _continuous_kernel(law, terms):
         reg = (g_min if gain >= 0.0 else -g_min) if abs(gain) < g_min else gain
         u_raw = (target - f) / reg
         u = -u_lim if u_raw < -u_lim else (u_lim if u_raw > u_lim else u_raw)
+        if floor:
+            u = 0.0 if u < 0.0 else u
         direction = flip if gain >= 0.0 else -flip
         rate = 0.0 if direction * rate * (u_raw - u) > 0.0 else rate
         return x2, f + gain * u + d, rate, e
@@ -773,8 +791,17 @@ def _continuous_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
         damping = p["b"] / p["J"] + p["K"] ** 2 / (p["J"] * p["R"])
         pm = np.array([damping, p["mgl"] / p["J"], p["K"] / (p["J"] * p["R"]), 0.0])
         terms = _dc_motor_terms
+    elif plant == "double_integrator":
+        p = {"m": 1.0, **params}
+        pm = np.array([1.0 / p["m"], 0.0])
+        terms = _double_integrator_terms
+    elif plant == "magnetic_levitation":
+        p = {**LEVITATION_DEFAULTS, **params}
+        pm = np.array([p["c"] / p["m"], p["a"], p["b"] / p["m"], p["g"], 0.0])
+        terms = _levitation_terms
     else:
         raise ValueError(f"no continuous kernel for plant {plant!r}")
+    floor = plant == "magnetic_levitation"
     two_states = ctl["name"] == "adaptive_super_twisting"
     if ctl["name"] not in _CONTINUOUS_LAWS and not two_states:
         raise ValueError(f"no continuous kernel for controller {ctl['name']!r}")
@@ -788,7 +815,9 @@ def _continuous_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
     else:
         kernel = _kernel(
             ("continuous", plant, ctl["name"], switching),
-            lambda: _continuous_kernel(_CONTINUOUS_LAWS[ctl["name"]](_switch(switching)), terms),
+            lambda: _continuous_kernel(
+                _CONTINUOUS_LAWS[ctl["name"]](_switch(switching)), terms, floor
+            ),
         )
     grid = np.arange(n_steps + 1) * dt
     stages = _stage_times(n_steps, dt)

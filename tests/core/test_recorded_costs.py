@@ -49,6 +49,8 @@ LATER_EXAMPLES = {
     "twisting_van_der_pol",
     "quasi_continuous_van_der_pol",
     "hosm_dc_motor_lag",
+    "double_integrator_smc",
+    "magnetic_levitation_smc",
 }
 
 

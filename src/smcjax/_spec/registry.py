@@ -244,6 +244,16 @@ _MOTOR = dict.fromkeys(("Kt", "Km", "Kg", "r_m", "R_m", "eta_g", "eta_m"), "posi
 _TANK = dict.fromkeys(("R", "H", "discharge", "F_in_max"), "positive")
 _TANK |= dict.fromkeys(("leak", "leak_start"), "non-negative")
 
+
+def _levitation_gap(params, x0) -> None:
+    """magnetic_levitation's state check: the coil's pull c u / (a + x)^2 needs a + x0 > 0."""
+    if not params.a + x0[0] > 0.0:
+        raise ConfigError(
+            f"simulation.x0: magnetic_levitation's gap a + x = {params.a + x0[0]:g} m must be "
+            "positive (the ball below the coil)"
+        )
+
+
 PLANTS: dict[str, PlantInfo] = _table(
     PlantInfo(
         "inverted_pendulum",
@@ -309,6 +319,19 @@ PLANTS: dict[str, PlantInfo] = _table(
         rules=dict.fromkeys(("J", "K", "R", "L"), "positive")
         | dict.fromkeys(("b", "mgl"), "non-negative"),
         derivatives=MappingProxyType({"omega": "theta"}),
+    ),
+    # A ball below an electromagnet; u = i^2 >= 0 (docs/derivations.md, "Magnetic levitation").
+    PlantInfo(
+        "magnetic_levitation",
+        "smcjax.plants.magnetic_levitation:MagneticLevitation",
+        {"m": 0.05, "c": 1e-4, "a": 0.0, "b": 0.0, "g": 9.81},
+        ("x", "v"),
+        2,
+        (0.012, 0.0),
+        -1.0,
+        rules=dict.fromkeys(("m", "c", "g"), "positive")
+        | dict.fromkeys(("a", "b"), "non-negative"),
+        check_state=_levitation_gap,
     ),
 )
 """The built-in plants (one entry each)."""

@@ -16,5 +16,6 @@ from .dc_motor_lag import DCMotorLag as DCMotorLag
 from .double_integrator import DoubleIntegrator as DoubleIntegrator
 from .inverted_pendulum import InvertedPendulum as InvertedPendulum
 from .inverted_pendulum import PendulumParams as PendulumParams
+from .magnetic_levitation import MagneticLevitation as MagneticLevitation
 from .van_der_pol import VanDerPol as VanDerPol
 from .van_der_pol import VanDerPolParams as VanDerPolParams

@@ -1,0 +1,197 @@
+"""The plant library beyond the thesis (docs/derivations.md, "The plant library"): each plant
+against an independent SciPy model and the invariants its physics gives.
+
+Each reference right-hand side is written here from the equations alone, in NumPy, with its
+own copy of the example's law (no smcjax function is called); SciPy's DOP853 (rtol 1e-10,
+atol 1e-12) integrates it and smcjax's RK4 trace at the example's dt must agree at the grid
+points to 1e-6 relative, each state column against its own scale (max |x_i| over the run:
+the levitated ball's gap is 1e-2 m, where an absolute 1e-6 would be 1e-4 relative).
+"""
+
+import math
+import tomllib
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+
+import smcjax as sj
+from smcjax._sim.solvers import rk4_step
+from smcjax._spec.errors import ConfigError
+from smcjax.plants import DoubleIntegrator, MagneticLevitation
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLES = ROOT / "examples"
+TOL = 1e-6
+
+
+def example(stem: str, t1: float) -> dict:
+    """The example scenario's document with a shorter horizon."""
+    data = tomllib.loads((EXAMPLES / f"{stem}.toml").read_text())
+    data["simulation"]["t1"] = t1
+    return data
+
+
+def dop853_on_grid(rhs, z0, t1: float, dt: float):
+    ts = np.arange(int(round(t1 / dt)) + 1) * dt
+    sol = solve_ivp(rhs, (0.0, t1), z0, method="DOP853", rtol=1e-10, atol=1e-12, t_eval=ts)
+    assert sol.success
+    return sol.y.T
+
+
+def smcjax_states(data: dict):
+    scenario = sj.scenario_from_dict(data)
+    system, params, x0, config = sj.build_closed_loop(scenario)
+    sol = sj.simulate(system, scenario.controller.gains, params, x0, config)
+    assert not bool(sol.diverged)
+    return np.asarray(sol.states), np.asarray(sol.u)
+
+
+def assert_relative(got, expected):
+    """|got - expected| <= TOL max|expected| per column."""
+    scale = np.max(np.abs(expected), axis=0)
+    assert np.all(scale > 0)
+    worst = np.max(np.abs(got - expected), axis=0) / scale
+    assert np.all(worst < TOL), worst
+
+
+def smc_target(lam, k, eps, phi, e, de, rdd):
+    """s = e' + lam e, s' = -k s - eps tanh(s/phi): the demanded y''."""
+    s = de + lam * e
+    return rdd + lam * de + k * s + eps * np.tanh(s / phi)
+
+
+# --- double integrator --------------------------------------------------------------------
+
+
+def test_double_integrator_matches_scipy():
+    data = example("double_integrator_smc", 1.5)
+    g, ctl = data["controller"]["gains"], data["controller"]
+    m = 1.0
+
+    def rhs(t, z):
+        y, v = z
+        r, rd, rdd = 0.5 * math.sin(2 * t), math.cos(2 * t), -2.0 * math.sin(2 * t)
+        target = smc_target(g["lam"], g["k"], g["eps"], ctl["boundary"], r - y, rd - v, rdd)
+        u = m * target  # y'' = u / m: the exact inverse
+        return [v, u / m + 2.0 * math.sin(3 * t)]
+
+    ref = dop853_on_grid(rhs, data["simulation"]["x0"], 1.5, data["simulation"]["dt"])
+    got, _ = smcjax_states(data)
+    assert_relative(got, ref)
+
+
+@settings(max_examples=10, deadline=None, database=None, derandomize=True)
+@given(
+    y0=st.floats(-2.0, 2.0),
+    v0=st.floats(-2.0, 2.0),
+    a=st.floats(-3.0, 3.0),
+    b=st.floats(-3.0, 3.0),
+    c=st.floats(-3.0, 3.0),
+    m=st.floats(0.5, 4.0),
+)
+def test_double_integrator_is_exact_under_rk4_for_a_quadratic_input(y0, v0, a, b, c, m):
+    """u(t) = m (a + b t + c t^2): y = y0 + v0 t + a t^2/2 + b t^3/6 + c t^4/12, a quartic,
+    which the RK4 step smcjax's rollout takes integrates exactly (its error is in y^(5))."""
+    plant = DoubleIntegrator()
+    params = plant.default_params()._replace(m=m)
+    dt, n = 0.05, 20
+
+    def field(t, z):
+        return plant.dynamics(t, z, m * (a + b * t + c * t * t), params)
+
+    z, t = jnp.array([y0, v0]), 0.0
+    ys = [y0]
+    for step in range(n):
+        t = step * dt
+        z = rk4_step(field, t, z, dt, field(t, z))
+        ys.append(float(z[0]))
+    ts = np.arange(n + 1) * dt
+    expected = y0 + v0 * ts + a * ts**2 / 2 + b * ts**3 / 6 + c * ts**4 / 12
+    np.testing.assert_allclose(ys, expected, rtol=0, atol=1e-12)
+
+
+# --- magnetic levitation ------------------------------------------------------------------
+
+LEVITATION = {"m": 0.05, "c": 1e-4, "a": 0.0, "b": 0.0, "g": 9.81}
+
+
+def test_magnetic_levitation_matches_scipy():
+    """m x'' = m g - c u / x^2 (Wong 1986), u = i^2 >= 0, under the example's SMC and load.
+
+    At dt = 2.5e-4: the example's boundary layer puts a closed-loop pole near
+    -(k + eps/phi) = -1010 1/s, where RK4 at the example's 1e-3 is 3e-5 off in v (truncation:
+    it falls 256 times at a quarter of the step)."""
+    data = example("magnetic_levitation_smc", 0.5)
+    data["simulation"]["dt"] = 2.5e-4
+    g, ctl = data["controller"]["gains"], data["controller"]
+    p = LEVITATION
+
+    def rhs(t, z):
+        x, v = z
+        F, G = p["g"], -p["c"] / (p["m"] * x * x)
+        target = smc_target(g["lam"], g["k"], g["eps"], ctl["boundary"], 0.01 - x, -v, 0.0)
+        u = max((target - F) / G, 0.0)
+        return [v, F + G * u + 1.0]
+
+    ref = dop853_on_grid(rhs, data["simulation"]["x0"], 0.5, data["simulation"]["dt"])
+    got, u = smcjax_states(data)
+    assert_relative(got, ref)
+    assert abs(ref[-1, 0] - 0.01) < 1e-4, "the ball is lifted to the 10 mm gap"
+
+
+def test_magnetic_levitation_is_held_by_its_equilibrium_current():
+    """At rest at any gap, the input the law inverts for x'' = 0 is u = m g (a + x)^2 / c,
+    the weight balanced by the coil's pull; and the coil cannot push (u >= 0)."""
+    plant = MagneticLevitation()
+    p = plant.default_params()._replace(a=0.002)
+    for gap in (0.005, 0.01, 0.02):
+        u = float(plant.invert(jnp.array([gap, 0.0]), 0.0, p))
+        assert u == pytest.approx(p.m * p.g * (p.a + gap) ** 2 / p.c, rel=1e-14)
+        rate = plant.dynamics(0.0, jnp.array([gap, 0.0]), u, p)
+        assert abs(float(rate[1])) < 1e-12
+    lo, hi = plant.input_bounds(p)
+    assert float(lo) == 0.0 and math.isinf(float(hi))
+
+
+@settings(max_examples=20, deadline=None, database=None, derandomize=True)
+@given(
+    name=st.sampled_from(["m", "c", "g", "a", "b"]),
+    value=st.floats(-1e3, -1e-9) | st.just(0.0),
+)
+def test_magnetic_levitation_refuses_unphysical_parameters(name, value):
+    """A zero or negative mass, coil constant or gravity, a negative length scale or friction:
+    one line naming the parameter."""
+    if name in ("a", "b") and value == 0.0:
+        return  # zero is allowed for these (non-negative)
+    data = example("magnetic_levitation_smc", 0.1)
+    data["plant"]["params"] = {name: value}
+    with pytest.raises(ConfigError) as info:
+        sj.scenario_from_dict(data)
+    message = str(info.value)
+    assert "\n" not in message and name in message
+
+
+@settings(max_examples=20, deadline=None, database=None, derandomize=True)
+@given(gap=st.floats(-1.0, 0.0))
+def test_magnetic_levitation_refuses_a_ball_at_or_above_the_coil(gap):
+    data = example("magnetic_levitation_smc", 0.1)
+    data["simulation"]["x0"] = [gap, 0.0]
+    with pytest.raises(ConfigError) as info:
+        sj.scenario_from_dict(data)
+    message = str(info.value)
+    assert "\n" not in message and "gap" in message and "simulation.x0" in message
+
+
+def test_magnetic_levitation_bad_gap_exits_2(cli, tmp_path):
+    scenario = tmp_path / "s.toml"
+    text = (EXAMPLES / "magnetic_levitation_smc.toml").read_text()
+    scenario.write_text(text.replace("x0 = [0.012, 0.0]", "x0 = [-0.01, 0.0]"))
+    done = cli("check", scenario)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "gap" in lines[0]
