@@ -102,6 +102,7 @@ VAN_DER_POL_DEFAULTS = {"a": 2.0, "mu": 3.0, "b": 1.0}
 # examples/dc_motor.py's MotorParams (the user plant's defaults; the scenario overrides none).
 DC_MOTOR_DEFAULTS = {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "mgl": 0.05}
 # The dc_motor_lag plant's registry defaults.
+BALL_AND_BEAM_DEFAULTS = {"B": 5.0 / 7.0, "g": 9.81, "g_min": 0.5}
 LEVITATION_DEFAULTS = {"m": 0.05, "c": 1e-4, "a": 0.0, "b": 0.0, "g": 9.81}
 DC_MOTOR_LAG_DEFAULTS = {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "L": 0.05, "mgl": 0.05}
 TANK_DEFAULTS = {
@@ -1218,6 +1219,127 @@ def _dc_motor_lag_kernel(law, continuous: bool):
     return continuous_kernel if continuous else kernel
 
 
+@njit(**_INLINE)
+def _hosm4(g, p, e0, e1, e2, e3, r4):
+    """hosm on relative degree 4: e^(4)* = -k Psi_(3,4)(e, e'/lam, e''/lam^2, e^(3)/lam^3),
+    betas (0.5, 1, 3)."""
+    k, lam = g[0, p], g[1, p]
+    s1, s2, s3 = e1 / lam, e2 / (lam * lam), e3 / (lam * lam * lam)
+    size = abs(e0)
+    ratio = _sign(e0)
+    term = 0.5 * (size**0.75 if size > 0.0 else 0.0)
+    size = abs(s1) + term
+    ratio = (s1 + term * ratio) / size if size > 0.0 else 0.0
+    term = 1.0 * (size ** (2.0 / 3.0) if size > 0.0 else 0.0)
+    size = abs(s2) + term
+    ratio = (s2 + term * ratio) / size if size > 0.0 else 0.0
+    term = 3.0 * (math.sqrt(size) if size > 0.0 else 0.0)
+    size = abs(s3) + term
+    ratio = (s3 + term * ratio) / size if size > 0.0 else 0.0
+    return r4 - (-k * ratio)
+
+
+def _ball_and_beam_kernel():
+    """The ball and beam (r, v, theta, omega), r'' = B (r omega^2 - g sin theta),
+    theta'' = u + d / G_reg, under hosm at every RK4 stage on the approximate model
+    r'''' = B g sin(theta) omega^2 - B g cos(theta) u; pm = (B g, B, g, g_min)."""
+
+    @njit(**_INLINE)
+    def field(g, p, r, v, th, om, ref, t, d, pm, u_lim):
+        sn, cs = math.sin(th), math.cos(th)
+        bg = pm[0]
+        e0 = ref[t, 0] - r
+        e1 = ref[t, 1] - v
+        e2 = ref[t, 2] + bg * sn
+        e3 = ref[t, 3] + bg * cs * om
+        target = _hosm4(g, p, e0, e1, e2, e3, ref[t, 4])
+        f, gain = bg * sn * om * om, -bg * cs
+        g_min = pm[3]
+        reg = (g_min if gain >= 0.0 else -g_min) if abs(gain) < g_min else gain
+        u_raw = (target - f) / reg
+        u = -u_lim if u_raw < -u_lim else (u_lim if u_raw > u_lim else u_raw)
+        return v, pm[1] * (r * om * om - pm[2] * sn), om, u + d / reg, e0
+
+    @njit(**_JIT)
+    def kernel(g, x0, sig, stage_sig, dist, pm, dt, u_lim, blowup):
+        n = g.shape[1]
+        xr = np.full(n, x0[0])
+        xv = np.full(n, x0[1])
+        xt = np.full(n, x0[2])
+        xo = np.full(n, x0[3])
+        ise = np.zeros(n)
+        alive = np.ones(n, dtype=np.bool_)
+        half = 0.5 * dt
+        dt6 = dt / 6.0
+        n_steps = dist.shape[0]
+        for step in range(n_steps):
+            da, db, dc = dist[step, 0], dist[step, 1], dist[step, 2]
+            weight = 0.5 * dt if step == 0 else dt
+            for p in range(n):
+                y0, y1, y2, y3 = xr[p], xv[p], xt[p], xo[p]
+                a0, a1, a2, a3, e = field(g, p, y0, y1, y2, y3, sig, step, da, pm, u_lim)
+                b0, b1, b2, b3, _ = field(
+                    g, p, y0 + half * a0, y1 + half * a1, y2 + half * a2, y3 + half * a3,
+                    stage_sig, step, db, pm, u_lim,
+                )  # fmt: skip
+                c0, c1, c2, c3, _ = field(
+                    g, p, y0 + half * b0, y1 + half * b1, y2 + half * b2, y3 + half * b3,
+                    stage_sig, step, db, pm, u_lim,
+                )  # fmt: skip
+                d0, d1, d2, d3, _ = field(
+                    g, p, y0 + dt * c0, y1 + dt * c1, y2 + dt * c2, y3 + dt * c3,
+                    sig, step + 1, dc, pm, u_lim,
+                )  # fmt: skip
+                n0 = y0 + dt6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+                n1 = y1 + dt6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+                n2 = y2 + dt6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+                n3 = y3 + dt6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+                ok_before = alive[p]
+                ise[p] += weight * e * e if ok_before else 0.0
+                ok = ok_before & (abs(n0) <= blowup) & (abs(n1) <= blowup)
+                ok = ok & (abs(n2) <= blowup) & (abs(n3) <= blowup)
+                alive[p] = ok
+                xr[p] = n0 if ok else y0
+                xv[p] = n1 if ok else y1
+                xt[p] = n2 if ok else y2
+                xo[p] = n3 if ok else y3
+        costs = np.empty(n)
+        r = sig[n_steps, 0]
+        for p in range(n):
+            e = r - xr[p]
+            total = ise[p] + 0.5 * dt * e * e
+            costs[p] = total if (alive[p] and math.isfinite(total)) else np.inf
+        return costs
+
+    return kernel
+
+
+def _ball_and_beam_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
+    """The cost function of a continuous scenario on ball_and_beam under hosm."""
+    sim, ctl = doc["simulation"], doc["controller"]
+    if ctl["name"] != "hosm" or sim.get("mode", "continuous") != "continuous":
+        raise ValueError("the ball_and_beam kernel models hosm, continuous")
+    if doc["tuning"].get("weights"):
+        raise ValueError("the continuous kernels compute the nominal ISE only")
+    p = {**BALL_AND_BEAM_DEFAULTS, **dict(doc["plant"].get("params", {}))}
+    pm = np.array([p["B"] * p["g"], p["B"], p["g"], p["g_min"]])
+    kernel = _kernel(("ball_and_beam", "hosm"), _ball_and_beam_kernel)
+    grid = np.arange(n_steps + 1) * dt
+    reference = doc.get("reference", {})
+    sig = np.ascontiguousarray(_reference(reference, grid, order=4))
+    stages = _stage_times(n_steps, dt)
+    stage_sig = np.ascontiguousarray(_reference(reference, stages[:, 1], order=4))
+    dist = np.ascontiguousarray(_disturbance(doc.get("disturbance", {}), stages))
+    x0 = np.asarray(sim["x0"], dtype=float)
+    u_lim = float(ctl.get("u_limit", math.inf))
+
+    def cost(vectors):
+        gains = np.ascontiguousarray(gains_matrix(vectors).T)
+        return kernel(gains, x0, sig, stage_sig, dist, pm, dt, u_lim, BLOWUP)
+
+    return cost
+
+
 def _dc_motor_lag_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
     """The cost function of a scenario on dc_motor_lag under hosm: continuous, or sampled
     with sample_time = dt."""
@@ -1316,6 +1438,8 @@ def scenario_kernel(doc: dict, robust_vary: dict | None = None):
         raise ValueError("the kernels compute ISE + chattering weight only")
     if doc["plant"]["name"] == "dc_motor_lag":
         return _dc_motor_lag_cost(doc, gains_matrix, n_steps, dt)
+    if doc["plant"]["name"] == "ball_and_beam":
+        return _ball_and_beam_cost(doc, gains_matrix, n_steps, dt)
     if sim.get("mode", "continuous") == "continuous":
         if robust_vary or doc["tuning"].get("weights"):
             raise ValueError("the continuous kernels compute the nominal ISE only")

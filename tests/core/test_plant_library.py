@@ -12,6 +12,7 @@ import math
 import tomllib
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -22,7 +23,7 @@ from scipy.integrate import solve_ivp
 import smcjax as sj
 from smcjax._sim.solvers import rk4_step
 from smcjax._spec.errors import ConfigError
-from smcjax.plants import DoubleIntegrator, MagneticLevitation
+from smcjax.plants import BallAndBeam, DoubleIntegrator, MagneticLevitation
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
@@ -195,3 +196,70 @@ def test_magnetic_levitation_bad_gap_exits_2(cli, tmp_path):
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "gap" in lines[0]
+
+
+# --- ball and beam ------------------------------------------------------------------------
+
+B_BEAM, G_EARTH, G_MIN_BEAM = 5.0 / 7.0, 9.81, 0.5
+
+
+def hosm4_target(k, lam, e):
+    """Levant's quasi-continuous 4-sliding law, betas (0.5, 1, 3), on (e, e'/lam, ...)."""
+    s = [e[i] / lam**i for i in range(4)]
+    size, ratio = abs(s[0]), np.sign(s[0])
+    for i, beta in zip((1, 2, 3), (0.5, 1.0, 3.0), strict=True):
+        term = beta * size ** ((4 - i) / (5 - i))
+        size = abs(s[i]) + term
+        ratio = (s[i] + term * ratio) / size
+    return k * ratio  # e'''' = -k Psi: y''''* = y_d'''' + k Psi
+
+
+def test_ball_and_beam_matches_scipy():
+    """Hauser-Sastry-Kokotovic's model with its centrifugal term, under hosm on the
+    approximate model, over the reaching transient (where Levant's ratio is smooth: its
+    4-sliding set, where it is not, is reached after about 1 s)."""
+    data = example("ball_and_beam_hosm", 0.6)
+    gains = data["controller"]["gains"]
+    Bg = B_BEAM * G_EARTH
+
+    def rhs(t, z):
+        r, v, theta, omega = z
+        e = (-r, -v, Bg * math.sin(theta), Bg * math.cos(theta) * omega)
+        F, G = Bg * math.sin(theta) * omega**2, -Bg * math.cos(theta)
+        u = (hosm4_target(gains["k"], gains["lam"], e) - F) / G
+        u = min(max(u, -50.0), 50.0)
+        return [v, B_BEAM * (r * omega**2 - G_EARTH * math.sin(theta)), omega,
+                u + 0.5 * math.sin(t) / G]  # fmt: skip
+
+    ref = dop853_on_grid(rhs, data["simulation"]["x0"], 0.6, data["simulation"]["dt"])
+    got, _ = smcjax_states(data)
+    assert_relative(got, ref)
+
+
+def test_ball_and_beam_hosm_brings_the_ball_to_the_pivot():
+    """The example: the ball at the pivot to 1e-9 m after 5 s, the beam within 0.05 rad."""
+    data = example("ball_and_beam_hosm", 8.0)
+    got, _ = smcjax_states(data)
+    t = np.arange(got.shape[0]) * data["simulation"]["dt"]
+    assert np.max(np.abs(got[t > 5.0, 0])) < 1e-9
+    assert np.max(np.abs(got[:, 2])) < 0.05
+
+
+def test_ball_and_beam_affine_terms_are_the_approximate_models_fourth_derivative():
+    """Along the dynamics, d/dt of the chain's y''' = -B g cos(theta) theta' is F + G u + d:
+    the affine terms the law inverts are the approximate model's own (the centrifugal term
+    enters y'' only), and each chain element is the derivative of the one before save
+    y'' = v', which the neglected B r theta'^2 separates."""
+    plant = BallAndBeam()
+    p = plant.default_params()
+    x = jnp.array([0.3, -0.2, 0.1, 0.4])
+    u, d = 1.3, 0.2
+    rate = plant.dynamics(0.0, x, u, p, d)
+    chain = [lambda x, i=i: plant.output_derivatives(x, p)[i] for i in range(4)]
+    rates = [float(jax.jvp(f, (x,), (rate,))[1]) for f in chain]
+    F, G = plant.affine_terms(x, p)
+    assert rates[3] == pytest.approx(float(F + G * u + d), rel=1e-12)
+    assert rates[2] == pytest.approx(float(chain[3](x)), rel=1e-12)
+    assert rates[0] == pytest.approx(float(chain[1](x)), rel=1e-12)
+    centrifugal = B_BEAM * 0.3 * 0.4**2
+    assert rates[1] - float(chain[2](x)) == pytest.approx(centrifugal, rel=1e-12)

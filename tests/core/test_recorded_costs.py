@@ -51,6 +51,7 @@ LATER_EXAMPLES = {
     "hosm_dc_motor_lag",
     "double_integrator_smc",
     "magnetic_levitation_smc",
+    "ball_and_beam_hosm",
 }
 
 

@@ -333,6 +333,19 @@ PLANTS: dict[str, PlantInfo] = _table(
         | dict.fromkeys(("a", "b"), "non-negative"),
         check_state=_levitation_gap,
     ),
+    # Hauser-Sastry-Kokotovic's ball and beam, u = theta''; the law's model the approximate one
+    # of relative degree 4 (docs/derivations.md, "Ball and beam").
+    PlantInfo(
+        "ball_and_beam",
+        "smcjax.plants.ball_and_beam:BallAndBeam",
+        {"B": 5.0 / 7.0, "g": 9.81, "g_min": 0.5},
+        ("r", "v", "theta", "omega"),
+        4,
+        (0.2, 0.0, 0.0, 0.0),
+        -1.0,
+        rules=dict.fromkeys(("B", "g", "g_min"), "positive"),
+        derivatives=MappingProxyType({"v": "r", "omega": "theta"}),
+    ),
 )
 """The built-in plants (one entry each)."""
 

@@ -5,6 +5,7 @@ from its ``(F, G)`` (docs/extending.md).
 """
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
+from .ball_and_beam import BallAndBeam as BallAndBeam
 from .base import AbstractNormalFormPlant as AbstractNormalFormPlant
 from .base import AbstractPlant as AbstractPlant
 from .cart_pole import CartPole as CartPole
