@@ -86,6 +86,11 @@ class PlantInfo:
     outputs : tuple of str
         The controlled outputs' states (one per channel; the SISO plants' first state by
         default), whose relative degrees are ``relative_degrees``.
+    subsystems : tuple of (str, str), optional
+        An underactuated plant's subsystems driven by its one input, each a (position, rate)
+        pair of states, the output's first (the crane's cart, then its swing); the plant's
+        ``subsystem_terms(x, p)`` gives each one's (f_i, b_i). What ``hierarchical_smc``
+        needs; None for a plant without that structure.
     """
 
     name: str
@@ -102,6 +107,7 @@ class PlantInfo:
     defaults: Any = None
     derivatives: Mapping | None = None
     outputs: tuple | None = None
+    subsystems: tuple | None = None
 
     def __post_init__(self):
         if isinstance(self.params, Mapping):
@@ -118,6 +124,14 @@ class PlantInfo:
         if self.outputs is None:
             object.__setattr__(self, "outputs", self.states[:1])
         known = set(self.states)
+        if self.subsystems is not None and not (
+            len(self.subsystems) == 2
+            and all(len(pair) == 2 and set(pair) <= known for pair in self.subsystems)
+        ):
+            raise ValueError(
+                f"plant entry {self.name!r}: subsystems {self.subsystems} must be two "
+                f"(position, rate) pairs of its states ({', '.join(self.states)})"
+            )
         if not (
             set(self.derivatives) <= known
             and set(self.derivatives.values()) <= known
@@ -198,6 +212,9 @@ class ControllerInfo:
         For a discrete-time law, which runs in mode ``sampled`` only: ``sample_time ->
         {gain: (lo, hi)}``, the open intervals its gains must lie in at that sample time
         (Gao's 0 < q T < 1), checked like ``gain_intervals``.
+    needs_subsystems : bool
+        The law reads the plant's two subsystems (``PlantInfo.subsystems``): a plant without
+        them is refused at load (``hierarchical_smc``).
     """
 
     name: str
@@ -211,6 +228,7 @@ class ControllerInfo:
     switching: str = "sat"
     check_gains: Callable | None = None
     sampled_gain_intervals: Callable | None = None
+    needs_subsystems: bool = False
 
     def class_attributes(self) -> tuple:
         """``(name, gain_names, positive_gains, relative_degrees, default_gains,
@@ -345,6 +363,18 @@ PLANTS: dict[str, PlantInfo] = _table(
         -1.0,
         rules=dict.fromkeys(("B", "g", "g_min"), "positive"),
         derivatives=MappingProxyType({"v": "r", "omega": "theta"}),
+    ),
+    # Cart and swinging load, force on the cart (docs/derivations.md, "Overhead crane").
+    PlantInfo(
+        "overhead_crane",
+        "smcjax.plants.overhead_crane:OverheadCrane",
+        {"M": 1.0, "m": 0.5, "l": 1.0, "g": 9.81},
+        ("x", "v", "theta", "omega"),
+        2,
+        (0.0, 0.0, 0.0, 0.0),
+        rules=dict.fromkeys(("M", "m", "l", "g"), "positive"),
+        derivatives=MappingProxyType({"v": "x", "omega": "theta"}),
+        subsystems=(("x", "v"), ("theta", "omega")),
     ),
 )
 """The built-in plants (one entry each)."""
@@ -531,6 +561,16 @@ CONTROLLERS: dict[str, ControllerInfo] = _table(
         "quasi_continuous", "smcjax.control.quasi_continuous:QuasiContinuous", ("k",), ("k",)
     ),
     ControllerInfo("hosm", "smcjax.control.hosm:HOSM", ("k", "lam"), ("k", "lam"), (1, 2, 3, 4)),
+    # Two layers of surfaces on an underactuated plant's two subsystems (Wang et al. 2004).
+    ControllerInfo(
+        "hierarchical_smc",
+        "smcjax.control.hierarchical_smc:HierarchicalSMC",
+        ("c1", "c2", "a", "k", "eta"),
+        ("c1", "c2", "a"),
+        (2,),
+        {"c1": 1.5, "c2": 0.5, "a": 1.2, "k": 2.0, "eta": 0.1},
+        needs_subsystems=True,
+    ),
 )
 """The built-in controllers (one entry each)."""
 

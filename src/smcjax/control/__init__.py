@@ -15,6 +15,7 @@ from .discrete_smc import DiscreteSMC as DiscreteSMC
 from .discretisation import AbstractSignLaw as AbstractSignLaw
 from .fast_terminal import FastTerminal as FastTerminal
 from .fixed_time import FixedTime as FixedTime
+from .hierarchical_smc import HierarchicalSMC as HierarchicalSMC
 from .hosm import HOSM as HOSM
 from .integral_smc import IntegralSMC as IntegralSMC
 from .none import NoControl as NoControl

@@ -18,5 +18,6 @@ from .double_integrator import DoubleIntegrator as DoubleIntegrator
 from .inverted_pendulum import InvertedPendulum as InvertedPendulum
 from .inverted_pendulum import PendulumParams as PendulumParams
 from .magnetic_levitation import MagneticLevitation as MagneticLevitation
+from .overhead_crane import OverheadCrane as OverheadCrane
 from .van_der_pol import VanDerPol as VanDerPol
 from .van_der_pol import VanDerPolParams as VanDerPolParams

@@ -69,6 +69,9 @@ class AbstractPlant(eqx.Module):
     # The controlled outputs, one per channel, by the state each is (SISO: one). A user's
     # plant whose output is not its first state names it.
     output_names: ClassVar[tuple[str, ...] | None] = None
+    # An underactuated plant's two subsystems, (position, rate) state pairs, the output's
+    # first; with them it gives subsystem_terms (what hierarchical_smc reads).
+    subsystems: ClassVar[tuple | None] = None
 
     def __init_subclass__(cls, entry: str | None = None, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -80,6 +83,7 @@ class AbstractPlant(eqx.Module):
             cls.default_params = lambda self: info.default_params()
             cls.default_x0 = lambda self: info.x0
             cls.output_names = info.outputs
+            cls.subsystems = info.subsystems
 
     name: eqx.AbstractVar[str]
     state_names: eqx.AbstractVar[tuple[str, ...]]
@@ -205,6 +209,11 @@ class AbstractPlant(eqx.Module):
     def relative_degrees(self) -> tuple[int, ...]:
         """The relative degree of each output channel (SISO: ``(relative_degree,)``)."""
         return (self.relative_degree,) * len(self.outputs)
+
+    def subsystem_terms(self, x, params) -> tuple:
+        """``((f1, b1), (f2, b2))`` of the two :attr:`subsystems`, z_i'' = f_i + b_i u, for a
+        plant that declares them (``smcjax.plants.OverheadCrane``)."""
+        raise NotImplementedError(f"{self.name} declares no subsystems")
 
     def state_derivatives(self) -> dict | None:
         """State name -> the state it is the time derivative of (display coordinates), for
@@ -341,4 +350,19 @@ def plant_entry(obj, where: str, name: str | None = None) -> PlantInfo:
         defaults=params,
         derivatives=derivatives,
         outputs=tuple(outputs),
+        subsystems=_user_subsystems(plant, states, where),
     )
+
+
+def _user_subsystems(plant: AbstractPlant, states: tuple, where: str):
+    """A user plant's ``subsystems``: None, or two (position, rate) pairs of its states."""
+    subsystems = plant.subsystems
+    if subsystems is None:
+        return None
+    pairs = tuple(tuple(pair) for pair in subsystems)
+    if not (len(pairs) == 2 and all(len(p) == 2 and set(p) <= set(states) for p in pairs)):
+        raise ConfigError(
+            f"{where}: subsystems must be two (position, rate) pairs of its states "
+            f"({', '.join(states)}), got {cut(repr(subsystems))}"
+        )
+    return pairs

@@ -365,6 +365,12 @@ def parse_controller(table: dict, plant: PlantSpec, base: str | None = None) -> 
             f"{' or '.join(map(str, info.relative_degrees))}; {quoted(plant.name)[1:-1]} has "
             f"relative degree {degree} (use {hint!r})"
         )
+    if info.needs_subsystems and plant.info.subsystems is None:
+        raise ConfigError(
+            f"controller {quoted(name)} needs a plant that declares two subsystems (a "
+            f"position and rate each, e.g. overhead_crane's cart and swing); "
+            f"{quoted(plant.name)[1:-1]} declares none"
+        )
     gains = table.get("gains", {})
     check_gain_names(info, gains, "[controller] ")
     gains = {g: number(gains[g], f"controller.gains.{g}") for g in info.gain_names}
