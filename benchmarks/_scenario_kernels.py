@@ -103,6 +103,7 @@ VAN_DER_POL_DEFAULTS = {"a": 2.0, "mu": 3.0, "b": 1.0}
 DC_MOTOR_DEFAULTS = {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "mgl": 0.05}
 # The dc_motor_lag plant's registry defaults.
 BALL_AND_BEAM_DEFAULTS = {"B": 5.0 / 7.0, "g": 9.81, "g_min": 0.5}
+CRANE_DEFAULTS = {"M": 1.0, "m": 0.5, "l": 1.0, "g": 9.81}
 LEVITATION_DEFAULTS = {"m": 0.05, "c": 1e-4, "a": 0.0, "b": 0.0, "g": 9.81}
 DC_MOTOR_LAG_DEFAULTS = {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "L": 0.05, "mgl": 0.05}
 TANK_DEFAULTS = {
@@ -1340,6 +1341,110 @@ def _ball_and_beam_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
     return cost
 
 
+def _crane_kernel(sw):
+    """The overhead crane (x, v, theta, omega) under hierarchical_smc at every RK4 stage:
+    x'' = f1 + b1 F, theta'' = f2 + b2 F, D = M + m sin^2(theta), the force F = u + D d;
+    S = a (e1' + c1 e1) + (e2' + c2 e2), e2 = -theta; pm = (M, m, l, g)."""
+
+    @njit(**_INLINE)
+    def field(g, p, x, v, th, om, ref, t, d, pm, phi, u_lim):
+        c1, c2, a, k, eta = g[0, p], g[1, p], g[2, p], g[3, p], g[4, p]
+        big, small, length, grav = pm[0], pm[1], pm[2], pm[3]
+        sn, cs = math.sin(th), math.cos(th)
+        inv = 1.0 / (big + small * sn * sn)
+        f1 = small * sn * (length * om * om + grav * cs) * inv
+        f2 = -sn * (small * length * om * om * cs + (big + small) * grav) * inv / length
+        b1, b2 = inv, -cs * inv / length
+        e1, de1 = ref[t, 0] - x, ref[t, 1] - v
+        s_all = a * (de1 + c1 * e1) + (-om + c2 * -th)
+        drift = a * (ref[t, 2] + c1 * de1 - f1) + c2 * -om - f2
+        u_raw = (drift + k * s_all + eta * sw(s_all, phi)) / (a * b1 + b2)
+        u = -u_lim if u_raw < -u_lim else (u_lim if u_raw > u_lim else u_raw)
+        force = u + d / b1
+        return v, f1 + b1 * force, om, f2 + b2 * force, e1
+
+    @njit(**_JIT)
+    def kernel(g, x0, sig, stage_sig, dist, pm, dt, phi, u_lim, blowup):
+        n = g.shape[1]
+        xx = np.full(n, x0[0])
+        xv = np.full(n, x0[1])
+        xt = np.full(n, x0[2])
+        xo = np.full(n, x0[3])
+        ise = np.zeros(n)
+        alive = np.ones(n, dtype=np.bool_)
+        half = 0.5 * dt
+        dt6 = dt / 6.0
+        n_steps = dist.shape[0]
+        for step in range(n_steps):
+            da, db, dc = dist[step, 0], dist[step, 1], dist[step, 2]
+            weight = 0.5 * dt if step == 0 else dt
+            for p in range(n):
+                y0, y1, y2, y3 = xx[p], xv[p], xt[p], xo[p]
+                a0, a1, a2, a3, e = field(g, p, y0, y1, y2, y3, sig, step, da, pm, phi, u_lim)
+                b0, b1, b2, b3, _ = field(
+                    g, p, y0 + half * a0, y1 + half * a1, y2 + half * a2, y3 + half * a3,
+                    stage_sig, step, db, pm, phi, u_lim,
+                )  # fmt: skip
+                c0, c1, c2, c3, _ = field(
+                    g, p, y0 + half * b0, y1 + half * b1, y2 + half * b2, y3 + half * b3,
+                    stage_sig, step, db, pm, phi, u_lim,
+                )  # fmt: skip
+                d0, d1, d2, d3, _ = field(
+                    g, p, y0 + dt * c0, y1 + dt * c1, y2 + dt * c2, y3 + dt * c3,
+                    sig, step + 1, dc, pm, phi, u_lim,
+                )  # fmt: skip
+                n0 = y0 + dt6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+                n1 = y1 + dt6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+                n2 = y2 + dt6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+                n3 = y3 + dt6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+                ok_before = alive[p]
+                ise[p] += weight * e * e if ok_before else 0.0
+                ok = ok_before & (abs(n0) <= blowup) & (abs(n1) <= blowup)
+                ok = ok & (abs(n2) <= blowup) & (abs(n3) <= blowup)
+                alive[p] = ok
+                xx[p] = n0 if ok else y0
+                xv[p] = n1 if ok else y1
+                xt[p] = n2 if ok else y2
+                xo[p] = n3 if ok else y3
+        costs = np.empty(n)
+        r = sig[n_steps, 0]
+        for p in range(n):
+            e = r - xx[p]
+            total = ise[p] + 0.5 * dt * e * e
+            costs[p] = total if (alive[p] and math.isfinite(total)) else np.inf
+        return costs
+
+    return kernel
+
+
+def _crane_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
+    """The cost function of a continuous scenario on overhead_crane under hierarchical_smc."""
+    sim, ctl = doc["simulation"], doc["controller"]
+    if ctl["name"] != "hierarchical_smc" or sim.get("mode", "continuous") != "continuous":
+        raise ValueError("the overhead_crane kernel models hierarchical_smc, continuous")
+    if doc["tuning"].get("weights"):
+        raise ValueError("the continuous kernels compute the nominal ISE only")
+    p = {**CRANE_DEFAULTS, **dict(doc["plant"].get("params", {}))}
+    pm = np.array([p["M"], p["m"], p["l"], p["g"]])
+    switching = ctl.get("switching", "sat")
+    kernel = _kernel(("overhead_crane", switching), lambda: _crane_kernel(_switch(switching)))
+    grid = np.arange(n_steps + 1) * dt
+    reference = doc.get("reference", {})
+    sig = np.ascontiguousarray(_reference(reference, grid))
+    stages = _stage_times(n_steps, dt)
+    stage_sig = np.ascontiguousarray(_reference(reference, stages[:, 1]))
+    dist = np.ascontiguousarray(_disturbance(doc.get("disturbance", {}), stages))
+    x0 = np.asarray(sim["x0"], dtype=float)
+    phi = float(ctl.get("boundary", 0.05))
+    u_lim = float(ctl.get("u_limit", math.inf))
+
+    def cost(vectors):
+        gains = np.ascontiguousarray(gains_matrix(vectors).T)
+        return kernel(gains, x0, sig, stage_sig, dist, pm, dt, phi, u_lim, BLOWUP)
+
+    return cost
+
+
 def _dc_motor_lag_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
     """The cost function of a scenario on dc_motor_lag under hosm: continuous, or sampled
     with sample_time = dt."""
@@ -1440,6 +1545,8 @@ def scenario_kernel(doc: dict, robust_vary: dict | None = None):
         return _dc_motor_lag_cost(doc, gains_matrix, n_steps, dt)
     if doc["plant"]["name"] == "ball_and_beam":
         return _ball_and_beam_cost(doc, gains_matrix, n_steps, dt)
+    if doc["plant"]["name"] == "overhead_crane":
+        return _crane_cost(doc, gains_matrix, n_steps, dt)
     if sim.get("mode", "continuous") == "continuous":
         if robust_vary or doc["tuning"].get("weights"):
             raise ValueError("the continuous kernels compute the nominal ISE only")
@@ -1546,4 +1653,5 @@ def _law_gain_order(controller: str) -> tuple:
         "twisting": ("r1", "r2"),
         "quasi_continuous": ("k",),
         "hosm": ("k", "lam"),
+        "hierarchical_smc": ("c1", "c2", "a", "k", "eta"),
     }[controller]

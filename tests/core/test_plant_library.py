@@ -23,7 +23,7 @@ from scipy.integrate import solve_ivp
 import smcjax as sj
 from smcjax._sim.solvers import rk4_step
 from smcjax._spec.errors import ConfigError
-from smcjax.plants import BallAndBeam, DoubleIntegrator, MagneticLevitation
+from smcjax.plants import BallAndBeam, DoubleIntegrator, MagneticLevitation, OverheadCrane
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
@@ -263,3 +263,102 @@ def test_ball_and_beam_affine_terms_are_the_approximate_models_fourth_derivative
     assert rates[0] == pytest.approx(float(chain[1](x)), rel=1e-12)
     centrifugal = B_BEAM * 0.3 * 0.4**2
     assert rates[1] - float(chain[2](x)) == pytest.approx(centrifugal, rel=1e-12)
+
+
+# --- overhead crane and hierarchical SMC ----------------------------------------------------
+
+CRANE = {"M": 1.0, "m": 0.5, "l": 1.0, "g": 9.81}
+
+
+def crane_accelerations(theta, omega, force, p=CRANE):
+    """Lagrange's equations of cart and load solved as a 2x2 linear system (not the plant's
+    closed form): [[M + m, m l cos], [cos, l]] (x'', theta'') = (u + m l omega^2 sin, -g sin)."""
+    M, m, l, g = p["M"], p["m"], p["l"], p["g"]
+    s, c = math.sin(theta), math.cos(theta)
+    mass = np.array([[M + m, m * l * c], [c, l]])
+    return np.linalg.solve(mass, np.array([force + m * l * omega**2 * s, -g * s]))
+
+
+def test_overhead_crane_hierarchical_smc_matches_scipy():
+    data = example("overhead_crane_hierarchical_smc", 3.0)
+    g, phi = data["controller"]["gains"], data["controller"]["boundary"]
+
+    def rhs(t, z):
+        x, v, theta, omega = z
+        f1, f2 = crane_accelerations(theta, omega, 0.0)
+        b1, b2 = crane_accelerations(theta, omega, 1.0) - np.array([f1, f2])
+        e1, de1, e2, de2 = 1.0 - x, -v, -theta, -omega
+        S = g["a"] * (de1 + g["c1"] * e1) + de2 + g["c2"] * e2
+        drift = g["a"] * (g["c1"] * de1 - f1) + g["c2"] * de2 - f2
+        u = (drift + g["k"] * S + g["eta"] * math.tanh(S / phi)) / (g["a"] * b1 + b2)
+        xa, ta = crane_accelerations(theta, omega, u)
+        return [v, xa, omega, ta]
+
+    ref = dop853_on_grid(rhs, data["simulation"]["x0"], 3.0, data["simulation"]["dt"])
+    got, _ = smcjax_states(data)
+    assert_relative(got, ref)
+
+
+def test_overhead_crane_moves_its_cart_1_m_and_stills_the_load():
+    """The issue's goal: the cart 1 m along, the load's swing below 0.02 rad at 10 s."""
+    data = example("overhead_crane_hierarchical_smc", 10.0)
+    got, _ = smcjax_states(data)
+    assert abs(got[-1, 0] - 1.0) < 1e-3
+    assert abs(got[-1, 2]) < 0.02
+    assert np.max(np.abs(got[:, 2])) > 0.1, "the load swings on the way"
+
+
+def test_unforced_frictionless_crane_conserves_energy():
+    """u = d = 0 from a 0.5 rad swing with the cart moving: RK4 at dt = 1e-3 holds the energy
+    (kinetic + the load's potential) to 1e-8 relative over 10 s."""
+    data = {
+        "plant": {"name": "overhead_crane"},
+        "controller": {"name": "none"},
+        "simulation": {"t1": 10.0, "dt": 1e-3, "x0": [0.0, 0.3, 0.5, -0.2], "solver": "rk4"},
+    }
+    got, _ = smcjax_states(data)
+    plant = OverheadCrane()
+    p = plant.default_params()
+    energy = np.asarray(jax.vmap(lambda x: plant.energy(x, p))(jnp.asarray(got)))
+    drift = np.max(np.abs(energy - energy[0])) / abs(energy[0])
+    assert drift < 1e-8
+    # and the horizontal momentum (M + m) v + m l omega cos(theta), with no horizontal force
+    momentum = 1.5 * got[:, 1] + 0.5 * got[:, 3] * np.cos(got[:, 2])
+    assert np.max(np.abs(momentum - momentum[0])) < 1e-8 * abs(momentum[0])
+
+
+NO_SUBSYSTEMS = ["inverted_pendulum", "van_der_pol", "double_integrator", "dc_motor_lag"]
+
+
+@settings(max_examples=12, deadline=None, database=None, derandomize=True)
+@given(plant=st.sampled_from(NO_SUBSYSTEMS + ["magnetic_levitation", "cart_pole"]))
+def test_hierarchical_smc_refuses_a_plant_without_subsystems(plant):
+    data = example("overhead_crane_hierarchical_smc", 0.1)
+    data["plant"] = {"name": plant}
+    data["simulation"].pop("x0")
+    with pytest.raises(ConfigError) as info:
+        sj.scenario_from_dict(data)
+    message = str(info.value)
+    assert "\n" not in message and "subsystems" in message and plant in message
+
+
+def test_hierarchical_smc_on_a_plant_without_subsystems_exits_2(cli, tmp_path):
+    scenario = tmp_path / "s.toml"
+    text = (EXAMPLES / "overhead_crane_hierarchical_smc.toml").read_text()
+    text = text.replace('name = "overhead_crane"', 'name = "cart_pole"')
+    scenario.write_text(text)
+    done = cli("check", scenario)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "declares none" in lines[0]
+
+
+@settings(max_examples=20, deadline=None, database=None, derandomize=True)
+@given(name=st.sampled_from(["M", "m", "l", "g"]), value=st.floats(-1e3, 0.0))
+def test_overhead_crane_refuses_unphysical_parameters(name, value):
+    data = example("overhead_crane_hierarchical_smc", 0.1)
+    data["plant"]["params"] = {name: value}
+    with pytest.raises(ConfigError) as info:
+        sj.scenario_from_dict(data)
+    message = str(info.value)
+    assert "\n" not in message and name in message

@@ -52,6 +52,7 @@ LATER_EXAMPLES = {
     "double_integrator_smc",
     "magnetic_levitation_smc",
     "ball_and_beam_hosm",
+    "overhead_crane_hierarchical_smc",
 }
 
 

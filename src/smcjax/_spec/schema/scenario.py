@@ -357,6 +357,12 @@ def parse_controller(table: dict, plant: PlantSpec, base: str | None = None) -> 
             f"controller {quoted(name)} is single-output; {quoted(plant.name)[1:-1]} has "
             f"{channels} outputs ({', '.join(plant.info.outputs)})"
         )
+    if info.needs_subsystems and plant.info.subsystems is None:
+        raise ConfigError(
+            f"controller {quoted(name)} needs a plant that declares two subsystems (a "
+            f"position and rate each, e.g. overhead_crane's cart and swing); "
+            f"{quoted(plant.name)[1:-1]} declares none"
+        )
     degree = plant.info.relative_degree
     if degree not in info.relative_degrees:
         hint = {1: "pi_smc", 2: "pid_smc"}.get(degree, "hosm")
@@ -364,12 +370,6 @@ def parse_controller(table: dict, plant: PlantSpec, base: str | None = None) -> 
             f"controller {quoted(name)} needs a plant of relative degree "
             f"{' or '.join(map(str, info.relative_degrees))}; {quoted(plant.name)[1:-1]} has "
             f"relative degree {degree} (use {hint!r})"
-        )
-    if info.needs_subsystems and plant.info.subsystems is None:
-        raise ConfigError(
-            f"controller {quoted(name)} needs a plant that declares two subsystems (a "
-            f"position and rate each, e.g. overhead_crane's cart and swing); "
-            f"{quoted(plant.name)[1:-1]} declares none"
         )
     gains = table.get("gains", {})
     check_gain_names(info, gains, "[controller] ")
