@@ -788,7 +788,7 @@ def _continuous_cost(doc: dict, gains_matrix, n_steps: int, dt: float):
         p = {**VAN_DER_POL_DEFAULTS, **params}
         pm = np.array([p["a"], p["mu"], p["b"], 0.0])
         terms = _van_der_pol_terms
-    elif plant == "dc_motor:plant":
+    elif plant in ("dc_motor:plant", "dc_motor"):
         p = {**DC_MOTOR_DEFAULTS, **params}
         damping = p["b"] / p["J"] + p["K"] ** 2 / (p["J"] * p["R"])
         pm = np.array([damping, p["mgl"] / p["J"], p["K"] / (p["J"] * p["R"]), 0.0])
@@ -1039,7 +1039,7 @@ def _normal_form_plant(doc: dict):
     if plant == "van_der_pol":
         p = {**VAN_DER_POL_DEFAULTS, **params}
         return _van_der_pol_terms, np.array([p["a"], p["mu"], p["b"], 0.0])
-    if plant == "dc_motor:plant":
+    if plant in ("dc_motor:plant", "dc_motor"):
         p = {**DC_MOTOR_DEFAULTS, **params}
         damping = p["b"] / p["J"] + p["K"] ** 2 / (p["J"] * p["R"])
         pm = np.array([damping, p["mgl"] / p["J"], p["K"] / (p["J"] * p["R"]), 0.0])
@@ -1551,7 +1551,7 @@ def scenario_kernel(doc: dict, robust_vary: dict | None = None):
         if robust_vary or doc["tuning"].get("weights"):
             raise ValueError("the continuous kernels compute the nominal ISE only")
         return _continuous_cost(doc, gains_matrix, n_steps, dt)
-    if doc["plant"]["name"] in ("van_der_pol", "dc_motor:plant"):
+    if doc["plant"]["name"] in ("van_der_pol", "dc_motor:plant", "dc_motor"):
         if robust_vary or doc["tuning"].get("weights"):
             raise ValueError("the sampled normal-form kernels compute the nominal ISE only")
         return _sampled_normal_form_cost(doc, gains_matrix, n_steps, dt)

@@ -9,7 +9,10 @@ current is i = (u - K omega) / R and the arm obeys
 
 with u the armature voltage [V] and theta the arm angle [rad] (0 hanging down). The state is
 the normal form (theta, theta'), so ``ControlAffine`` derives the dynamics from F and G.
-``dc_motor_position.toml`` beside this file names the plant ``"dc_motor:plant"``.
+``dc_motor_user_plant.toml`` beside this file names the plant ``"dc_motor:plant"``; smcjax's
+built-in ``dc_motor`` (``smcjax.plants.DCMotor``) is the same plant, which
+``dc_motor_position.toml`` names. Registered from Python (``sj.register_plant(plant)``) its
+name is ``my_dc_motor``, beside the built-in's.
 """
 
 from typing import NamedTuple
@@ -52,7 +55,7 @@ def affine_terms(x, c):
 
 plant = sj.plants.ControlAffine(
     affine_terms,
-    name="dc_motor",
+    name="my_dc_motor",
     states=("theta", "omega"),
     params=MotorParams(),
     x0=(0.0, 0.0),

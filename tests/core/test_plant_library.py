@@ -362,3 +362,35 @@ def test_overhead_crane_refuses_unphysical_parameters(name, value):
         sj.scenario_from_dict(data)
     message = str(info.value)
     assert "\n" not in message and name in message
+
+
+# --- DC motor (the user-plant example, built in) --------------------------------------------
+
+
+def test_dc_motor_matches_scipy():
+    """J theta'' = -b theta' + K (u - K theta')/R - mgl sin(theta), the example's SMC, d = -3."""
+    data = example("dc_motor_position", 1.0)
+    g, phi = data["controller"]["gains"], data["controller"]["boundary"]
+    J, b, K, R, mgl = 0.01, 0.1, 0.05, 1.0, 0.05
+
+    def rhs(t, z):
+        theta, omega = z
+        F = (-b * omega - K * K * omega / R - mgl * math.sin(theta)) / J
+        G = K / (J * R)
+        u = (smc_target(g["lam"], g["k"], g["eps"], phi, 1.0 - theta, -omega, 0.0) - F) / G
+        return [omega, F + G * u - 3.0]
+
+    ref = dop853_on_grid(rhs, data["simulation"]["x0"], 1.0, data["simulation"]["dt"])
+    got, _ = smcjax_states(data)
+    assert_relative(got, ref)
+
+
+def test_built_in_dc_motor_gives_the_user_plants_numbers():
+    """dc_motor_position.toml (the built-in) and dc_motor_user_plant.toml (examples/dc_motor.py,
+    ControlAffine) are the same scenario: the same costs for any gains, to rounding."""
+    vectors = jnp.array([[8.0, 10.0, 2.0], [3.0, 25.0, 0.5], [20.0, 2.0, 6.0]])
+    costs = []
+    for stem in ("dc_motor_position", "dc_motor_user_plant"):
+        scenario = sj.load_scenario(EXAMPLES / f"{stem}.toml").replace(t1=0.5)
+        costs.append(np.asarray(sj.swarm_cost(scenario)(vectors)))
+    np.testing.assert_allclose(costs[0], costs[1], rtol=1e-14, atol=0)

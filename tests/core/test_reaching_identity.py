@@ -29,7 +29,7 @@ PLANTS = {
         "ref": {"kind": "sine", "amplitude": 0.1, "omega": 1.0},
     },
     # A user's plant: examples/dc_motor.py, written with ControlAffine, registered below.
-    "dc_motor": {
+    "my_dc_motor": {
         "x0": [1.2, -2.0],
         "ref": {"kind": "sine", "amplitude": 0.5, "omega": 1.0},
     },

@@ -36,6 +36,7 @@ def _scenario(example):
 # values from before the reformulation to compare with; every earlier one is recorded.
 LATER_EXAMPLES = {
     "dc_motor_position",
+    "dc_motor_user_plant",
     "super_twisting_van_der_pol",
     "terminal_van_der_pol",
     "adaptive_smc_van_der_pol",

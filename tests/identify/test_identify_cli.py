@@ -170,12 +170,12 @@ def test_a_bad_noise_level_exits_2(tmp_path_factory, capsys, noise):
 
 
 def test_the_shipped_user_plant_is_identified_beside_its_scenario(tmp_path, capsys):
-    """examples/dc_motor_position.toml names "dc_motor:plant" (examples/dc_motor.py): the
+    """examples/dc_motor_user_plant.toml names "dc_motor:plant" (examples/dc_motor.py): the
     fit, FITTED.toml's check and the note that FITTED.toml, written elsewhere, needs that
     folder on sys.path. The log is the arm's angle under voltage steps (SciPy)."""
     t, u, y = motor_log(seed=1)
     write_csv(tmp_path / "arm.csv", {"time": t, "volts": u, "angle": y})
-    scenario = ROOT / "examples" / "dc_motor_position.toml"
+    scenario = ROOT / "examples" / "dc_motor_user_plant.toml"
     out = tmp_path / "FITTED.toml"
     code = main(
         ["identify", str(scenario), "--log", str(tmp_path / "arm.csv"), "--time", "time",

@@ -30,7 +30,7 @@ from smcjax.bridge import load_gains, parse_gains
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
-BUILT_IN = [p for p in EXAMPLES if p.stem != "dc_motor_position"]
+BUILT_IN = [p for p in EXAMPLES if p.stem != "dc_motor_user_plant"]
 DOCUMENTS = {p.stem: tomllib.loads(p.read_text()) for p in BUILT_IN}
 TANK = load_scenario(ROOT / "examples" / "conical_tank_leak.toml")
 TANK_GAINS = gains_document(TANK, TANK.controller.gains)

@@ -30,7 +30,7 @@ def test_the_schema_reads_every_example_without_jax():
         "from smcjax._spec.schema import (load_scenario, gains_document,\n"
         "    scenario_from_gains_document)\n"
         f"for path in sorted(pathlib.Path({str(ROOT / 'examples')!r}).glob('*.toml')):\n"
-        "    if path.stem == 'dc_motor_position': continue\n"
+        "    if path.stem == 'dc_motor_user_plant': continue\n"
         "    s = load_scenario(path)\n"
         "    scenario_from_gains_document(gains_document(s, s.controller.gains), 'G.json')\n"
         "heavy = [m for m in ('jax', 'equinox', 'diffrax', 'smcjax.plants', 'smcjax.control',\n"

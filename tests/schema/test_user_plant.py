@@ -23,13 +23,13 @@ import smcjax as sj
 from smcjax._spec.registry import load_attribute, plant_info
 
 ROOT = Path(__file__).resolve().parents[2]
-EXAMPLE = ROOT / "examples" / "dc_motor_position.toml"
+EXAMPLE = ROOT / "examples" / "dc_motor_user_plant.toml"
 
 
 @pytest.fixture()
 def folder(tmp_path):
     """The example's scenario and module, copied to a folder of their own."""
-    for name in ("dc_motor_position.toml", "dc_motor.py"):
+    for name in ("dc_motor_user_plant.toml", "dc_motor.py"):
         shutil.copy(ROOT / "examples" / name, tmp_path / name)
     return tmp_path
 
@@ -39,7 +39,7 @@ def test_the_user_plant_simulates_tunes_and_refines_from_the_cli(folder, cli):
     """Run from another folder, so the module is found beside the scenario, not on the path."""
     elsewhere = folder / "run"
     elsewhere.mkdir()
-    scenario = folder / "dc_motor_position.toml"
+    scenario = folder / "dc_motor_user_plant.toml"
     done = cli("simulate", scenario, "--out", "trace.csv", "--json", cwd=elsewhere)
     assert done.returncode == 0, done.stderr
     with open(elsewhere / "trace.csv") as handle:
@@ -72,12 +72,12 @@ def test_gains_saved_anywhere_refine_with_the_plant_beside_the_tuned_scenario(
     outputs.mkdir()
     gains = outputs / "GAINS.json"
     done = cli(
-        "tune", folder / "dc_motor_position.toml", "--particles", 4, "--subswarms", 1,
+        "tune", folder / "dc_motor_user_plant.toml", "--particles", 4, "--subswarms", 1,
         "--iterations", 2, "--out", gains, "--quiet", cwd=tmp_path,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     document = json.loads(gains.read_text())
-    assert Path(document["scenario_file"]) == (folder / "dc_motor_position.toml").resolve()
+    assert Path(document["scenario_file"]) == (folder / "dc_motor_user_plant.toml").resolve()
     done = cli("refine", gains, "--steps", 1, "--out", outputs / "R1.json", cwd=outputs)
     assert done.returncode == 0, done.stderr
 
@@ -208,7 +208,7 @@ def test_an_exception_in_the_users_code_shows_the_users_frames(tmp_path):
 
 
 def test_a_bad_user_plant_through_the_cli_exits_2_without_a_traceback(folder, cli):
-    scenario = folder / "dc_motor_position.toml"
+    scenario = folder / "dc_motor_user_plant.toml"
     scenario.write_text(scenario.read_text().replace("dc_motor:plant", "dc_motor:plnt"))
     done = cli("simulate", scenario, "--out", "o.csv", cwd=folder)
     assert done.returncode == 2
@@ -221,7 +221,7 @@ def test_a_bad_user_plant_through_the_cli_exits_2_without_a_traceback(folder, cl
 def test_a_user_module_that_exits_is_refused_by_the_cli_in_one_line(folder, cli):
     """``sys.exit(5)`` in the user's module is the user's bug, not the command's status."""
     (folder / "dc_motor.py").write_text("import sys\nsys.exit(5)\n")
-    done = cli("simulate", folder / "dc_motor_position.toml", "--out", "o.csv", cwd=folder)
+    done = cli("simulate", folder / "dc_motor_user_plant.toml", "--out", "o.csv", cwd=folder)
     assert done.returncode == 2, done.stderr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "dc_motor:plant: called sys.exit(5)" in lines[0]
@@ -307,9 +307,9 @@ def test_input_bounds_clip_the_law_and_are_checked():
 def test_register_plant_makes_a_name_available():
     module = load_attribute("dc_motor:plant", ROOT / "examples")
     info = sj.register_plant(module)
-    assert info.name == "dc_motor" and info.states == ("theta", "omega")
+    assert info.name == "my_dc_motor" and info.states == ("theta", "omega")
     data = sj.load_scenario(EXAMPLE).to_dict()
-    data["plant"]["name"] = "dc_motor"
+    data["plant"]["name"] = "my_dc_motor"
     scenario = sj.scenario_from_dict(data)
     assert scenario.plant.info is info
     assert scenario.plant.parameters(scale={"J": 2.0}).J == pytest.approx(0.02)
@@ -346,12 +346,12 @@ def test_a_user_controller_on_a_user_plant_over_a_robust_grid(folder):
     """``[controller] name = "module:attribute"`` and ``[robust] vary`` over the user plant's
     own parameters: the grid's costs are finite and differ between the corners."""
     (folder / "user_law.py").write_text(USER_CONTROLLER)
-    data = sj.load_scenario(folder / "dc_motor_position.toml").to_dict()
+    data = sj.load_scenario(folder / "dc_motor_user_plant.toml").to_dict()
     data["controller"] = {"name": "user_law:PD", "gains": {"Kp": 20.0, "Kd": 2.0}}
     data["simulation"].update(t1=0.5, dt=0.005)
     data["tuning"] = {"bounds": {"Kp": [1.0, 100.0]}}
     data["robust"] = {"vary": {"J": 0.3}}
-    scenario = sj.scenario_from_dict(data, source=str(folder / "dc_motor_position.toml"))
+    scenario = sj.scenario_from_dict(data, source=str(folder / "dc_motor_user_plant.toml"))
     assert scenario.controller.info.gain_names == ("Kp", "Kd")
     report = sj.robust_report(scenario, scenario.controller.gains)
     costs = [entry["cost"] for entry in report["scenarios"]]

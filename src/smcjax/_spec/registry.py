@@ -326,6 +326,17 @@ PLANTS: dict[str, PlantInfo] = _table(
         (1.0, 0.0),
         rules={"m": "positive"},
     ),
+    # The DC motor position loop (the user-plant example examples/dc_motor.py, built in).
+    PlantInfo(
+        "dc_motor",
+        "smcjax.plants.dc_motor:DCMotor",
+        {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "mgl": 0.05},
+        ("theta", "omega"),
+        2,
+        (0.0, 0.0),
+        rules=dict.fromkeys(("J", "K", "R"), "positive")
+        | dict.fromkeys(("b", "mgl"), "non-negative"),
+    ),
     # Relative degree 3: the armature current lags the voltage (the higher-order laws' plant).
     PlantInfo(
         "dc_motor_lag",

@@ -13,6 +13,7 @@ from .cart_pole import CartPoleParams as CartPoleParams
 from .conical_tank import ConicalTank as ConicalTank
 from .conical_tank import ConicalTankParams as ConicalTankParams
 from .control_affine import ControlAffine as ControlAffine
+from .dc_motor import DCMotor as DCMotor
 from .dc_motor_lag import DCMotorLag as DCMotorLag
 from .double_integrator import DoubleIntegrator as DoubleIntegrator
 from .inverted_pendulum import InvertedPendulum as InvertedPendulum
