@@ -52,6 +52,8 @@ def controller(name, switching="sat"):
     if name not in GAINS and not info.default_gains and example_of(name) is not None:
         return sj.load_scenario(example_of(name)).controller
     plant = "conical_tank" if info.relative_degrees == (1,) else "van_der_pol"
+    if info.needs_subsystems:  # hierarchical_smc: a plant that declares two subsystems
+        plant = "overhead_crane"
     scenario = sj.scenario_from_dict(
         {
             "plant": {"name": plant},

@@ -27,9 +27,9 @@ class BallAndBeam(AbstractPlant, entry="ball_and_beam"):
     the law divides by g_min there (:meth:`gain_floor`), and the disturbance d (in r''''
     of the approximate model, as (3.4) puts it) enters theta'' as d / G with the same floor.
 
-    Parameters (registry entry): ``B`` (5/7), ``g`` [m/s^2] (9.81), ``g_min`` (0.5, of
-    |G| = 7.0 level). Default x0 = (0.2, 0, 0, 0): the ball 20 cm from the pivot, at rest on a
-    level beam.
+    Parameters (registry entry): ``B`` (5/7), ``g`` [m/s^2] (9.81), ``g_min`` (0.5; |G| =
+    B g = 7.0 with the beam level). Default x0 = (0.2, 0, 0, 0): the ball 20 cm from the
+    pivot, at rest on a level beam.
     """
 
     def gain_floor(self, params):
