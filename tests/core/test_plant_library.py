@@ -37,9 +37,9 @@ def example(stem: str, t1: float) -> dict:
     return data
 
 
-def dop853_on_grid(rhs, z0, t1: float, dt: float):
+def dop853_on_grid(rhs, z0, t1: float, dt: float, rtol=1e-10, atol=1e-12):
     ts = np.arange(int(round(t1 / dt)) + 1) * dt
-    sol = solve_ivp(rhs, (0.0, t1), z0, method="DOP853", rtol=1e-10, atol=1e-12, t_eval=ts)
+    sol = solve_ivp(rhs, (0.0, t1), z0, method="DOP853", rtol=rtol, atol=atol, t_eval=ts)
     assert sol.success
     return sol.y.T
 
@@ -126,7 +126,7 @@ def test_magnetic_levitation_matches_scipy():
 
     At dt = 2.5e-4: the example's boundary layer puts a closed-loop pole near
     -(k + eps/phi) = -1010 1/s, where RK4 at the example's 1e-3 is 3e-5 off in v (truncation:
-    it falls 256 times at a quarter of the step)."""
+    it falls 256 times at a quarter of the step). The reference at rtol 1e-13, atol 1e-16."""
     data = example("magnetic_levitation_smc", 0.5)
     data["simulation"]["dt"] = 2.5e-4
     g, ctl = data["controller"]["gains"], data["controller"]
@@ -139,7 +139,10 @@ def test_magnetic_levitation_matches_scipy():
         u = max((target - F) / G, 0.0)
         return [v, F + G * u + 1.0]
 
-    ref = dop853_on_grid(rhs, data["simulation"]["x0"], 0.5, data["simulation"]["dt"])
+    # The gap is 1e-2 m: DOP853's default atol 1e-12 is then 1e-6 of v's scale, too loose.
+    ref = dop853_on_grid(
+        rhs, data["simulation"]["x0"], 0.5, data["simulation"]["dt"], 1e-13, 1e-16
+    )
     got, u = smcjax_states(data)
     assert_relative(got, ref)
     assert abs(ref[-1, 0] - 0.01) < 1e-4, "the ball is lifted to the 10 mm gap"
