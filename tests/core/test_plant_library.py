@@ -356,13 +356,28 @@ def test_hierarchical_smc_on_a_plant_without_subsystems_exits_2(cli, tmp_path):
     assert len(lines) == 1 and "declares none" in lines[0]
 
 
-@settings(max_examples=20, deadline=None, database=None, derandomize=True)
-@given(name=st.sampled_from(["M", "m", "l", "g"]), value=st.floats(-1e3, 0.0))
-def test_overhead_crane_refuses_unphysical_parameters(name, value):
-    data = example("overhead_crane_hierarchical_smc", 0.1)
-    data["plant"]["params"] = {name: value}
+# Each new plant's example and the parameters that must be positive / non-negative.
+RULED = {
+    "overhead_crane_hierarchical_smc": (("M", "m", "l", "g"), ()),
+    "ball_and_beam_hosm": (("B", "g", "g_min"), ()),
+    "dc_motor_position": (("J", "K", "R"), ("b", "mgl")),
+    "double_integrator_smc": (("m",), ()),
+}
+
+
+@settings(max_examples=40, deadline=None, database=None, derandomize=True)
+@given(data=st.data(), stem=st.sampled_from(sorted(RULED)))
+def test_new_plants_refuse_unphysical_parameters(data, stem):
+    """A positive parameter at or below zero, a non-negative one below it, or any of them not
+    finite: one line naming the parameter."""
+    positive, non_negative = RULED[stem]
+    name = data.draw(st.sampled_from(positive + non_negative))
+    bad = st.floats(-1e6, -1e-12) | st.sampled_from([math.inf, -math.inf, math.nan])
+    value = data.draw(bad | st.just(0.0) if name in positive else bad)
+    document = example(stem, 0.1)
+    document["plant"]["params"] = {name: value}
     with pytest.raises(ConfigError) as info:
-        sj.scenario_from_dict(data)
+        sj.scenario_from_dict(document)
     message = str(info.value)
     assert "\n" not in message and name in message
 
