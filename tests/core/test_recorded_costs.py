@@ -36,6 +36,7 @@ def _scenario(example):
 # values from before the reformulation to compare with; every earlier one is recorded.
 LATER_EXAMPLES = {
     "dc_motor_position",
+    "dc_motor_user_plant",
     "super_twisting_van_der_pol",
     "terminal_van_der_pol",
     "adaptive_smc_van_der_pol",
@@ -49,6 +50,10 @@ LATER_EXAMPLES = {
     "twisting_van_der_pol",
     "quasi_continuous_van_der_pol",
     "hosm_dc_motor_lag",
+    "double_integrator_smc",
+    "magnetic_levitation_smc",
+    "ball_and_beam_hosm",
+    "overhead_crane_hierarchical_smc",
 }
 
 

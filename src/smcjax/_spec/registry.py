@@ -86,6 +86,11 @@ class PlantInfo:
     outputs : tuple of str
         The controlled outputs' states (one per channel; the SISO plants' first state by
         default), whose relative degrees are ``relative_degrees``.
+    subsystems : tuple of (str, str), optional
+        An underactuated plant's subsystems driven by its one input, each a (position, rate)
+        pair of states, the output's first (the crane's cart, then its swing); the plant's
+        ``subsystem_terms(x, p)`` gives each one's (f_i, b_i). What ``hierarchical_smc``
+        needs; None for a plant without that structure.
     """
 
     name: str
@@ -102,6 +107,7 @@ class PlantInfo:
     defaults: Any = None
     derivatives: Mapping | None = None
     outputs: tuple | None = None
+    subsystems: tuple | None = None
 
     def __post_init__(self):
         if isinstance(self.params, Mapping):
@@ -118,6 +124,14 @@ class PlantInfo:
         if self.outputs is None:
             object.__setattr__(self, "outputs", self.states[:1])
         known = set(self.states)
+        if self.subsystems is not None and not (
+            len(self.subsystems) == 2
+            and all(len(pair) == 2 and set(pair) <= known for pair in self.subsystems)
+        ):
+            raise ValueError(
+                f"plant entry {self.name!r}: subsystems {self.subsystems} must be two "
+                f"(position, rate) pairs of its states ({', '.join(self.states)})"
+            )
         if not (
             set(self.derivatives) <= known
             and set(self.derivatives.values()) <= known
@@ -198,6 +212,9 @@ class ControllerInfo:
         For a discrete-time law, which runs in mode ``sampled`` only: ``sample_time ->
         {gain: (lo, hi)}``, the open intervals its gains must lie in at that sample time
         (Gao's 0 < q T < 1), checked like ``gain_intervals``.
+    needs_subsystems : bool
+        The law reads the plant's two subsystems (``PlantInfo.subsystems``): a plant without
+        them is refused at load (``hierarchical_smc``).
     """
 
     name: str
@@ -211,6 +228,7 @@ class ControllerInfo:
     switching: str = "sat"
     check_gains: Callable | None = None
     sampled_gain_intervals: Callable | None = None
+    needs_subsystems: bool = False
 
     def class_attributes(self) -> tuple:
         """``(name, gain_names, positive_gains, relative_degrees, default_gains,
@@ -243,6 +261,16 @@ _MECHANICS |= {"b": "non-negative", "g_min": "positive"}
 _MOTOR = dict.fromkeys(("Kt", "Km", "Kg", "r_m", "R_m", "eta_g", "eta_m"), "positive")
 _TANK = dict.fromkeys(("R", "H", "discharge", "F_in_max"), "positive")
 _TANK |= dict.fromkeys(("leak", "leak_start"), "non-negative")
+
+
+def _levitation_gap(params, x0) -> None:
+    """magnetic_levitation's state check: the coil's pull c u / (a + x)^2 needs a + x0 > 0."""
+    if not params.a + x0[0] > 0.0:
+        raise ConfigError(
+            f"simulation.x0: magnetic_levitation's gap a + x = {params.a + x0[0]:g} m must be "
+            "positive (the ball below the coil)"
+        )
+
 
 PLANTS: dict[str, PlantInfo] = _table(
     PlantInfo(
@@ -298,6 +326,17 @@ PLANTS: dict[str, PlantInfo] = _table(
         (1.0, 0.0),
         rules={"m": "positive"},
     ),
+    # The DC motor position loop (the user-plant example examples/dc_motor.py, built in).
+    PlantInfo(
+        "dc_motor",
+        "smcjax.plants.dc_motor:DCMotor",
+        {"J": 0.01, "b": 0.1, "K": 0.05, "R": 1.0, "mgl": 0.05},
+        ("theta", "omega"),
+        2,
+        (0.0, 0.0),
+        rules=dict.fromkeys(("J", "K", "R"), "positive")
+        | dict.fromkeys(("b", "mgl"), "non-negative"),
+    ),
     # Relative degree 3: the armature current lags the voltage (the higher-order laws' plant).
     PlantInfo(
         "dc_motor_lag",
@@ -309,6 +348,44 @@ PLANTS: dict[str, PlantInfo] = _table(
         rules=dict.fromkeys(("J", "K", "R", "L"), "positive")
         | dict.fromkeys(("b", "mgl"), "non-negative"),
         derivatives=MappingProxyType({"omega": "theta"}),
+    ),
+    # A ball below an electromagnet; u = i^2 >= 0 (docs/derivations.md, "Magnetic levitation").
+    PlantInfo(
+        "magnetic_levitation",
+        "smcjax.plants.magnetic_levitation:MagneticLevitation",
+        {"m": 0.05, "c": 1e-4, "a": 0.0, "b": 0.0, "g": 9.81},
+        ("x", "v"),
+        2,
+        (0.012, 0.0),
+        -1.0,
+        rules=dict.fromkeys(("m", "c", "g"), "positive")
+        | dict.fromkeys(("a", "b"), "non-negative"),
+        check_state=_levitation_gap,
+    ),
+    # Hauser-Sastry-Kokotovic's ball and beam, u = theta''; the law's model the approximate one
+    # of relative degree 4 (docs/derivations.md, "Ball and beam").
+    PlantInfo(
+        "ball_and_beam",
+        "smcjax.plants.ball_and_beam:BallAndBeam",
+        {"B": 5.0 / 7.0, "g": 9.81, "g_min": 0.5},
+        ("r", "v", "theta", "omega"),
+        4,
+        (0.2, 0.0, 0.0, 0.0),
+        -1.0,
+        rules=dict.fromkeys(("B", "g", "g_min"), "positive"),
+        derivatives=MappingProxyType({"v": "r", "omega": "theta"}),
+    ),
+    # Cart and swinging load, force on the cart (docs/derivations.md, "Overhead crane").
+    PlantInfo(
+        "overhead_crane",
+        "smcjax.plants.overhead_crane:OverheadCrane",
+        {"M": 1.0, "m": 0.5, "l": 1.0, "g": 9.81},
+        ("x", "v", "theta", "omega"),
+        2,
+        (0.0, 0.0, 0.0, 0.0),
+        rules=dict.fromkeys(("M", "m", "l", "g"), "positive"),
+        derivatives=MappingProxyType({"v": "x", "omega": "theta"}),
+        subsystems=(("x", "v"), ("theta", "omega")),
     ),
 )
 """The built-in plants (one entry each)."""
@@ -495,6 +572,16 @@ CONTROLLERS: dict[str, ControllerInfo] = _table(
         "quasi_continuous", "smcjax.control.quasi_continuous:QuasiContinuous", ("k",), ("k",)
     ),
     ControllerInfo("hosm", "smcjax.control.hosm:HOSM", ("k", "lam"), ("k", "lam"), (1, 2, 3, 4)),
+    # Two layers of surfaces on an underactuated plant's two subsystems (Wang et al. 2004).
+    ControllerInfo(
+        "hierarchical_smc",
+        "smcjax.control.hierarchical_smc:HierarchicalSMC",
+        ("c1", "c2", "a", "k", "eta"),
+        ("c1", "c2", "a"),
+        (2,),
+        {"c1": 1.5, "c2": 0.5, "a": 1.2, "k": 2.0, "eta": 0.1},
+        needs_subsystems=True,
+    ),
 )
 """The built-in controllers (one entry each)."""
 
