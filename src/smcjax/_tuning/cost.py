@@ -213,16 +213,24 @@ class ScenarioCost(AbstractCost):
         return worst_over_noise(measure_of, self.system, self.keys)
 
 
-def make_cost(scenario, names: Sequence[str] | None = None, objective: str | None = None):
+def make_cost(
+    scenario,
+    names: Sequence[str] | None = None,
+    objective: str | None = None,
+    *,
+    nominal_model: bool = False,
+):
     """The cost of one gain vector: ``f(vector, params) -> scalar`` (not jitted).
 
     ``names`` defaults to the scenario's tuned gains (its ``[tuning].bounds``), ``objective``
     to the scenario's objective. ``params`` defaults to the scenario's plant parameters, so
     the same function serves the robust grid (vmapped over parameters). The function is a
     :class:`ScenarioCost` pytree: pass it to a jitted function as an argument to reuse its
-    compiled program across scenarios of the same structure.
+    compiled program across scenarios of the same structure. ``nominal_model``: the
+    controller's model keeps the nominal parameters when ``params`` is another draw of the
+    true plant (``build_closed_loop``), as on the robust grid.
     """
-    system, params0, x0, config = build_closed_loop(scenario)
+    system, params0, x0, config = build_closed_loop(scenario, nominal_model=nominal_model)
     tuning = scenario.tuning
     names = tuple(names if names is not None else tuning.names)
     constraints, limits = constraint_limits(tuning)

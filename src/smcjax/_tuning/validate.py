@@ -32,14 +32,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _jax_setup  # noqa: F401  (float64 before any array)
-from .._sim.build import build_closed_loop
-from .._sim.sensor import with_key, without_key
-from .._sim.simulate import SimulationConfig, rollout
+from .._sim.sensor import with_key
+from .._sim.simulate import rollout
 from .._spec.errors import ConfigError
 from .._spec.schema import CONSTRAINT_METRICS, GAINS_SCHEMA, Scenario, scenario_from_gains_document
 from .._spec.text import quoted
 from .constraints import violations
-from .cost import as_data, constraint_limits, noise_keys, objective_value
+from .cost import ScenarioCost, gains_from_vector, make_cost, objective_value
 
 # The first word of the validation draws' seed sequence (module docstring): "val" in ASCII.
 VALIDATION_STREAM = 0x76616C
@@ -147,47 +146,42 @@ def stacked_params(scenario, names, factors: np.ndarray):
 
 class SampleMeasure(eqx.Module):
     """``measure(vector, params) -> {"cost", metric...}`` of one gain vector on one draw of
-    the true plant's parameters (the controller's model nominal), a pytree like
-    :class:`smcjax._tuning.cost.ScenarioCost`: the parameters, x0 and weights are data."""
+    the true plant's parameters (the controller's model nominal): the tuning cost's
+    rollout (:class:`smcjax._tuning.cost.ScenarioCost`, whose parameters, x0 and weights are
+    data) with every reported metric beside the cost."""
 
-    params: object
-    x0: jax.Array
-    weights: dict
-    config: SimulationConfig
-    system: object = eqx.field(static=True)
-    fixed: tuple = eqx.field(static=True)
-    names: tuple = eqx.field(static=True)
-    objective: str = eqx.field(static=True)
-    keys: jax.Array | None = None
-    constraints: tuple = eqx.field(static=True, default=())
-    limits: jax.Array | None = None
+    cost: ScenarioCost
 
-    def gains(self, vector) -> dict:
-        gains = {name: jnp.asarray(value, dtype=float) for name, value in self.fixed}
-        for i, name in enumerate(self.names):
-            gains[name] = vector[i]
-        return gains
+    @property
+    def params(self):
+        """The nominal parameters (the draws' default)."""
+        return self.cost.params
+
+    @property
+    def names(self) -> tuple:
+        """The gains the vector holds."""
+        return self.cost.names
 
     def _one(self, system, vector, params) -> dict:
-        sol = rollout(system, self.gains(vector), params, self.x0, self.config, save_trace=False)
-        t1 = self.config.t1
-        out = {"cost": objective_value(sol.metrics, self.objective, self.weights, t1)}
+        c = self.cost
+        gains = gains_from_vector(vector, c.names, dict(c.fixed))
+        sol = rollout(system, gains, params, c.x0, c.config, save_trace=False)
+        out = {"cost": objective_value(sol.metrics, c.objective, c.weights, c.config.t1)}
         out.update(
             {name: jnp.asarray(sol.metrics[name], dtype=float) for name in REPORTED_METRICS}
         )
         out["diverged"] = jnp.asarray(sol.metrics["diverged"])
-        if self.constraints:
-            out["violations"] = violations(sol.metrics, self.constraints, self.limits, t1)[1]
+        if c.constraints:
+            out["violations"] = violations(sol.metrics, c.constraints, c.limits, c.config.t1)[1]
         return out
 
     def __call__(self, vector, params=None) -> dict:
         params = self.params if params is None else params
-        if self.keys is None:
-            out = self._one(self.system, vector, params)
+        system, keys = self.cost.system, self.cost.keys
+        if keys is None:
+            out = self._one(system, vector, params)
         else:  # the cost's mean over the noise realisations, every metric's worst
-            runs = jax.vmap(lambda key: self._one(with_key(self.system, key), vector, params))(
-                self.keys
-            )
+            runs = jax.vmap(lambda key: self._one(with_key(system, key), vector, params))(keys)
             out = {k: jnp.max(v, axis=0) for k, v in runs.items()}
             out["cost"] = jnp.mean(runs["cost"])
             out["diverged"] = jnp.any(runs["diverged"])
@@ -197,7 +191,7 @@ class SampleMeasure(eqx.Module):
         for name in REPORTED_METRICS:  # NaN: an event that never occurred, or divergence
             value = out[name]
             out[name] = jnp.where(bad | jnp.isnan(value), jnp.inf, value)
-        if self.constraints:
+        if self.cost.constraints:
             out["violations"] = jnp.where(bad, jnp.inf, out["violations"])
         return out
 
@@ -205,24 +199,9 @@ class SampleMeasure(eqx.Module):
 def sample_measure(scenario) -> tuple[SampleMeasure, jax.Array]:
     """``(measure, vector)``: the :class:`SampleMeasure` of the scenario and its tuned gains
     (the ``[tuning]`` bounds' names, or every gain without bounds) as a vector."""
-    system, params0, x0, config = build_closed_loop(scenario, nominal_model=True)
-    tuning = scenario.tuning
     gains = scenario.controller.gains
-    names = tuple(tuning.names) or tuple(gains)
-    constraints, limits = constraint_limits(tuning)
-    measure = SampleMeasure(
-        params=as_data(params0),
-        x0=jnp.asarray(x0, dtype=float),
-        weights=as_data(dict(tuning.weights)),
-        config=config,
-        system=without_key(system),
-        fixed=tuple(sorted((k, float(v)) for k, v in gains.items() if k not in names)),
-        names=names,
-        objective=tuning.objective,
-        keys=noise_keys(scenario),
-        constraints=constraints,
-        limits=limits,
-    )
+    names = tuple(scenario.tuning.names) or tuple(gains)
+    measure = SampleMeasure(make_cost(scenario, names, nominal_model=True))
     return measure, jnp.asarray([float(gains[n]) for n in names])
 
 
