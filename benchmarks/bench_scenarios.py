@@ -332,28 +332,28 @@ NOTES = """Reading the table:
   ratios within one table.
 - The laws of costly terms (terminal, fast terminal, fixed- and predefined-time, twisting,
   quasi-continuous, super-twisting and adaptive super-twisting, adaptive, integral and
-  discrete SMC, and the plain `smc`) declare `keep_control`: their rollouts carry the
-  closed-loop state as the tuple of its components. Carried as one (n,) array, a step's new
-  state is one concatenate, and XLA:CPU fused the whole RK4 step into it: each of its n
-  parts, one per state component, evaluated its own copy of the law's four stages. With n
-  outputs XLA keeps a costly term that several read (it copies no expensive operation into
-  several consumers), at the price of a fusion a kept term, which costs more than it saves
-  where the law is cheap. Measured in one session on the same code with the layout forced
-  either way (load average 3 to 4, so the CPU-time ratios), JAX / Numba apart against whole:
-  terminal 0.53 / 0.31, fast terminal 0.49 / 0.29, fixed time 0.72 / 0.41, predefined time
-  0.40 / 0.19, twisting 0.83 / 0.48, quasi-continuous 0.84 / 0.57, super-twisting 0.62 /
-  0.45, adaptive 0.56 / 0.48, adaptive super-twisting 0.51 / 0.44, integral 0.76 / 0.69,
-  discrete 0.39 / 0.32. The others stay whole: the DC motor's tanh law 0.72 / 1.08, chapter
-  4's PI-2SMC with PD 1.03 / 1.10 and 0.88 / 1.16, the PID-SMC loops mixed (pendulum 0.97 /
-  1.04, swing-up 0.97 / 0.86, cart-pole 0.61 / 0.64, Van der Pol 0.80 / 0.78), the tank's
-  PI-SMC 0.78 / 0.72 but its robust grid 0.56 / 0.59, HOSM 0.83 / 0.79. The implicit example
-  is the `smc` law. Measured later, with the plant library and on a quiet machine (best
-  ratios): `smc` apart against whole on the magnetic levitation 1.30 / 0.48, the double
-  integrator 0.34 / 0.26, the implicit example 0.39 / 0.26 and the DC motor 0.79 / 1.07 (so
-  `smc` is carried apart: every one of its examples at or above 0.5 but the double
-  integrator, against two below whole); HOSM mixed (ball and beam 0.50 / 0.45, the lagged
-  motor 0.81 / 0.92, whole); hierarchical SMC on the crane 0.21 / 0.47 (whole). The terminal
-  law had been at 0.58 before the closed loop's restructuring (06273e6), when the integral's
+  discrete SMC) declare `keep_control`: their rollouts carry the closed-loop state as the
+  tuple of its components. Carried as one (n,) array, a step's new state is one concatenate,
+  and XLA:CPU fused the whole RK4 step into it: each of its n parts, one per state
+  component, evaluated its own copy of the law's four stages. With n outputs XLA keeps a
+  costly term that several read (it copies no expensive operation into several consumers),
+  at the price of a fusion a kept term, which costs more than it saves where the law is
+  cheap. Measured in one session on the same code with the layout forced either way (load
+  average 3 to 4, so the CPU-time ratios), JAX / Numba apart against whole: terminal 0.53 /
+  0.31, fast terminal 0.49 / 0.29, fixed time 0.72 / 0.41, predefined time 0.40 / 0.19,
+  twisting 0.83 / 0.48, quasi-continuous 0.84 / 0.57, super-twisting 0.62 / 0.45, adaptive
+  0.56 / 0.48, adaptive super-twisting 0.51 / 0.44, integral 0.76 / 0.69, discrete 0.39 /
+  0.32. The others stay whole: the DC motor's tanh law 0.72 / 1.08, chapter 4's PI-2SMC with
+  PD 1.03 / 1.10 and 0.88 / 1.16, the PID-SMC loops mixed (pendulum 0.97 / 1.04, swing-up
+  0.97 / 0.86, cart-pole 0.61 / 0.64, Van der Pol 0.80 / 0.78), the tank's PI-SMC 0.78 /
+  0.72 but its robust grid 0.56 / 0.59, HOSM 0.83 / 0.79. The implicit example is the `smc`
+  law. Measured later, with the plant library and on a quiet machine (best ratios): `smc`
+  apart against whole on the magnetic levitation 1.30 / 0.48, the double integrator 0.34 /
+  0.26, the implicit example 0.39 / 0.26 and the DC motor 0.79 / 1.07 (so `smc` stays whole:
+  apart, the DC motor's examples would fall by a third, below their earlier ratios, to lift
+  the levitation's over the target); HOSM mixed (ball and beam 0.50 / 0.45, the lagged motor
+  0.81 / 0.92, whole); hierarchical SMC on the crane 0.21 / 0.47 (whole). The terminal law
+  had been at 0.58 before the closed loop's restructuring (06273e6), when the integral's
   rate gave each stage's command a second consumer; the restructuring dropped that unused
   column and the law fell to 0.31.
 - The tank: its kernel (since this run) computes the level's cube root with s_cbrt.c's

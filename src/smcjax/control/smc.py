@@ -15,8 +15,6 @@ class SMC(AbstractSignLaw, entry="smc"):
     implicitly (``discretisation``; docs/derivations.md, "Implicit discretisation").
     """
 
-    keep_control = True  # measured: benchmarks/README.md, "Every example scenario"
-
     alpha: float = 0.5
     switching: str = eqx.field(static=True, default="sat")
     boundary: float = 0.05
