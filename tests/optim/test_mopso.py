@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from float_strategies import normal_floats
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -90,7 +91,8 @@ def test_non_dominated_keeps_one_of_each_undominated_finite_member(rows):
 @QUICK
 @given(
     st.lists(
-        st.tuples(st.floats(0, 10, allow_nan=False), st.floats(0, 10, allow_nan=False)),
+        # Without subnormal values: XLA:CPU flushes them to zero (a span of 1e-313 is 0 there).
+        st.tuples(normal_floats(0, 10), normal_floats(0, 10)),
         min_size=1,
         max_size=N,
         unique=True,

@@ -68,7 +68,7 @@ def test_bad_options_are_one_line_exit_2(tmp_path, cli, vdp):
         (("validate", path, "--samples", "0"), "--samples"),
         (("validate", path, "--seed", "-1"), "--seed"),
         (("validate", path, "--plot", tmp_path / "h.xyz"), "--plot"),
-        (("validate", tmp_path / "missing.json"), "missing.json"),
+        (("validate", tmp_path / "missing.json"), "no such gains file"),  # the path shortened
         (("sensitivity", path, "--samples", "1"), "--samples"),
         (("sensitivity", path, "--metrics", "ise,wobble"), "unknown metric 'wobble'"),
     ):
