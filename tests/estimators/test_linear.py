@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from float_strategies import normal_floats
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -127,7 +128,8 @@ def test_the_sampled_form_is_the_exact_zero_order_hold_of_the_rate(size_row, pol
 
 
 @HYPOTHESIS
-@given(st.integers(1, 6), st.floats(0.1, 1e5), st.floats(-3.0, 3.0), st.floats(-3.0, 3.0))
+# y and w without subnormal values: XLA:CPU flushes them to zero, NumPy does not.
+@given(st.integers(1, 6), st.floats(0.1, 1e5), normal_floats(-3.0, 3.0), normal_floats(-3.0, 3.0))
 def test_a_held_input_leads_to_the_continuous_equilibrium(size, pole, y, w):
     """Phi z* + gamma_y y + gamma_w w = z* where M z* + l y + b w = 0: with w in the last
     row, z_0* = y + e, z_(i+1)* = l_i e, e = w / l_(m-1). The sampled observer settles where
