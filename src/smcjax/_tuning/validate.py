@@ -77,6 +77,13 @@ class Marginal(NamedTuple):
 def marginals(scenario) -> dict[str, Marginal]:
     """``{parameter: Marginal}``: the ``[robust] distribution``, else the box ``vary`` as
     uniform factors, else :func:`default_marginals`."""
+    declared = _declared_marginals(scenario)
+    return default_marginals(scenario) if declared is None else declared
+
+
+def _declared_marginals(scenario) -> dict[str, Marginal] | None:
+    """The marginals the ``[robust]`` table declares (its distribution, else its box), or
+    None where it declares neither."""
     robust = scenario.robust or {}
     if "distribution" in robust:
         return {
@@ -85,14 +92,14 @@ def marginals(scenario) -> dict[str, Marginal]:
         }
     if robust.get("vary"):
         return {name: Marginal("uniform", rel) for name, rel in robust["vary"].items()}
-    return default_marginals(scenario)
+    return None
 
 
 def default_marginals(scenario) -> dict[str, Marginal]:
     """Without a ``[robust]`` distribution or box: every plant parameter of a non-zero
     nominal value (but the singularity floor ``g_min``, a setting of the law's division
     rather than physics) uniform within +-:data:`DEFAULT_SPREAD`, the thesis's parameter
-    variations (docs/derivations.md, "Robustness")."""
+    variations."""
     nominal = scenario.plant.parameters()
     return {
         name: Marginal("uniform", DEFAULT_SPREAD)
@@ -104,8 +111,7 @@ def default_marginals(scenario) -> dict[str, Marginal]:
 def describe_marginals(scenario) -> str | None:
     """One line saying what is drawn where the scenario does not say it (None where it
     does)."""
-    robust = scenario.robust or {}
-    if "distribution" in robust or robust.get("vary"):
+    if _declared_marginals(scenario) is not None:
         return None
     names = ", ".join(default_marginals(scenario))
     return (
